@@ -1,0 +1,1 @@
+//! Body specification, state and discrete actions.

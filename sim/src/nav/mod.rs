@@ -1,0 +1,1 @@
+//! Navmesh and geodesics.

@@ -1,0 +1,1 @@
+//! Static collision world (rapier).

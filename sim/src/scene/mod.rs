@@ -1,0 +1,267 @@
+//! Scenes: world-space triangle meshes with materials, plus the semantic layer (instances, regions).
+//!
+//! Coordinates follow Habitat: metres, Y up, −Z forward, +X right. Loaders bake node transforms into the
+//! vertices, so every [`Mesh`] is in world space.
+
+mod gltf_load;
+mod obj_load;
+mod semantic;
+
+pub use semantic::{Instance, Region, SemanticScene};
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Instance id 0 means "no instance" (walls, floors, unannotated geometry).
+pub const NO_INSTANCE: u32 = 0;
+
+/// An axis-aligned box in world coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Aabb {
+    /// The empty box: extending it by any point gives that point.
+    pub const EMPTY: Aabb = Aabb { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+
+    pub fn is_empty(&self) -> bool {
+        self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z
+    }
+    pub fn extend(&mut self, p: Vec3) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+    pub fn union(&self, o: &Aabb) -> Aabb {
+        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
+    }
+    pub fn center(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
+    pub fn size(&self) -> Vec3 {
+        self.max - self.min
+    }
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+}
+
+/// An RGBA8 texture, rows top to bottom.
+#[derive(Clone, Debug)]
+pub struct Texture {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+}
+
+/// Surface appearance: base colour (linear multiplier of the texture and vertex colours).
+#[derive(Clone, Debug)]
+pub struct Material {
+    pub name: String,
+    /// RGBA in 0..1, sRGB-encoded as stored in the file.
+    pub base_color: [f32; 4],
+    /// Index into [`Scene::textures`].
+    pub base_color_texture: Option<usize>,
+    pub double_sided: bool,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Material { name: "default".into(), base_color: [0.8, 0.8, 0.8, 1.0], base_color_texture: None, double_sided: true }
+    }
+}
+
+/// A world-space indexed triangle mesh. All per-vertex arrays have the same length.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    pub positions: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    pub uvs: Vec<[f32; 2]>,
+    /// Vertex colours (sRGB RGBA8); white when the file has none.
+    pub colors: Vec<[u8; 4]>,
+    /// Semantic instance id per vertex ([`NO_INSTANCE`] for none).
+    pub instance_ids: Vec<u32>,
+    pub indices: Vec<u32>,
+    /// Index into [`Scene::materials`].
+    pub material: usize,
+}
+
+impl Mesh {
+    pub fn triangle_count(&self) -> usize {
+        self.indices.len() / 3
+    }
+    /// Fill missing normals (flat, from faces), uvs, colours and instance ids so all arrays line up.
+    pub fn complete(&mut self, instance_id: u32) {
+        let n = self.positions.len();
+        if self.normals.len() != n {
+            self.normals = vec![[0.0; 3]; n];
+            for t in self.indices.chunks_exact(3) {
+                let [a, b, c] = [t[0] as usize, t[1] as usize, t[2] as usize];
+                let (pa, pb, pc) = (Vec3::from(self.positions[a]), Vec3::from(self.positions[b]), Vec3::from(self.positions[c]));
+                let fnorm = (pb - pa).cross(pc - pa);
+                for i in [a, b, c] {
+                    let v = Vec3::from(self.normals[i]) + fnorm;
+                    self.normals[i] = v.into();
+                }
+            }
+            for nrm in &mut self.normals {
+                *nrm = Vec3::from(*nrm).normalize_or(Vec3::Y).into();
+            }
+        }
+        if self.uvs.len() != n {
+            self.uvs = vec![[0.0; 2]; n];
+        }
+        if self.colors.len() != n {
+            self.colors = vec![[255; 4]; n];
+        }
+        if self.instance_ids.len() != n {
+            self.instance_ids = vec![instance_id; n];
+        }
+    }
+    /// Append another mesh's geometry (same material assumed by the caller).
+    pub fn append(&mut self, o: &Mesh) {
+        let base = self.positions.len() as u32;
+        self.positions.extend_from_slice(&o.positions);
+        self.normals.extend_from_slice(&o.normals);
+        self.uvs.extend_from_slice(&o.uvs);
+        self.colors.extend_from_slice(&o.colors);
+        self.instance_ids.extend_from_slice(&o.instance_ids);
+        self.indices.extend(o.indices.iter().map(|i| i + base));
+    }
+}
+
+/// An instance-id texture: one id per texel, sampled with nearest filtering (HM3D paints ids into textures).
+#[derive(Clone, Debug)]
+pub struct IdTexture {
+    pub width: u32,
+    pub height: u32,
+    pub ids: Vec<u32>,
+}
+
+/// Geometry that only carries instance ids (HM3D `NAME.semantic.glb`), drawn into the id buffer only.
+#[derive(Clone, Debug, Default)]
+pub struct SemanticMeshes {
+    /// `Mesh::material` indexes `id_textures` when `Mesh::material < id_textures.len()`; otherwise the per-vertex
+    /// `instance_ids` are used. Colours and normals are ignored.
+    pub meshes: Vec<Mesh>,
+    pub id_textures: Vec<IdTexture>,
+}
+
+/// A loaded scene: render geometry and semantics.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// Short name (file stem without `.basis`/`.glb`).
+    pub name: String,
+    /// The file it was loaded from.
+    pub source: PathBuf,
+    pub meshes: Vec<Mesh>,
+    pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+    pub semantics: SemanticScene,
+    /// HM3D-style separate semantic geometry; when present, instance ids are rendered from it instead of
+    /// from [`Mesh::instance_ids`] of the render meshes.
+    pub semantic_meshes: Option<SemanticMeshes>,
+    /// Problems that did not stop loading (e.g. Basis textures rendered untextured).
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    pub fn triangle_count(&self) -> usize {
+        self.meshes.iter().map(Mesh::triangle_count).sum()
+    }
+    pub fn bounds(&self) -> Aabb {
+        let mut b = Aabb::EMPTY;
+        for m in &self.meshes {
+            for p in &m.positions {
+                b.extend(Vec3::from(*p));
+            }
+        }
+        b
+    }
+    /// Iterate world-space triangles as vertex triples.
+    pub fn triangles(&self) -> impl Iterator<Item = [Vec3; 3]> + '_ {
+        self.meshes.iter().flat_map(|m| {
+            m.indices.chunks_exact(3).map(move |t| {
+                [Vec3::from(m.positions[t[0] as usize]), Vec3::from(m.positions[t[1] as usize]), Vec3::from(m.positions[t[2] as usize])]
+            })
+        })
+    }
+    /// All vertices and indices merged into one soup (for collision and navmesh building).
+    pub fn triangle_soup(&self) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let mut verts = Vec::new();
+        let mut tris = Vec::new();
+        for m in &self.meshes {
+            let base = verts.len() as u32;
+            verts.extend(m.positions.iter().map(|p| Vec3::from(*p)));
+            tris.extend(m.indices.chunks_exact(3).map(|t| [t[0] + base, t[1] + base, t[2] + base]));
+        }
+        (verts, tris)
+    }
+    /// A stable hash of the geometry (positions and indices), for cache keys and reproducibility checks.
+    pub fn geometry_hash(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        for m in &self.meshes {
+            h.update((m.positions.len() as u64).to_le_bytes());
+            for p in &m.positions {
+                for c in p {
+                    h.update(c.to_le_bytes());
+                }
+            }
+            for i in &m.indices {
+                h.update(i.to_le_bytes());
+            }
+        }
+        let d = h.finalize();
+        d.iter().take(16).map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+/// Why a scene failed to load. Always names the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct SceneError {
+    pub path: PathBuf,
+    pub message: String,
+}
+
+impl SceneError {
+    pub fn new(path: &Path, message: impl Into<String>) -> Self {
+        SceneError { path: path.to_path_buf(), message: message.into() }
+    }
+}
+
+/// Load a scene by extension: `.glb`/`.gltf` (with HM3D or mcnav semantic side files when present) or `.obj`.
+pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    if !path.is_file() {
+        return Err(SceneError::new(path, "no such file"));
+    }
+    let mut scene = match ext.as_str() {
+        "glb" | "gltf" => gltf_load::load(path)?,
+        "obj" => obj_load::load(path)?,
+        other => return Err(SceneError::new(path, format!("unsupported scene format '.{other}' (expected .glb, .gltf or .obj)"))),
+    };
+    scene.name = scene_name(path);
+    scene.source = path.to_path_buf();
+    semantic::attach(&mut scene, path)?;
+    if scene.triangle_count() == 0 {
+        return Err(SceneError::new(path, "scene has no triangles"));
+    }
+    Ok(scene)
+}
+
+/// `apt.basis.glb` → `apt`, `room.obj` → `room`.
+pub fn scene_name(path: &Path) -> String {
+    let file = path.file_name().and_then(|f| f.to_str()).unwrap_or("scene");
+    let mut s = file;
+    for suffix in [".glb", ".gltf", ".obj", ".GLB", ".OBJ"] {
+        if let Some(x) = s.strip_suffix(suffix) {
+            s = x;
+            break;
+        }
+    }
+    s.strip_suffix(".basis").unwrap_or(s).to_string()
+}

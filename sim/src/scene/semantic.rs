@@ -1,0 +1,60 @@
+//! Semantic layer: instances and regions.
+use super::{Aabb, Scene, SceneError};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One annotated object.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Instance {
+    /// Semantic id as rendered into the instance buffer (never 0).
+    pub id: u32,
+    /// Project category (e.g. `chair`, `tv_monitor`), mapped from `raw_category`.
+    pub category: String,
+    /// The category name as the source file gives it.
+    pub raw_category: String,
+    /// Unique name, Habitat style `<category>_<id>`.
+    pub name: String,
+    /// Region (room) id, if known.
+    pub region: Option<u32>,
+    pub aabb: Aabb,
+    /// Optional intrinsic attributes (e.g. `color`, `material`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub attributes: BTreeMap<String, String>,
+}
+
+/// A room or region.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Region {
+    pub id: u32,
+    /// Room name or category (e.g. `kitchen`); empty when the source has none (HM3D).
+    pub name: String,
+    pub aabb: Option<Aabb>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SemanticScene {
+    pub instances: Vec<Instance>,
+    pub regions: Vec<Region>,
+}
+
+impl SemanticScene {
+    pub fn instance(&self, id: u32) -> Option<&Instance> {
+        self.instances.iter().find(|i| i.id == id)
+    }
+    pub fn region(&self, id: u32) -> Option<&Region> {
+        self.regions.iter().find(|r| r.id == id)
+    }
+    /// Instance counts by project category.
+    pub fn counts_by_category(&self) -> BTreeMap<String, usize> {
+        let mut m = BTreeMap::new();
+        for i in &self.instances {
+            *m.entry(i.category.clone()).or_insert(0) += 1;
+        }
+        m
+    }
+}
+
+pub(super) fn attach(_scene: &mut Scene, _path: &Path) -> Result<(), SceneError> {
+    Ok(())
+}
