@@ -1,0 +1,226 @@
+//! glTF 2.0 (`.gltf` / `.glb`) loading with the `gltf` crate.
+//!
+//! Node transforms are baked into world-space vertices. Nodes named `instance_<id>` (mcnav's own scenes) tag
+//! their subtree's vertices with that instance id. HM3D files are Z-up (habitat-sim treats a `.glb` stage as
+//! Z-up, +Y-front): see [`UpAxis`].
+
+use super::{Material, Mesh, Scene, SceneError, Texture, NO_INSTANCE};
+use glam::{Mat3, Mat4, Vec3};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::Path;
+
+/// The file's up axis. World = file for `Y`; world = (x, z, −y) for `Z` (habitat-sim's HM3D stage frame).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UpAxis {
+    Y,
+    Z,
+}
+
+/// Extensions whose data we cannot decode: loading fails with a clear message.
+const UNSUPPORTED_REQUIRED: &[(&str, &str)] = &[
+    ("KHR_draco_mesh_compression", "Draco-compressed meshes are not supported; decompress the file (e.g. `gltf-transform copy`)"),
+    ("EXT_meshopt_compression", "meshopt-compressed buffers are not supported"),
+    ("KHR_mesh_quantization", "quantized vertex attributes are not supported"),
+];
+
+pub(super) fn load(path: &Path) -> Result<Scene, SceneError> {
+    load_with_up(path, default_up(path))
+}
+
+/// HM3D layout (`NAME.basis.glb`, or a sibling `NAME.semantic.txt`) is Z-up; anything else follows the glTF spec (Y-up).
+pub fn default_up(path: &Path) -> UpAxis {
+    let file = path.file_name().and_then(|f| f.to_str()).unwrap_or("");
+    let stem = super::scene_name(path);
+    let txt = path.with_file_name(format!("{stem}.semantic.txt"));
+    if file.ends_with(".basis.glb") || (file.ends_with(".glb") && !file.ends_with(".semantic.glb") && txt.is_file()) {
+        UpAxis::Z
+    } else {
+        UpAxis::Y
+    }
+}
+
+pub(crate) fn load_with_up(path: &Path, up: UpAxis) -> Result<Scene, SceneError> {
+    let bytes = std::fs::read(path).map_err(|e| SceneError::new(path, format!("cannot read: {e}")))?;
+    // The gltf crate indexes buffers by accessor offsets; guard against malformed files that slip past validation.
+    match catch_unwind(AssertUnwindSafe(|| load_bytes(path, &bytes, up))) {
+        Ok(r) => r,
+        Err(p) => {
+            let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()));
+            Err(SceneError::new(path, format!("malformed glTF (decoder failed: {})", msg.unwrap_or_else(|| "unknown".into()))))
+        }
+    }
+}
+
+fn load_bytes(path: &Path, bytes: &[u8], up: UpAxis) -> Result<Scene, SceneError> {
+    let g = gltf::Gltf::from_slice(bytes).map_err(|e| SceneError::new(path, format!("invalid glTF: {e}")))?;
+    let doc = &g.document;
+    for req in doc.extensions_required() {
+        if let Some((_, why)) = UNSUPPORTED_REQUIRED.iter().find(|(n, _)| *n == req) {
+            return Err(SceneError::new(path, format!("required extension {req}: {why}")));
+        }
+    }
+    let base = path.parent();
+    let buffers = gltf::import_buffers(doc, base, g.blob.clone())
+        .map_err(|e| SceneError::new(path, format!("cannot load buffers: {e}")))?;
+
+    let mut scene = Scene::default();
+    // Textures: decode each image once; failures become warnings and untextured materials.
+    let mut image_tex: Vec<Option<usize>> = Vec::new();
+    for img in doc.images() {
+        let idx = img.index();
+        match gltf::image::Data::from_source(img.source(), base, &buffers) {
+            Ok(data) => match to_rgba8(&data) {
+                Some(t) => {
+                    scene.textures.push(t);
+                    image_tex.push(Some(scene.textures.len() - 1));
+                }
+                None => {
+                    scene.warnings.push(format!("image {idx}: pixel format {:?} not supported; untextured", data.format));
+                    image_tex.push(None);
+                }
+            },
+            Err(e) => {
+                scene.warnings.push(format!("image {idx}: cannot decode ({e}); rendered untextured"));
+                image_tex.push(None);
+            }
+        }
+    }
+    if doc.extensions_used().any(|e| e == "KHR_texture_basisu") {
+        scene.warnings.push("Basis Universal (KTX2) textures are not decoded; those materials render untextured with their base colour".into());
+    }
+    for m in doc.materials() {
+        let pbr = m.pbr_metallic_roughness();
+        let tex = pbr.base_color_texture().and_then(|t| {
+            let src = t.texture().source().index();
+            image_tex.get(src).copied().flatten()
+        });
+        scene.materials.push(Material {
+            name: m.name().unwrap_or("").to_string(),
+            base_color: pbr.base_color_factor(),
+            base_color_texture: tex,
+            double_sided: m.double_sided(),
+        });
+    }
+    let default_material = scene.materials.len();
+    scene.materials.push(Material::default());
+
+    let root = match up {
+        UpAxis::Y => Mat4::IDENTITY,
+        // world = (x, z, −y)
+        UpAxis::Z => Mat4::from_cols_array(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+    };
+    let gscene = doc.default_scene().or_else(|| doc.scenes().next());
+    let roots: Vec<gltf::Node> = match gscene {
+        Some(s) => s.nodes().collect(),
+        None => doc.nodes().collect(), // no scene: draw every node as a root is wrong for children; take parentless ones
+    };
+    let mut stack: Vec<(gltf::Node, Mat4, u32, usize)> = roots.into_iter().map(|n| (n, root, NO_INSTANCE, 0)).collect();
+    while let Some((node, parent, inst, depth)) = stack.pop() {
+        if depth > 256 {
+            return Err(SceneError::new(path, "node hierarchy deeper than 256 (cycle?)"));
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        let inst = node.name().and_then(parse_instance_name).unwrap_or(inst);
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                if let Some(m) = read_primitive(path, &prim, &buffers, world, inst, default_material, &mut scene.warnings)? {
+                    scene.meshes.push(m);
+                }
+            }
+        }
+        for c in node.children() {
+            stack.push((c, world, inst, depth + 1));
+        }
+    }
+    Ok(scene)
+}
+
+/// `instance_12` or `instance_12_chair` → 12.
+pub fn parse_instance_name(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix("instance_")?;
+    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+    digits.parse().ok().filter(|&id| id != NO_INSTANCE)
+}
+
+fn read_primitive(
+    path: &Path,
+    prim: &gltf::Primitive,
+    buffers: &[gltf::buffer::Data],
+    world: Mat4,
+    inst: u32,
+    default_material: usize,
+    warnings: &mut Vec<String>,
+) -> Result<Option<Mesh>, SceneError> {
+    use gltf::mesh::Mode;
+    let mode = prim.mode();
+    if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        warnings.push(format!("primitive with mode {mode:?} skipped (only triangles are rendered)"));
+        return Ok(None);
+    }
+    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+    let Some(pos) = reader.read_positions() else {
+        return Err(SceneError::new(path, format!("mesh primitive {} has no POSITION data", prim.index())));
+    };
+    let positions: Vec<Vec3> = pos.map(Vec3::from).collect();
+    let n = positions.len();
+    let normal_m = Mat3::from_mat4(world).inverse().transpose();
+    let flip = Mat3::from_mat4(world).determinant() < 0.0;
+    let mut m = Mesh {
+        positions: positions.iter().map(|p| world.transform_point3(*p).into()).collect(),
+        material: prim.material().index().unwrap_or(default_material),
+        ..Default::default()
+    };
+    if let Some(nr) = reader.read_normals() {
+        m.normals = nr.map(|v| (normal_m * Vec3::from(v)).normalize_or(Vec3::Y).into()).collect();
+    }
+    if let Some(tc) = reader.read_tex_coords(0) {
+        m.uvs = tc.into_f32().collect();
+    }
+    if let Some(c) = reader.read_colors(0) {
+        m.colors = c.into_rgba_u8().collect();
+    }
+    let raw: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..n as u32).collect(),
+    };
+    let tris: Vec<u32> = match mode {
+        Mode::Triangles => raw,
+        Mode::TriangleStrip => (2..raw.len())
+            .flat_map(|i| if i % 2 == 0 { [raw[i - 2], raw[i - 1], raw[i]] } else { [raw[i - 1], raw[i - 2], raw[i]] })
+            .collect(),
+        _ => (2..raw.len()).flat_map(|i| [raw[0], raw[i - 1], raw[i]]).collect(),
+    };
+    if let Some(bad) = tris.iter().find(|&&i| i as usize >= n) {
+        return Err(SceneError::new(path, format!("mesh primitive {}: index {bad} out of range ({n} vertices)", prim.index())));
+    }
+    m.indices = tris;
+    m.indices.truncate(m.indices.len() / 3 * 3);
+    if flip {
+        for t in m.indices.chunks_exact_mut(3) {
+            t.swap(1, 2);
+        }
+    }
+    for (name, len) in [("NORMAL", m.normals.len()), ("TEXCOORD_0", m.uvs.len()), ("COLOR_0", m.colors.len())] {
+        if len != 0 && len != n {
+            return Err(SceneError::new(path, format!("mesh primitive {}: {name} has {len} entries, POSITION has {n}", prim.index())));
+        }
+    }
+    m.complete(inst);
+    Ok(Some(m))
+}
+
+fn to_rgba8(d: &gltf::image::Data) -> Option<Texture> {
+    use gltf::image::Format::*;
+    let px = (d.width * d.height) as usize;
+    let src = &d.pixels;
+    let rgba: Vec<u8> = match d.format {
+        R8 => src.iter().flat_map(|&r| [r, r, r, 255]).collect(),
+        R8G8 => src.chunks_exact(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
+        R8G8B8 => src.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
+        R8G8B8A8 => src.clone(),
+        R16G16B16 => src.chunks_exact(6).flat_map(|c| [c[1], c[3], c[5], 255]).collect(),
+        R16G16B16A16 => src.chunks_exact(8).flat_map(|c| [c[1], c[3], c[5], c[7]]).collect(),
+        _ => return None,
+    };
+    (rgba.len() == px * 4).then_some(Texture { width: d.width, height: d.height, rgba })
+}

@@ -6,6 +6,7 @@
 mod gltf_load;
 mod obj_load;
 mod semantic;
+pub mod shapes;
 
 pub use semantic::{Instance, Region, SemanticScene};
 
