@@ -110,10 +110,11 @@ fn erosion_and_navigability() {
     let isl = nm.island_of(Vec3::new(0.5, 0.0, 0.5));
     let snapped = nm.snap_point(Vec3::new(0.5, 0.0, 0.05), isl).unwrap();
     assert!((snapped.z - 0.18).abs() <= 0.031, "{snapped}: the walkable edge lies within one cell of the radius");
-    // Area of the eroded L: leg A (5.64 × 0.64) + leg B below it (0.64 × 4.64) roughly.
-    let want = 5.64 * 0.64 + 0.64 * (5.0 - 0.18 - 0.18 + 0.0);
+    // Area of the eroded L: cells are kept when their centre is at least r − cs/2 from a wall, so the walkable
+    // edge sits 0.15 m from the walls: leg A 5.7 × 0.7 plus leg B below it 0.7 × 5.0.
+    let want = 5.7 * 0.7 + 0.7 * 5.0;
     let a = nm.area_m2(isl);
-    assert!((a - want).abs() / want < 0.08, "area {a} vs {want}");
+    assert!((a - want).abs() / want < 0.03, "area {a} vs {want}");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     use rand::SeedableRng;
     for _ in 0..20 {
