@@ -1,1 +1,933 @@
-//! Static collision world (rapier).
+//! Static collision world and kinematic body moves.
+//!
+//! The scene is one static triangle mesh (parry `TriMesh` with its BVH). The body is a vertical cylinder whose
+//! bottom is the floor contact point. Moves are parry shape casts, not a physics step:
+//!
+//! * The part of the body below `max_climb_m` is never collided horizontally; only the *upper* cylinder
+//!   (`[y + max_climb, y + height]`) is swept, keeping a [`SKIN_M`] gap to obstacles. Anything lower is a step.
+//! * After (and during) the horizontal sweep a thin *foot* disk (half the body radius) is cast down from
+//!   `y + max_climb` to find the floor: this climbs steps up to `max_climb_m`, follows floors and slopes down
+//!   by up to `max_climb_m`, and snaps the body to the floor height.
+//! * Walkable slopes (≤ [`MAX_SLOPE_DEG`]) hit by the upper cylinder are climbed along their plane.
+//! * Walls: with sliding the remaining motion is projected along the wall (Detour's closest reachable point
+//!   for a straight wall), without sliding the body stops at the first contact.
+//! * A move that would end with no floor within `max_climb_m` below (a ledge or a hole) or inside geometry is
+//!   cut back (bisection along the travelled path) to the last valid point.
+
+use crate::scene::Scene;
+use glam::Vec3;
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use parry3d::math::Pose;
+use parry3d::query::{DefaultQueryDispatcher, QueryDispatcher, Ray, RayCast, ShapeCastOptions};
+use parry3d::shape::{Cylinder, Shape, TriMesh, TriMeshFlags, Triangle};
+use serde::{Deserialize, Serialize};
+
+/// Gap kept between the body's upper cylinder and obstacles after a horizontal sweep.
+pub const SKIN_M: f32 = 0.005;
+/// Steepest slope (from horizontal) climbed along its plane when hit by the upper cylinder (Habitat's max_slope).
+pub const MAX_SLOPE_DEG: f32 = 45.0;
+/// [`CollisionWorld::ground_height`] starts its ray this far above `near_y`.
+pub const GROUND_PROBE_UP_M: f32 = 0.25;
+/// [`CollisionWorld::ground_height`] looks at most this far below `near_y`.
+pub const GROUND_PROBE_DOWN_M: f32 = 5.0;
+/// [`CollisionWorld::place_body`] looks at most this far below the given point.
+pub const PLACE_PROBE_DOWN_M: f32 = 2.0;
+
+/// Half thickness of the foot disk cast down to find the floor.
+const FOOT_HALF: f32 = 0.005;
+/// Minimum height of the upper cylinder's bottom above the floor (also the effective minimum climb).
+const MIN_CLEARANCE: f32 = 0.01;
+/// Minimum height of the swept upper cylinder.
+const MIN_UPPER: f32 = 0.04;
+/// Hits whose normal is within this (cosine) of perpendicular to the motion are grazing and ignored: with a convex
+/// triangle the gap can then shrink by at most `GRAZE × distance`.
+const GRAZE: f32 = 1e-3;
+/// Sweep iterations per move (wall slides, steps and slopes each take one).
+const MAX_ITERS: usize = 8;
+/// A floor this much higher than the current height under the foot counts as a step up during the sweep.
+const RISE_EPS: f32 = 1e-3;
+/// Upward nudge (per unit of horizontal motion) when sweeping along a slope plane, so it separates from it.
+const SLOPE_NUDGE: f32 = 2e-3;
+/// Tolerance added to the step-down search.
+const DOWN_TOL: f32 = 1e-3;
+/// Bisection steps when a move has to be cut back to the last valid point.
+const BISECT_STEPS: usize = 10;
+/// Extra step-down tolerance when deciding whether the start of a move is supported at all.
+const START_SUPPORT_TOL: f32 = 0.05;
+
+/// The body's collision cylinder. The bottom is the floor contact point.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BodyShape {
+    pub radius_m: f32,
+    pub height_m: f32,
+    /// Highest step climbed (and deepest step descended) in one move.
+    pub max_climb_m: f32,
+}
+
+impl Default for BodyShape {
+    fn default() -> Self {
+        BodyShape { radius_m: 0.18, height_m: 0.88, max_climb_m: 0.2 }
+    }
+}
+
+/// Sanitised dimensions and the parry shapes of one body.
+struct Dims {
+    climb: f32,
+    upper_half: f32,
+    upper: Cylinder,
+    foot: Cylinder,
+}
+
+impl BodyShape {
+    /// Clamp to usable values (never panics; non-finite values fall back to the defaults).
+    fn dims(&self) -> Dims {
+        let def = BodyShape::default();
+        let fin = |v: f32, d: f32| if v.is_finite() { v } else { d };
+        let r = fin(self.radius_m, def.radius_m).max(0.01);
+        let h = fin(self.height_m, def.height_m).max(MIN_CLEARANCE + MIN_UPPER);
+        let climb = fin(self.max_climb_m, def.max_climb_m).clamp(MIN_CLEARANCE, h - MIN_UPPER);
+        let upper_half = (h - climb) * 0.5;
+        Dims { climb, upper_half, upper: Cylinder::new(upper_half, r), foot: Cylinder::new(FOOT_HALF, r * 0.5) }
+    }
+}
+
+/// Result of [`CollisionWorld::move_body`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MoveResult {
+    /// New floor contact point.
+    pub end: Vec3,
+    /// Habitat's rule on the horizontal displacement: `|end − start|² + 1e-5 < |desired|²`.
+    pub collided: bool,
+}
+
+/// Why a collision world could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum PhysicsError {
+    #[error("scene '{scene}' has no usable collision triangles ({total} triangles, {dropped} degenerate or invalid)")]
+    NoGeometry { scene: String, total: usize, dropped: usize },
+    #[error("scene '{scene}': cannot build the collision mesh: {message}")]
+    Mesh { scene: String, message: String },
+}
+
+/// A blocking contact found by a sweep.
+#[derive(Clone, Copy, Debug)]
+struct Hit {
+    toi: f32,
+    /// Unit normal pointing from the obstacle towards the body.
+    normal: Vec3,
+}
+
+/// The scene's static collision geometry.
+pub struct CollisionWorld {
+    mesh: TriMesh,
+    dropped: usize,
+}
+
+impl std::fmt::Debug for CollisionWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CollisionWorld")
+            .field("triangles", &self.mesh.indices().len())
+            .field("dropped_triangles", &self.dropped)
+            .finish()
+    }
+}
+
+/// Is this triangle usable for collision (finite, non-degenerate)?
+fn good_triangle(a: Vec3, b: Vec3, c: Vec3) -> bool {
+    const LIMIT: f32 = 1e6;
+    if ![a, b, c].iter().all(|v| v.is_finite() && v.abs().max_element() < LIMIT) {
+        return false;
+    }
+    let cross = (b - a).cross(c - a).length();
+    let longest = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared());
+    // Zero area, or a needle whose height is < 1e-6 of its longest edge.
+    cross > 1e-12 && cross > 1e-6 * longest
+}
+
+impl CollisionWorld {
+    /// One static trimesh from all of the scene's render meshes (world space). Degenerate, non-finite and
+    /// out-of-range triangles are dropped (counted in [`Self::dropped_triangles`]).
+    pub fn new(scene: &Scene) -> Result<Self, PhysicsError> {
+        let (verts, tris) = scene.triangle_soup();
+        Self::from_triangles(&scene.name, &verts, &tris)
+    }
+
+    /// As [`Self::new`] from a raw soup; `name` is only used in errors.
+    pub fn from_triangles(name: &str, verts: &[Vec3], tris: &[[u32; 3]]) -> Result<Self, PhysicsError> {
+        let mut remap = vec![u32::MAX; verts.len()];
+        let mut out_verts: Vec<Vec3> = Vec::new();
+        let mut out_tris: Vec<[u32; 3]> = Vec::with_capacity(tris.len());
+        let mut dropped = 0;
+        for t in tris {
+            let idx = [t[0] as usize, t[1] as usize, t[2] as usize];
+            if idx.iter().any(|&i| i >= verts.len()) || !good_triangle(verts[idx[0]], verts[idx[1]], verts[idx[2]]) {
+                dropped += 1;
+                continue;
+            }
+            let mut nt = [0u32; 3];
+            for k in 0..3 {
+                let i = idx[k];
+                if remap[i] == u32::MAX {
+                    remap[i] = out_verts.len() as u32;
+                    out_verts.push(verts[i]);
+                }
+                nt[k] = remap[i];
+            }
+            out_tris.push(nt);
+        }
+        if out_tris.is_empty() {
+            return Err(PhysicsError::NoGeometry { scene: name.to_string(), total: tris.len(), dropped });
+        }
+        let mesh = TriMesh::with_flags(out_verts, out_tris, TriMeshFlags::empty())
+            .map_err(|e| PhysicsError::Mesh { scene: name.to_string(), message: e.to_string() })?;
+        Ok(CollisionWorld { mesh, dropped })
+    }
+
+    /// Number of triangles in the collision mesh.
+    pub fn triangle_count(&self) -> usize {
+        self.mesh.indices().len()
+    }
+
+    /// Triangles of the scene that were dropped as degenerate or invalid.
+    pub fn dropped_triangles(&self) -> usize {
+        self.dropped
+    }
+
+    /// Move the body from floor contact point `start` by the horizontal `desired_delta` (its y is ignored).
+    /// See the module docs for the rules. Never panics; non-finite input leaves the body where it is.
+    pub fn move_body(&self, body: &BodyShape, start: Vec3, desired_delta: Vec3, sliding: bool) -> MoveResult {
+        let desired = Vec3::new(desired_delta.x, 0.0, desired_delta.z);
+        let want2 = desired.length_squared();
+        if !start.is_finite() || !desired.is_finite() || want2 < 1e-12 {
+            return MoveResult { end: start, collided: false };
+        }
+        let d = body.dims();
+        let cos_slope = MAX_SLOPE_DEG.to_radians().cos();
+
+        let mut p = start;
+        let mut rem = desired;
+        let mut path: Vec<Vec3> = Vec::with_capacity(2 * MAX_ITERS + 2);
+        path.push(p);
+        let mut walls: Vec<Vec3> = Vec::with_capacity(MAX_ITERS);
+        let mut slope: Option<Vec3> = None;
+
+        for _ in 0..MAX_ITERS {
+            let len_h = rem.length();
+            if len_h < 1e-6 {
+                break;
+            }
+            let mut v = rem;
+            if let Some(n) = slope {
+                v.y = (-rem.dot(n) / n.y).max(0.0) + SLOPE_NUDGE * len_h;
+            }
+            let dist = v.length();
+            let dir = v / dist;
+            let centre = p + Vec3::Y * (d.climb + d.upper_half);
+            let Some(hit) = self.sweep(&d.upper, centre, dir, dist, SKIN_M) else {
+                p += v;
+                path.push(p);
+                break;
+            };
+            // Back off so the next cast starts clearly outside the skin (casts starting exactly at the target
+            // distance give unreliable normals and spurious hits when moving along a wall).
+            let back = (SKIN_M / (-hit.normal.dot(dir)).max(0.2)).min(hit.toi);
+            let frac = ((hit.toi - back) / dist).clamp(0.0, 1.0);
+            p += v * frac;
+            rem *= 1.0 - frac;
+            path.push(p);
+
+            // 1. The floor under the foot rose (a step or a ramp): stand on it and go on.
+            if let Some(fy) = self.land(&d, p, 0.0) {
+                let raised = Vec3::new(p.x, fy, p.z);
+                if fy > p.y + RISE_EPS && !self.upper_overlaps(&d, raised) {
+                    p = raised;
+                    path.push(p);
+                    slope = None;
+                    continue;
+                }
+            }
+            // 2. A walkable slope at the rim: climb along its plane.
+            if hit.normal.y >= cos_slope && slope.is_none_or(|s| s.dot(hit.normal) < 1.0 - 1e-4) {
+                slope = Some(hit.normal);
+                continue;
+            }
+            // 3. A wall.
+            slope = None;
+            if !sliding {
+                break;
+            }
+            let nh = Vec3::new(hit.normal.x, 0.0, hit.normal.z);
+            let l = nh.length();
+            if l < 1e-3 {
+                break;
+            }
+            let nh = nh / l;
+            let into = rem.dot(nh);
+            if into < 0.0 {
+                rem -= nh * into;
+            }
+            let rl = rem.length();
+            if walls.iter().any(|w| rem.dot(*w) < -GRAZE * rl) {
+                break; // A crease between two walls: no way along both.
+            }
+            walls.push(nh);
+        }
+
+        let end = self.finish(&d, start, &path);
+        let moved = Vec3::new(end.x - start.x, 0.0, end.z - start.z);
+        MoveResult { end, collided: moved.length_squared() + 1e-5 < want2 }
+    }
+
+    /// Land the end of `path`; if it is unsupported (ledge, hole) or inside geometry, cut it back to the last
+    /// valid point along the path (less a margin of a quarter radius, so the foot rests clearly on the floor).
+    /// A start that is itself unsupported may fall up to [`PLACE_PROBE_DOWN_M`]; a start inside geometry does
+    /// not forbid ending inside geometry.
+    fn finish(&self, d: &Dims, start: Vec3, path: &[Vec3]) -> Vec3 {
+        let last = *path.last().unwrap_or(&start);
+        let landed = |q: Vec3| self.land(d, q, d.climb + DOWN_TOL).map(|fy| Vec3::new(q.x, fy, q.z));
+        if let Some(e) = landed(last) {
+            if !self.upper_overlaps(d, e) {
+                return e;
+            }
+        }
+        // Slow path: decide which requirements apply, then bisect along the path.
+        let need_support = self.land(d, start, d.climb + START_SUPPORT_TOL).is_some();
+        let need_free = !self.upper_overlaps(d, start);
+        let valid = |q: Vec3| -> Option<Vec3> {
+            let e = match landed(q) {
+                Some(e) => e,
+                None if need_support => return None,
+                None => self.land(d, q, PLACE_PROBE_DOWN_M).map_or(q, |fy| Vec3::new(q.x, fy, q.z)),
+            };
+            if need_free && self.upper_overlaps(d, e) {
+                return None;
+            }
+            Some(e)
+        };
+        if let Some(e) = valid(last) {
+            return e;
+        }
+        // Cumulative horizontal length along the path.
+        let mut cum = Vec::with_capacity(path.len());
+        let mut total = 0.0;
+        cum.push(0.0);
+        for w in path.windows(2) {
+            total += Vec3::new(w[1].x - w[0].x, 0.0, w[1].z - w[0].z).length();
+            cum.push(total);
+        }
+        let at = |s: f32| -> Vec3 {
+            for i in 1..path.len() {
+                if s <= cum[i] {
+                    let seg = cum[i] - cum[i - 1];
+                    let t = if seg > 0.0 { (s - cum[i - 1]) / seg } else { 1.0 };
+                    return path[i - 1].lerp(path[i], t);
+                }
+            }
+            last
+        };
+        let (mut lo, mut hi) = (0.0f32, total);
+        let mut found = false;
+        for _ in 0..BISECT_STEPS {
+            let mid = 0.5 * (lo + hi);
+            if valid(at(mid)).is_some() {
+                lo = mid;
+                found = true;
+            } else {
+                hi = mid;
+            }
+        }
+        if !found {
+            return start;
+        }
+        let margin = d.foot.radius * 0.5;
+        valid(at((lo - margin).max(0.0))).or_else(|| valid(at(lo))).unwrap_or(start)
+    }
+
+    /// Floor height under the foot of a body at `p`: the foot disk is cast down from `p.y + climb` by
+    /// `climb + down`. `None` when there is no floor in that range.
+    fn land(&self, d: &Dims, p: Vec3, down: f32) -> Option<f32> {
+        let top = p.y + d.climb;
+        let centre = Vec3::new(p.x, top + FOOT_HALF, p.z);
+        let hit = self.sweep(&d.foot, centre, Vec3::NEG_Y, d.climb + down, 0.0)?;
+        Some(top - hit.toi)
+    }
+
+    /// First blocking contact of `shape` (centred at `centre`) moving along the unit `dir` by at most
+    /// `max_dist`, keeping `target` clearance. Triangles it starts in and moves out of, and grazing contacts,
+    /// do not block.
+    fn sweep(&self, shape: &Cylinder, centre: Vec3, dir: Vec3, max_dist: f32, target: f32) -> Option<Hit> {
+        let pose = Pose::from_translation(centre);
+        let a0 = shape.compute_aabb(&pose);
+        let a1 = shape.compute_aabb(&Pose::from_translation(centre + dir * max_dist));
+        let swept: Aabb = a0.merged(&a1).loosened(target + 1e-3);
+        let options = ShapeCastOptions {
+            max_time_of_impact: max_dist,
+            target_distance: target,
+            stop_at_penetration: false,
+            compute_impact_geometry_on_penetration: true,
+        };
+        let mut best: Option<Hit> = None;
+        for i in self.mesh.bvh().intersect_aabb(&swept) {
+            let tri: Triangle = self.mesh.triangle(i);
+            // The triangle is at the identity: pos12 is the body's pose, vel12 its velocity.
+            let Ok(Some(h)) = DefaultQueryDispatcher.cast_shapes(&pose, dir, &tri, shape, options) else {
+                continue;
+            };
+            let n = h.normal1;
+            if !h.time_of_impact.is_finite() || !n.is_finite() || n.dot(dir) > -GRAZE {
+                continue;
+            }
+            if best.is_none_or(|b| h.time_of_impact < b.toi) {
+                best = Some(Hit { toi: h.time_of_impact.max(0.0), normal: n.normalize_or(-dir) });
+            }
+        }
+        best
+    }
+
+    /// Does the upper cylinder of a body standing at `p` intersect the scene?
+    fn upper_overlaps(&self, d: &Dims, p: Vec3) -> bool {
+        let pose = Pose::from_translation(p + Vec3::Y * (d.climb + d.upper_half));
+        let aabb = d.upper.compute_aabb(&pose);
+        let hit = self.mesh.bvh().intersect_aabb(&aabb).any(|i| {
+            let tri = self.mesh.triangle(i);
+            DefaultQueryDispatcher.intersection_test(&pose, &tri, &d.upper).is_ok_and(|r| r.intersecting)
+        });
+        hit
+    }
+
+    /// Whether a body standing at floor contact point `pos` intersects the scene. Like the moves, only the part
+    /// above `max_climb_m` counts (lower geometry is a step, not an obstacle).
+    pub fn overlaps(&self, body: &BodyShape, pos: Vec3) -> bool {
+        pos.is_finite() && self.upper_overlaps(&body.dims(), pos)
+    }
+
+    /// Height of the first surface hit by a ray cast straight down at (x, z) from `near_y + GROUND_PROBE_UP_M`,
+    /// at most [`GROUND_PROBE_DOWN_M`] below `near_y`.
+    pub fn ground_height(&self, x: f32, z: f32, near_y: f32) -> Option<f32> {
+        let origin = Vec3::new(x, near_y + GROUND_PROBE_UP_M, z);
+        if !origin.is_finite() {
+            return None;
+        }
+        let ray = Ray::new(origin, Vec3::NEG_Y);
+        let toi = self.mesh.cast_local_ray(&ray, GROUND_PROBE_UP_M + GROUND_PROBE_DOWN_M, true)?;
+        Some(origin.y - toi)
+    }
+
+    /// Drop a body onto the floor under `pos` the way moves do (foot disk from `pos.y + max_climb_m`, down to
+    /// [`PLACE_PROBE_DOWN_M`] below `pos.y`). `None` when there is no floor in range.
+    pub fn place_body(&self, body: &BodyShape, pos: Vec3) -> Option<Vec3> {
+        if !pos.is_finite() {
+            return None;
+        }
+        let d = body.dims();
+        self.land(&d, pos, PLACE_PROBE_DOWN_M).map(|fy| Vec3::new(pos.x, fy, pos.z))
+    }
+}
+
+/// Analytic test scenes shared with the body tests.
+#[cfg(test)]
+pub(crate) mod test_scenes {
+    use crate::scene::{Material, Mesh, Scene};
+    use glam::Vec3;
+
+    /// An axis-aligned closed box (12 triangles).
+    pub fn box_mesh(min: Vec3, max: Vec3) -> Mesh {
+        let c = |x: bool, y: bool, z: bool| {
+            [if x { max.x } else { min.x }, if y { max.y } else { min.y }, if z { max.z } else { min.z }]
+        };
+        let positions = vec![
+            c(false, false, false),
+            c(true, false, false),
+            c(true, true, false),
+            c(false, true, false),
+            c(false, false, true),
+            c(true, false, true),
+            c(true, true, true),
+            c(false, true, true),
+        ];
+        #[rustfmt::skip]
+        let indices = vec![
+            0, 2, 1, 0, 3, 2, // -z
+            4, 5, 6, 4, 6, 7, // +z
+            0, 4, 7, 0, 7, 3, // -x
+            1, 2, 6, 1, 6, 5, // +x
+            0, 1, 5, 0, 5, 4, // -y
+            3, 7, 6, 3, 6, 2, // +y
+        ];
+        let mut m = Mesh { positions, indices, material: 0, ..Default::default() };
+        m.complete(0);
+        m
+    }
+
+    /// A horizontal quad at height `y` (two triangles, facing up).
+    pub fn floor_quad(min_x: f32, min_z: f32, max_x: f32, max_z: f32, y: f32) -> Mesh {
+        let positions = vec![[min_x, y, min_z], [max_x, y, min_z], [max_x, y, max_z], [min_x, y, max_z]];
+        let mut m = Mesh { positions, indices: vec![0, 2, 1, 0, 3, 2], material: 0, ..Default::default() };
+        m.complete(0);
+        m
+    }
+
+    pub fn scene(meshes: Vec<Mesh>) -> Scene {
+        Scene { name: "test".into(), meshes, materials: vec![Material::default()], ..Default::default() }
+    }
+
+    /// A 20 m × 20 m floor at y = 0 plus the given boxes.
+    pub fn floor_with(boxes: &[(Vec3, Vec3)]) -> Scene {
+        let mut meshes = vec![floor_quad(-10.0, -10.0, 10.0, 10.0, 0.0)];
+        meshes.extend(boxes.iter().map(|&(a, b)| box_mesh(a, b)));
+        scene(meshes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_scenes::*;
+    use super::*;
+
+    const FWD: Vec3 = Vec3::new(0.0, 0.0, -0.25);
+
+    fn body() -> BodyShape {
+        BodyShape::default()
+    }
+
+    /// A wall whose face towards the origin is the plane z = -2.
+    fn wall_scene() -> CollisionWorld {
+        CollisionWorld::new(&floor_with(&[(Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0))])).unwrap()
+    }
+
+    fn walk(w: &CollisionWorld, start: Vec3, delta: Vec3, sliding: bool, n: usize) -> Vec<MoveResult> {
+        let mut p = start;
+        (0..n)
+            .map(|_| {
+                let r = w.move_body(&body(), p, delta, sliding);
+                p = r.end;
+                r
+            })
+            .collect()
+    }
+
+    #[test]
+    fn free_move_is_exact_and_not_collided() {
+        let w = wall_scene();
+        let r = w.move_body(&body(), Vec3::ZERO, FWD, false);
+        assert!(!r.collided, "{r:?}");
+        assert!((r.end - Vec3::new(0.0, 0.0, -0.25)).length() < 1e-4, "{r:?}");
+        assert!(r.end.y.abs() < 1e-4);
+    }
+
+    #[test]
+    fn wall_stops_body_and_it_never_crosses() {
+        let w = wall_scene();
+        for sliding in [false, true] {
+            let rs = walk(&w, Vec3::ZERO, FWD, sliding, 30);
+            for r in &rs {
+                assert!(r.end.z - 0.18 >= -2.0 - 1e-4, "crossed the wall: {r:?}");
+                assert!(r.end.y.abs() < 1e-3, "{r:?}");
+            }
+            // 2 - 0.18 - skin = 1.815 m reachable: 7 free steps, then collisions.
+            assert!(rs[..7].iter().all(|r| !r.collided), "{rs:?}");
+            assert!(rs[7].collided && rs[8..].iter().all(|r| r.collided), "{rs:?}");
+            let gap = rs.last().unwrap().end.z - 0.18 - (-2.0);
+            assert!(gap > SKIN_M - 1e-4 && gap < 2.0 * SKIN_M + 2e-3, "gap {gap}");
+        }
+    }
+
+    #[test]
+    fn sliding_along_wall_at_45_degrees() {
+        let w = wall_scene();
+        let d = Vec3::new(-1.0, 0.0, -1.0).normalize() * 0.25;
+        let rs = walk(&w, Vec3::ZERO, d, true, 30);
+        let hit = rs.iter().position(|r| r.collided).expect("never hit the wall");
+        // After contact every step slides along −X by ~0.25·cos45.
+        for pair in rs[hit + 1..].windows(2) {
+            let (a, b) = (pair[0].end, pair[1].end);
+            let dx = a.x - b.x;
+            assert!(dx > 0.15 && dx < 0.19, "slide dx {dx}");
+            let gap = b.z - 0.18 - (-2.0);
+            assert!(gap > SKIN_M - 1e-4 && gap < 2.0 * SKIN_M + 2e-3, "gap {gap}: {b:?}");
+        }
+        assert!(rs[hit + 1..].iter().all(|r| r.collided));
+    }
+
+    #[test]
+    fn no_sliding_stops_at_contact_but_moves_parallel() {
+        let w = wall_scene();
+        let d = Vec3::new(-1.0, 0.0, -1.0).normalize() * 0.25;
+        let rs = walk(&w, Vec3::ZERO, d, false, 20);
+        let hit = rs.iter().position(|r| r.collided).expect("never hit the wall");
+        // The first contact may stop a little short (GJK tolerance); later pushes creep < 1 mm, then nothing.
+        for r in &rs[hit + 1..] {
+            assert!(r.collided);
+        }
+        for w in rs[hit..].windows(2) {
+            assert!((w[1].end - w[0].end).length() < 1e-3, "moved while touching: {w:?}");
+        }
+        let at = rs.last().unwrap().end;
+        assert!((rs[rs.len() - 2].end - at).length() < 1e-5);
+        // Touching the wall, a move exactly along it is free.
+        let r = w.move_body(&body(), at, Vec3::new(-0.25, 0.0, 0.0), false);
+        assert!(!r.collided, "{r:?}");
+        assert!((r.end.x - (at.x - 0.25)).abs() < 1e-4);
+        // And away from it too.
+        let r = w.move_body(&body(), at, Vec3::new(0.0, 0.0, 0.25), false);
+        assert!(!r.collided, "{r:?}");
+    }
+
+    #[test]
+    fn head_on_then_parallel_many_times() {
+        // The common pattern: bump into a wall, turn 90°, walk along it.
+        let w = wall_scene();
+        let rs = walk(&w, Vec3::ZERO, FWD, false, 12);
+        let at = rs.last().unwrap().end;
+        let rs = walk(&w, at, Vec3::new(0.25, 0.0, 0.0), false, 15);
+        assert!(rs.iter().all(|r| !r.collided), "{rs:?}");
+        assert!((rs.last().unwrap().end.x - (at.x + 15.0 * 0.25)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn steps_up_and_down() {
+        for (h, climbs) in [(0.15f32, true), (0.3, false)] {
+            // A platform from z = -1 to z = -4.
+            let w = CollisionWorld::new(&floor_with(&[(Vec3::new(-3.0, 0.0, -4.0), Vec3::new(3.0, h, -1.0))])).unwrap();
+            let rs = walk(&w, Vec3::ZERO, FWD, false, 10);
+            let last = rs.last().unwrap().end;
+            if climbs {
+                assert!((last.y - h).abs() < 1e-3, "not on the step: {last:?}");
+                assert!(last.z < -2.0, "{last:?}");
+                assert!(rs.iter().all(|r| !r.collided), "{rs:?}");
+                for r in &rs {
+                    assert!(r.end.y.abs() < 1e-3 || (r.end.y - h).abs() < 1e-3, "{r:?}");
+                }
+                // Walk back down.
+                let back = walk(&w, last, -FWD, false, 12);
+                let end = back.last().unwrap().end;
+                assert!(end.y.abs() < 1e-3 && end.z > -0.5, "{end:?}");
+                assert!(back.iter().all(|r| !r.collided), "{back:?}");
+            } else {
+                assert!(last.y.abs() < 1e-3, "climbed a {h} m step: {last:?}");
+                assert!(last.z - 0.18 >= -1.0 - 1e-4, "{last:?}");
+                assert!(rs.last().unwrap().collided);
+            }
+        }
+    }
+
+    #[test]
+    fn follows_floor_down_a_step() {
+        // Start on a 0.15 m platform and walk off its edge at z = -1.
+        let w = CollisionWorld::new(&floor_with(&[(Vec3::new(-3.0, 0.0, -1.0), Vec3::new(3.0, 0.15, 3.0))])).unwrap();
+        let start = w.place_body(&body(), Vec3::new(0.0, 0.5, 0.0)).unwrap();
+        assert!((start.y - 0.15).abs() < 1e-3, "{start:?}");
+        let rs = walk(&w, start, FWD, false, 10);
+        assert!(rs.iter().all(|r| !r.collided), "{rs:?}");
+        let end = rs.last().unwrap().end;
+        assert!(end.y.abs() < 1e-3, "{end:?}");
+    }
+
+    #[test]
+    fn stops_at_a_ledge() {
+        // A 1 m high platform; walking off its edge is refused.
+        let w = CollisionWorld::new(&floor_with(&[(Vec3::new(-3.0, 0.0, -1.0), Vec3::new(3.0, 1.0, 3.0))])).unwrap();
+        let start = w.place_body(&body(), Vec3::new(0.0, 1.0, 0.0)).unwrap();
+        let rs = walk(&w, start, FWD, false, 10);
+        let end = rs.last().unwrap().end;
+        assert!((end.y - 1.0).abs() < 1e-3, "fell: {end:?}");
+        assert!(end.z < -0.9 && end.z > -1.1, "{end:?}");
+        assert!(rs.last().unwrap().collided);
+    }
+
+    #[test]
+    fn climbs_a_ramp() {
+        // A 30° ramp rising towards −Z from z = -1, up to 1 m high, then a platform.
+        let t = 30f32.to_radians().tan();
+        let run = 1.0 / t;
+        let z1 = -1.0 - run;
+        let ramp = crate::scene::Mesh {
+            positions: vec![[-2.0, 0.0, -1.0], [2.0, 0.0, -1.0], [2.0, 1.0, z1], [-2.0, 1.0, z1]],
+            indices: vec![0, 1, 2, 0, 2, 3],
+            ..Default::default()
+        };
+        let mut meshes = vec![floor_quad(-10.0, -10.0, 10.0, 10.0, 0.0), ramp, floor_quad(-2.0, -6.0, 2.0, z1, 1.0)];
+        for m in &mut meshes {
+            m.complete(0);
+        }
+        let w = CollisionWorld::new(&scene(meshes)).unwrap();
+        let rs = walk(&w, Vec3::ZERO, FWD, false, 24);
+        let end = rs.last().unwrap().end;
+        assert!((end.y - 1.0).abs() < 1e-3 && end.z < z1 - 0.5, "{end:?}");
+        let collisions = rs.iter().filter(|r| r.collided).count();
+        assert_eq!(collisions, 0, "{rs:?}");
+    }
+
+    #[test]
+    fn low_ceiling_blocks() {
+        // A slab from 0.7 m to 0.8 m: lower than the 0.88 m body.
+        let w = wall_scene_with(&[(Vec3::new(-3.0, 0.7, -4.0), Vec3::new(3.0, 0.8, -1.0))]);
+        let rs = walk(&w, Vec3::ZERO, FWD, true, 10);
+        let end = rs.last().unwrap().end;
+        assert!(end.z - 0.18 >= -1.0 - 1e-4, "{end:?}");
+    }
+
+    fn wall_scene_with(boxes: &[(Vec3, Vec3)]) -> CollisionWorld {
+        CollisionWorld::new(&floor_with(boxes)).unwrap()
+    }
+
+    #[test]
+    fn corner_stops_sliding() {
+        // Walls at z = -2 and x = -1; slide into the corner.
+        let w = wall_scene_with(&[
+            (Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0)),
+            (Vec3::new(-1.2, 0.0, -5.0), Vec3::new(-1.0, 2.5, 5.0)),
+        ]);
+        let d = Vec3::new(-1.0, 0.0, -1.0).normalize() * 0.25;
+        let rs = walk(&w, Vec3::ZERO, d, true, 30);
+        let end = rs.last().unwrap().end;
+        assert!(end.x - 0.18 >= -1.0 - 1e-4 && end.z - 0.18 >= -2.0 - 1e-4, "{end:?}");
+        let (gx, gz) = (end.x - 0.18 + 1.0, end.z - 0.18 + 2.0);
+        assert!(gx < 3.0 * SKIN_M && gz < 3.0 * SKIN_M, "not in the corner: {end:?}");
+    }
+
+    #[test]
+    fn ground_height_overlaps_and_place() {
+        let w = wall_scene_with(&[
+            (Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0)),
+            (Vec3::new(1.0, 0.0, 1.0), Vec3::new(2.0, 0.1, 2.0)),
+        ]);
+        assert!((w.ground_height(0.0, 0.0, 0.0).unwrap()).abs() < 1e-5);
+        assert!((w.ground_height(1.5, 1.5, 0.0).unwrap() - 0.1).abs() < 1e-5);
+        assert!(w.ground_height(50.0, 0.0, 0.0).is_none());
+        assert!(!w.overlaps(&body(), Vec3::ZERO));
+        assert!(w.overlaps(&body(), Vec3::new(0.0, 0.0, -2.1)));
+        assert!(w.overlaps(&body(), Vec3::new(0.0, 0.0, -1.9)));
+        assert!(!w.overlaps(&body(), Vec3::new(0.0, 0.0, -1.8)));
+        // The 0.1 m box is a step, not an obstacle.
+        assert!(!w.overlaps(&body(), Vec3::new(1.5, 0.0, 1.5)));
+        let p = w.place_body(&body(), Vec3::new(1.5, 0.05, 1.5)).unwrap();
+        assert!((p.y - 0.1).abs() < 1e-4, "{p:?}");
+    }
+
+    #[test]
+    fn degenerate_triangles_do_not_panic() {
+        let mut s = wall_scene_scene();
+        let bad = crate::scene::Mesh {
+            positions: vec![[0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [f32::NAN, 0.0, 0.0], [2.0, 0.0, -1.0]],
+            // zero-area, collinear (needle), NaN, and out-of-range indices.
+            indices: vec![0, 1, 2, 0, 3, 5, 0, 4, 3, 0, 3, 99],
+            ..Default::default()
+        };
+        s.meshes.push(bad);
+        let w = CollisionWorld::new(&s).unwrap();
+        assert_eq!(w.dropped_triangles(), 4);
+        let rs = walk(&w, Vec3::ZERO, FWD, true, 12);
+        assert!(rs.last().unwrap().collided);
+        // Only degenerate geometry: an error, not a panic.
+        let only_bad = scene(vec![crate::scene::Mesh {
+            positions: vec![[0.0; 3], [0.0; 3], [0.0; 3]],
+            indices: vec![0, 1, 2],
+            ..Default::default()
+        }]);
+        assert!(matches!(CollisionWorld::new(&only_bad), Err(PhysicsError::NoGeometry { .. })));
+        assert!(CollisionWorld::new(&scene(vec![])).is_err());
+        // Nonsense input to the move.
+        let r = w.move_body(&body(), Vec3::new(f32::NAN, 0.0, 0.0), FWD, true);
+        assert!(!r.collided);
+        let r = w.move_body(&BodyShape { radius_m: -1.0, height_m: f32::NAN, max_climb_m: 5.0 }, Vec3::ZERO, FWD, true);
+        assert!(r.end.is_finite());
+    }
+
+    fn wall_scene_scene() -> Scene {
+        floor_with(&[(Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0))])
+    }
+
+    use crate::scene::Scene;
+
+    /// A vertical single quad (zero thickness) from (x0, z0) to (x1, z1), 0..2.5 m high.
+    fn thin_wall(x0: f32, z0: f32, x1: f32, z1: f32) -> crate::scene::Mesh {
+        let mut m = crate::scene::Mesh {
+            positions: vec![[x0, 0.0, z0], [x1, 0.0, z1], [x1, 2.5, z1], [x0, 2.5, z0]],
+            indices: vec![0, 1, 2, 0, 2, 3],
+            ..Default::default()
+        };
+        m.complete(0);
+        m
+    }
+
+    #[test]
+    fn thin_walls_contain_a_random_walk() {
+        // A 4 m × 4 m room of zero-thickness walls; random turns, both sliding modes.
+        let meshes = vec![
+            floor_quad(-10.0, -10.0, 10.0, 10.0, 0.0),
+            thin_wall(-2.0, -2.0, 2.0, -2.0),
+            thin_wall(2.0, -2.0, 2.0, 2.0),
+            thin_wall(2.0, 2.0, -2.0, 2.0),
+            thin_wall(-2.0, 2.0, -2.0, -2.0),
+            thin_wall(-0.5, 0.3, 1.1, 1.7), // a diagonal panel inside
+        ];
+        let w = CollisionWorld::new(&scene(meshes)).unwrap();
+        let mut rng = 7u32;
+        let mut rnd = || {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            (rng >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for sliding in [false, true] {
+            let mut p = Vec3::new(-1.0, 0.0, 0.0);
+            let mut yaw = 0.3f32;
+            for k in 0..3000 {
+                if rnd() < 0.3 {
+                    yaw += if rnd() < 0.5 { 30f32.to_radians() } else { -30f32.to_radians() };
+                }
+                let r = w.move_body(&body(), p, Vec3::new(-yaw.sin(), 0.0, -yaw.cos()) * 0.25, sliding);
+                assert!(r.end.x.abs() <= 2.0 - 0.18 + 1e-4 && r.end.z.abs() <= 2.0 - 0.18 + 1e-4, "left the room at {k}: {r:?}");
+                assert!(!w.overlaps(&body(), r.end), "inside a wall at {k}: {r:?}");
+                assert!(r.end.y.abs() < 1e-3);
+                p = r.end;
+            }
+        }
+    }
+
+    #[test]
+    fn shallow_slide_never_crosses() {
+        let w = CollisionWorld::new(&scene(vec![floor_quad(-20.0, -20.0, 20.0, 20.0, 0.0), thin_wall(-20.0, -1.0, 20.0, -1.0)])).unwrap();
+        for deg in [1f32, 5.0, 10.0, 30.0, 60.0, 85.0, 89.9] {
+            let a = deg.to_radians();
+            let d = Vec3::new(-a.cos(), 0.0, -a.sin()) * 0.25;
+            let mut p = Vec3::new(15.0, 0.0, -0.5);
+            for _ in 0..100 {
+                let r = w.move_body(&body(), p, d, true);
+                assert!(r.end.z - 0.18 >= -1.0, "crossed at {deg}°: {r:?}");
+                p = r.end;
+            }
+        }
+    }
+
+    #[test]
+    fn starting_inside_a_wall_can_only_leave() {
+        let w = wall_scene();
+        let start = Vec3::new(0.0, 0.0, -1.9); // front 0.08 m inside the wall
+        assert!(w.overlaps(&body(), start));
+        let r = w.move_body(&body(), start, FWD, false);
+        assert!(r.collided && r.end.z >= start.z - 1e-4, "{r:?}");
+        let r = w.move_body(&body(), start, -FWD, false);
+        assert!(!r.collided, "{r:?}");
+        let r = w.move_body(&body(), start, Vec3::new(0.25, 0.0, 0.0), false);
+        assert!(!r.collided && r.end.z >= start.z - 1e-4, "{r:?}");
+    }
+
+    /// A vertical wall in the plane z = `z`, x ∈ [-5, 5], tessellated into 0.1 m squares.
+    fn fine_wall(z: f32) -> crate::scene::Mesh {
+        let (nx, ny) = (100u32, 25u32);
+        let mut positions = Vec::new();
+        for j in 0..=ny {
+            for i in 0..=nx {
+                positions.push([-5.0 + 0.1 * i as f32, 0.1 * j as f32, z]);
+            }
+        }
+        let mut indices = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let a = j * (nx + 1) + i;
+                indices.extend([a, a + 1, a + nx + 2, a, a + nx + 2, a + nx + 1]);
+            }
+        }
+        let mut m = crate::scene::Mesh { positions, indices, ..Default::default() };
+        m.complete(0);
+        m
+    }
+
+    #[test]
+    fn starting_inside_a_tessellated_wall() {
+        let w = CollisionWorld::new(&scene(vec![floor_quad(-10.0, -10.0, 10.0, 10.0, 0.0), fine_wall(-2.0)])).unwrap();
+        let start = Vec3::new(0.0, 0.0, -1.9);
+        assert!(w.overlaps(&body(), start));
+        let r = w.move_body(&body(), start, Vec3::new(0.25, 0.0, 0.0), false);
+        assert!(!r.collided && r.end.z >= start.z - 1e-4, "{r:?}");
+        let r = w.move_body(&body(), start, Vec3::new(0.0, 0.0, 0.25), false);
+        assert!(!r.collided, "{r:?}");
+        // Touching, not overlapping: a move along the wall is free, one into it does not move.
+        let rs = walk(&w, Vec3::new(0.0, 0.0, 0.0), FWD, false, 10);
+        let at = rs.last().unwrap().end;
+        let r = w.move_body(&body(), at, Vec3::new(0.25, 0.0, 0.0), false);
+        assert!(!r.collided, "{r:?}");
+        let r = w.move_body(&body(), at, Vec3::new(0.1, 0.0, -0.2), false);
+        assert!(r.collided && (r.end - at).length() < 1e-3, "{r:?}");
+    }
+
+    #[test]
+    fn climbs_and_descends_stairs() {
+        // 8 steps of 0.17 m rise and 0.28 m run going towards −Z from z = -1, then a landing.
+        let mut boxes = Vec::new();
+        for i in 0..8 {
+            let z0 = -1.0 - 0.28 * i as f32;
+            boxes.push((Vec3::new(-1.0, 0.0, -6.0), Vec3::new(1.0, 0.17 * (i + 1) as f32, z0)));
+        }
+        let w = CollisionWorld::new(&floor_with(&boxes)).unwrap();
+        let rs = walk(&w, Vec3::ZERO, FWD, false, 20);
+        let top = rs.last().unwrap().end;
+        assert!((top.y - 8.0 * 0.17).abs() < 1e-3, "{top:?}");
+        let up_collisions = rs.iter().filter(|r| r.collided).count();
+        let back = walk(&w, top, -FWD, false, 20);
+        let bottom = back.last().unwrap().end;
+        assert!(bottom.y.abs() < 1e-3, "{bottom:?}");
+        let down_collisions = back.iter().filter(|r| r.collided).count();
+        eprintln!("stairs: {up_collisions} collisions up, {down_collisions} down");
+        assert_eq!(down_collisions, 0);
+        assert!(up_collisions <= 2, "{rs:?}");
+    }
+
+    /// ~70k triangles: a finely tessellated, slightly bumpy floor plus many boxes. Reports the time per move.
+    #[test]
+    fn move_body_is_fast_on_a_big_scene() {
+        let n = 180; // 2·180² = 64.8k floor triangles over 18 m × 18 m
+        let mut positions = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                let (x, z) = (-9.0 + 18.0 * i as f32 / n as f32, -9.0 + 18.0 * j as f32 / n as f32);
+                let y = 0.01 * ((x * 7.0).sin() * (z * 5.0).cos());
+                positions.push([x, y, z]);
+            }
+        }
+        let mut indices = Vec::new();
+        for j in 0..n as u32 {
+            for i in 0..n as u32 {
+                let a = j * (n as u32 + 1) + i;
+                let (b, c, d) = (a + 1, a + n as u32 + 1, a + n as u32 + 2);
+                indices.extend([a, c, b, b, c, d]);
+            }
+        }
+        let mut floor = crate::scene::Mesh { positions, indices, ..Default::default() };
+        floor.complete(0);
+        let mut meshes = vec![floor];
+        let mut rng = 12345u32;
+        let mut rnd = || {
+            rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+            (rng >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for _ in 0..400 {
+            let (x, z) = (-8.0 + 16.0 * rnd(), -8.0 + 16.0 * rnd());
+            let (sx, sz, h) = (0.1 + 0.5 * rnd(), 0.1 + 0.5 * rnd(), 0.05 + 1.5 * rnd());
+            meshes.push(box_mesh(Vec3::new(x, 0.0, z), Vec3::new(x + sx, h, z + sz)));
+        }
+        let s = scene(meshes);
+        let w = CollisionWorld::new(&s).unwrap();
+        assert!(w.triangle_count() > 65_000);
+        let mut p = w.place_body(&body(), Vec3::new(0.0, 0.5, 0.0)).unwrap();
+        let mut yaw = 0.0f32;
+        let steps = 2000;
+        let t0 = std::time::Instant::now();
+        let mut collisions = 0;
+        for k in 0..steps {
+            let d = Vec3::new(-yaw.sin(), 0.0, -yaw.cos()) * 0.25;
+            let r = w.move_body(&body(), p, d, k % 2 == 0);
+            if r.collided {
+                collisions += 1;
+                yaw += 1.3;
+            }
+            assert!(!w.overlaps(&body(), r.end) || w.overlaps(&body(), p), "moved into geometry at step {k}: {r:?}");
+            p = r.end;
+        }
+        let per = t0.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        eprintln!("move_body: {per:.3} ms per move (incl. overlap check), {collisions} collisions, {} tris", w.triangle_count());
+        assert!(per < 5.0, "{per} ms per move");
+    }
+}
+

@@ -52,13 +52,16 @@ pub(crate) fn load_with_up(path: &Path, up: UpAxis) -> Result<Scene, SceneError>
 }
 
 fn load_bytes(path: &Path, bytes: &[u8], up: UpAxis) -> Result<Scene, SceneError> {
-    let g = gltf::Gltf::from_slice(bytes).map_err(|e| SceneError::new(path, format!("invalid glTF: {e}")))?;
-    let doc = &g.document;
-    for req in doc.extensions_required() {
-        if let Some((_, why)) = UNSUPPORTED_REQUIRED.iter().find(|(n, _)| *n == req) {
-            return Err(SceneError::new(path, format!("required extension {req}: {why}")));
+    // Check required extensions before validation, which would only say "Missing data" for compressed buffers.
+    if let Ok(raw) = gltf::Gltf::from_slice_without_validation(bytes) {
+        for req in raw.document.extensions_required() {
+            if let Some((_, why)) = UNSUPPORTED_REQUIRED.iter().find(|(n, _)| *n == req) {
+                return Err(SceneError::new(path, format!("required extension {req}: {why}")));
+            }
         }
     }
+    let g = gltf::Gltf::from_slice(bytes).map_err(|e| SceneError::new(path, format!("invalid glTF: {}", shorten(&e.to_string()))))?;
+    let doc = &g.document;
     let base = path.parent();
     let buffers = gltf::import_buffers(doc, base, g.blob.clone())
         .map_err(|e| SceneError::new(path, format!("cannot load buffers: {e}")))?;
@@ -223,4 +226,13 @@ fn to_rgba8(d: &gltf::image::Data) -> Option<Texture> {
         _ => return None,
     };
     (rgba.len() == px * 4).then_some(Texture { width: d.width, height: d.height, rgba })
+}
+
+/// Keep validation reports readable: the first few problems, then a count.
+fn shorten(msg: &str) -> String {
+    let parts: Vec<&str> = msg.split("; ").filter(|p| !p.is_empty()).collect();
+    if parts.len() <= 3 {
+        return msg.trim_end_matches("; ").to_string();
+    }
+    format!("{}; … and {} more problems", parts[..3].join("; "), parts.len() - 3)
 }

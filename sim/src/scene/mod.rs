@@ -3,11 +3,16 @@
 //! Coordinates follow Habitat: metres, Y up, −Z forward, +X right. Loaders bake node transforms into the
 //! vertices, so every [`Mesh`] is in world space.
 
+pub mod categories;
 mod gltf_load;
+pub mod hm3d;
 mod obj_load;
 mod semantic;
+pub mod export;
 pub mod shapes;
+pub mod synth;
 
+pub use gltf_load::UpAxis;
 pub use semantic::{Instance, Region, SemanticScene};
 
 use glam::Vec3;

@@ -55,6 +55,25 @@ impl SemanticScene {
     }
 }
 
-pub(super) fn attach(_scene: &mut Scene, _path: &Path) -> Result<(), SceneError> {
+/// Attach semantics found beside `path`:
+/// - mcnav's own `NAME.semantic.json` (a serialised [`SemanticScene`]; ids already on the vertices), or
+/// - HM3D's `NAME.semantic.txt` + `NAME.semantic.glb` (ids from the texture-painted semantic mesh).
+pub(super) fn attach(scene: &mut Scene, path: &Path) -> Result<(), SceneError> {
+    let stem = super::scene_name(path);
+    let json = path.with_file_name(format!("{stem}.semantic.json"));
+    let txt = path.with_file_name(format!("{stem}.semantic.txt"));
+    if json.is_file() {
+        let text = std::fs::read_to_string(&json).map_err(|e| SceneError::new(&json, format!("cannot read: {e}")))?;
+        scene.semantics = serde_json::from_str(&text)
+            .map_err(|e| SceneError::new(&json, format!("invalid semantic JSON at line {}, column {}: {e}", e.line(), e.column())))?;
+        for i in &scene.semantics.instances {
+            if i.id == super::NO_INSTANCE {
+                return Err(SceneError::new(&json, format!("instance '{}' has id 0 (reserved for 'no instance')", i.name)));
+            }
+        }
+    } else if txt.is_file() {
+        let sem_glb = path.with_file_name(format!("{stem}.semantic.glb"));
+        super::hm3d::attach(scene, &txt, &sem_glb)?;
+    }
     Ok(())
 }
