@@ -1,1 +1,292 @@
-fn main(){}
+//! `mcnav`: command-line glue over the `sim` and `agent` crates.
+
+mod cli_util;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use cli_util::{parse_vec3, write_frame_pngs};
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use sim::body::Action;
+use sim::render::Backend;
+use sim::scene;
+use sim::sensor::SensorSpec;
+use sim::simulator::{SimConfig, Simulator};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "mcnav", version, about = "Simulator-in-the-loop evaluation harness for zero-shot goal navigation")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+/// Camera and renderer options shared by the commands that render.
+#[derive(clap::Args, Clone)]
+struct RenderOpts {
+    /// wgpu backend: vulkan (lavapipe on CPU machines), gl (llvmpipe) or auto.
+    #[arg(long, default_value = "auto")]
+    backend: Backend,
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    #[arg(long, default_value_t = 480)]
+    height: u32,
+    /// Horizontal field of view in degrees.
+    #[arg(long, default_value_t = 79.0)]
+    hfov_deg: f32,
+    /// Camera height above the body's floor contact point (metres).
+    #[arg(long, default_value_t = 0.88)]
+    camera_height_m: f32,
+    /// Robot description: body radius/height from its collision geometry, camera from `--camera-link`.
+    #[arg(long)]
+    body: Option<PathBuf>,
+    /// URDF link holding the camera (with `--body`).
+    #[arg(long, default_value = "camera_link")]
+    camera_link: String,
+}
+
+impl RenderOpts {
+    fn sim_config(&self) -> Result<SimConfig> {
+        let mut cfg = SimConfig { backend: self.backend, ..Default::default() };
+        cfg.sensor = SensorSpec { width: self.width, height: self.height, hfov_deg: self.hfov_deg, position: [0.0, self.camera_height_m, 0.0], ..SensorSpec::default() };
+        if let Some(urdf) = &self.body {
+            let (body, cam_pos, _pitch) = sim::body::BodySpec::from_urdf(urdf, &self.camera_link)?;
+            cfg.body = body;
+            cfg.sensor.position = cam_pos;
+        }
+        cfg.sensor.validate().map_err(anyhow::Error::msg)?;
+        cfg.navmesh_cache = cli_util::navmesh_cache_dir();
+        Ok(cfg)
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Render one RGB-D + instance observation to DIR/{rgb.png, depth.png, semantic.png, pose.json}.
+    Render {
+        #[arg(long)]
+        scene: PathBuf,
+        /// Body position (floor contact point) X,Y,Z in metres; the camera sits `--camera-height-m` above it.
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+        position: Vec3,
+        /// Heading in degrees, counter-clockwise from −Z seen from above.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        yaw_deg: f32,
+        /// Camera tilt in degrees (positive looks up).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        pitch_deg: f32,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        render: RenderOpts,
+    },
+    /// Scene facts.
+    Scene {
+        #[command(subcommand)]
+        cmd: SceneCmd,
+    },
+    /// Scene-set tools.
+    Scenes {
+        #[command(subcommand)]
+        cmd: ScenesCmd,
+    },
+    /// Geodesic (navmesh shortest-path) distance in metres, or `inf`.
+    Geodesic {
+        #[arg(long)]
+        scene: PathBuf,
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+        from: Vec3,
+        /// Target X,Y,Z; repeat `--to` for several: the distance to the nearest.
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, required = true)]
+        to: Vec<Vec3>,
+        #[arg(long, default_value_t = 0.18)]
+        radius_m: f32,
+        #[arg(long, default_value_t = 0.88)]
+        height_m: f32,
+        /// Also print the path's waypoints.
+        #[arg(long)]
+        path: bool,
+    },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        cmd: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum SceneCmd {
+    /// Triangles, bounds, instances per category, navigable area.
+    Info {
+        path: PathBuf,
+        #[arg(long, default_value_t = 0.18)]
+        radius_m: f32,
+        #[arg(long, default_value_t = 0.88)]
+        height_m: f32,
+    },
+}
+
+#[derive(Subcommand)]
+enum ScenesCmd {
+    /// Write the procedurally furnished two-room flat (OBJ + MTL + semantic JSON).
+    Synth {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 70_000)]
+        triangles: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Steps/s of (physics step + render + readback of RGB, depth and ids) for a random-walk body.
+    Sim {
+        #[arg(long)]
+        scene: PathBuf,
+        #[arg(long, default_value_t = 300)]
+        steps: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[command(flatten)]
+        render: RenderOpts,
+    },
+}
+
+fn main() {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn load_scene(path: &std::path::Path) -> Result<scene::Scene> {
+    let s = scene::load(path)?;
+    for w in &s.warnings {
+        eprintln!("warning: {}: {w}", path.display());
+    }
+    Ok(s)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Render { scene, position, yaw_deg, pitch_deg, out, render } => {
+            let s = load_scene(&scene)?;
+            let mut sim = Simulator::new(s, render.sim_config()?).map_err(|e| anyhow::anyhow!("{e}"))?;
+            sim.set_state(position, yaw_deg.to_radians());
+            sim.state.pitch_rad = pitch_deg.to_radians();
+            let pose = sim.camera_pose();
+            let backend = sim.ctx.describe();
+            let frame = sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?.clone();
+            write_frame_pngs(&frame, &out)?;
+            let pose_json = serde_json::json!({
+                "scene": scene.display().to_string(),
+                "agent": { "position": position.to_array(), "yaw_deg": yaw_deg },
+                "sensor": {
+                    "position": pose.position.to_array(),
+                    "rotation_xyzw": pose.rotation.to_array(),
+                    "pitch_deg": pitch_deg,
+                    "width": frame.width, "height": frame.height, "hfov_deg": render.hfov_deg,
+                    "intrinsics": sim.config.sensor.intrinsics(),
+                },
+                "depth_png": "planar depth in millimetres, 0 = no hit",
+                "semantic_png": "instance id per pixel, 0 = none",
+                "renderer": backend,
+            });
+            std::fs::write(out.join("pose.json"), serde_json::to_string_pretty(&pose_json)?)?;
+            println!("wrote {}/{{rgb,depth,semantic}}.png and pose.json ({backend})", out.display());
+        }
+        Cmd::Scene { cmd: SceneCmd::Info { path, radius_m, height_m } } => {
+            let s = load_scene(&path)?;
+            let b = s.bounds();
+            println!("scene: {}", s.name);
+            println!("triangles: {}", s.triangle_count());
+            println!("bounds_m: min {:?} max {:?}", b.min.to_array(), b.max.to_array());
+            println!("materials: {}  textures: {}", s.materials.len(), s.textures.len());
+            println!("instances: {}", s.semantics.instances.len());
+            for (cat, n) in s.semantics.counts_by_category() {
+                println!("  {cat}: {n}");
+            }
+            let settings = sim::nav::NavMeshSettings { agent_radius_m: radius_m, agent_height_m: height_m, ..Default::default() };
+            let t = Instant::now();
+            let nm = sim::nav::NavMesh::for_scene(&s, &settings, cli_util::navmesh_cache_dir().as_deref()).map_err(anyhow::Error::msg)?;
+            println!(
+                "navigable_area_m2: {:.2} (main island {:.2}, {} islands; navmesh {:.2} s)",
+                nm.area_m2(None),
+                nm.area_m2(nm.main_island()),
+                nm.island_count(),
+                t.elapsed().as_secs_f32()
+            );
+        }
+        Cmd::Scenes { cmd: ScenesCmd::Synth { out, triangles, seed } } => {
+            let s = scene::synth::furnished_flat(triangles, seed);
+            scene::export::write_obj(&s, &out)?;
+            println!("wrote {} ({} triangles, {} instances)", out.display(), s.triangle_count(), s.semantics.instances.len());
+        }
+        Cmd::Geodesic { scene, from, to, radius_m, height_m, path } => {
+            if to.is_empty() {
+                bail!("--to needs at least one X,Y,Z");
+            }
+            let s = load_scene(&scene)?;
+            let settings = sim::nav::NavMeshSettings { agent_radius_m: radius_m, agent_height_m: height_m, ..Default::default() };
+            let nm = sim::nav::NavMesh::for_scene(&s, &settings, cli_util::navmesh_cache_dir().as_deref()).map_err(anyhow::Error::msg)?;
+            let d = nm.geodesic_distance(from, &to);
+            if d.is_finite() {
+                println!("{d:.4}");
+            } else {
+                println!("inf");
+            }
+            if path {
+                for p in nm.shortest_path(from, &to).unwrap_or_default() {
+                    println!("  {:.3},{:.3},{:.3}", p.x, p.y, p.z);
+                }
+            }
+        }
+        Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, render } } => bench_sim(&scene, steps, seed, &render)?,
+    }
+    Ok(())
+}
+
+fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, render: &RenderOpts) -> Result<()> {
+    let s = load_scene(scene)?;
+    let tris = s.triangle_count();
+    let mut sim = Simulator::new(s, render.sim_config()?).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let start = {
+        let nm = sim.navmesh().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        nm.random_point(&mut rng, nm.main_island()).context("scene has no navigable point")?
+    };
+    sim.set_state(start, 0.0);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    // Warm-up frame (shader JIT on llvmpipe) outside the timing.
+    sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (mut t_phys, mut t_render) = (0.0f64, 0.0f64);
+    let mut collisions = 0;
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        let a = match rng.random_range(0..10) {
+            0..=5 => Action::MoveForward,
+            6 | 7 => Action::TurnLeft,
+            _ => Action::TurnRight,
+        };
+        let t = Instant::now();
+        if sim.step(a).collided {
+            collisions += 1;
+        }
+        t_phys += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
+        t_render += t.elapsed().as_secs_f64();
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    println!("scene: {} ({tris} triangles)", scene.display());
+    println!("renderer: {}", sim.ctx.describe());
+    println!("sensor: {}x{} rgb+depth+instance", sim.config.sensor.width, sim.config.sensor.height);
+    println!("steps: {steps}  collisions: {collisions}  seconds: {secs:.3}");
+    println!("physics_ms_per_step: {:.3}  render_readback_ms_per_step: {:.3}", 1e3 * t_phys / steps as f64, 1e3 * t_render / steps as f64);
+    println!("steps_per_s={:.1}", steps as f64 / secs);
+    Ok(())
+}

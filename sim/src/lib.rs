@@ -9,6 +9,7 @@ pub mod physics;
 pub mod render;
 pub mod scene;
 pub mod sensor;
+pub mod simulator;
 
 /// Re-exports of the math and engine crates that appear in this crate's API.
 pub mod external {

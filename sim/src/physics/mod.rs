@@ -204,6 +204,10 @@ impl CollisionWorld {
         }
         let d = body.dims();
         let cos_slope = MAX_SLOPE_DEG.to_radians().cos();
+        let origin = start;
+        // A start inside geometry (e.g. a spawn point from a navmesh built for a thinner agent) is first pushed
+        // out; otherwise walls made of many triangles would catch the body on their internal edges.
+        let start = if self.upper_overlaps(&d, start) { self.depenetrate(&d, start) } else { start };
 
         let mut p = start;
         let mut rem = desired;
@@ -275,7 +279,7 @@ impl CollisionWorld {
         }
 
         let end = self.finish(&d, start, &path);
-        let moved = Vec3::new(end.x - start.x, 0.0, end.z - start.z);
+        let moved = Vec3::new(end.x - origin.x, 0.0, end.z - origin.z);
         MoveResult { end, collided: moved.length_squared() + 1e-5 < want2 }
     }
 
@@ -342,6 +346,26 @@ impl CollisionWorld {
         }
         let margin = d.foot.radius * 0.5;
         valid(at((lo - margin).max(0.0))).or_else(|| valid(at(lo))).unwrap_or(start)
+    }
+
+    /// The nearest position (searched on rings up to the radius + 4 cm, 16 directions) where the upper cylinder
+    /// of a body overlapping the scene at `p` is free, landed on the floor when there is one; `p` if none is.
+    fn depenetrate(&self, d: &Dims, p: Vec3) -> Vec3 {
+        const DIRS: usize = 16;
+        const RING: f32 = 0.02;
+        let rings = ((d.upper.radius + 0.04) / RING).ceil() as usize;
+        for k in 1..=rings {
+            let dist = RING * k as f32;
+            for j in 0..DIRS {
+                let a = std::f32::consts::TAU * j as f32 / DIRS as f32;
+                let q = p + Vec3::new(a.cos(), 0.0, a.sin()) * dist;
+                let q = self.land(d, q, d.climb + DOWN_TOL).map_or(q, |fy| Vec3::new(q.x, fy, q.z));
+                if !self.upper_overlaps(d, q) {
+                    return q;
+                }
+            }
+        }
+        p
     }
 
     /// Floor height under the foot of a body at `p`: the foot disk is cast down from `p.y + climb` by
@@ -415,13 +439,15 @@ impl CollisionWorld {
     }
 
     /// Drop a body onto the floor under `pos` the way moves do (foot disk from `pos.y + max_climb_m`, down to
-    /// [`PLACE_PROBE_DOWN_M`] below `pos.y`). `None` when there is no floor in range.
+    /// [`PLACE_PROBE_DOWN_M`] below `pos.y`), then push it out of walls it overlaps (at most about its radius).
+    /// `None` when there is no floor in range. Use it to spawn the body.
     pub fn place_body(&self, body: &BodyShape, pos: Vec3) -> Option<Vec3> {
         if !pos.is_finite() {
             return None;
         }
         let d = body.dims();
-        self.land(&d, pos, PLACE_PROBE_DOWN_M).map(|fy| Vec3::new(pos.x, fy, pos.z))
+        let landed = self.land(&d, pos, PLACE_PROBE_DOWN_M).map(|fy| Vec3::new(pos.x, fy, pos.z))?;
+        Some(if self.upper_overlaps(&d, landed) { self.depenetrate(&d, landed) } else { landed })
     }
 }
 
@@ -805,12 +831,16 @@ mod tests {
         let w = wall_scene();
         let start = Vec3::new(0.0, 0.0, -1.9); // front 0.08 m inside the wall
         assert!(w.overlaps(&body(), start));
+        // It is pushed out first, so a move into the wall goes backwards and one along it is free.
         let r = w.move_body(&body(), start, FWD, false);
-        assert!(r.collided && r.end.z >= start.z - 1e-4, "{r:?}");
+        assert!(r.collided && r.end.z >= start.z - 1e-4 && !w.overlaps(&body(), r.end), "{r:?}");
         let r = w.move_body(&body(), start, -FWD, false);
         assert!(!r.collided, "{r:?}");
         let r = w.move_body(&body(), start, Vec3::new(0.25, 0.0, 0.0), false);
         assert!(!r.collided && r.end.z >= start.z - 1e-4, "{r:?}");
+        let placed = w.place_body(&body(), start + Vec3::Y * 0.1).unwrap();
+        assert!(!w.overlaps(&body(), placed) && placed.y.abs() < 1e-4, "{placed:?}");
+        assert!(placed.z > -1.82 && placed.z < -1.76, "{placed:?}");
     }
 
     /// A vertical wall in the plane z = `z`, x ∈ [-5, 5], tessellated into 0.1 m squares.

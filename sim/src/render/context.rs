@@ -134,11 +134,9 @@ impl RenderContext {
         let mut limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter_limits.clone());
         limits.max_buffer_size = limits.max_buffer_size.max(adapter_limits.max_buffer_size);
         let name = describe_info(&info);
-        for (format, what) in [
-            (COLOR_FORMAT, "Rgba8UnormSrgb"),
-            (LINEAR_DEPTH_FORMAT, "R32Uint"),
-            (DEPTH_FORMAT, "Depth32Float"),
-        ] {
+        for (format, what) in
+            [(COLOR_FORMAT, "Rgba8UnormSrgb"), (LINEAR_DEPTH_FORMAT, "R32Uint"), (DEPTH_FORMAT, "Depth32Float")]
+        {
             let usages = adapter.get_texture_format_features(format).allowed_usages;
             if !usages.contains(wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC)
                 && format != DEPTH_FORMAT

@@ -120,12 +120,21 @@ impl Readback {
             for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
                 d.copy_from_slice(&s[..3]);
             }
-            let src = &depth[y * row..y * row + w * 4];
-            for (d, s) in frame.depth[y * w..(y + 1) * w].iter_mut().zip(src.chunks_exact(4)) {
-                *d = f32::from_bits(u32::from_ne_bytes([s[0], s[1], s[2], s[3]]));
-            }
-            let src = &ids[y * row..y * row + w * 4];
-            for (d, s) in frame.instance[y * w..(y + 1) * w].iter_mut().zip(src.chunks_exact(4)) {
+            copy_u32_row(
+                &depth[y * row..y * row + w * 4],
+                bytemuck::cast_slice_mut(&mut frame.depth[y * w..(y + 1) * w]),
+            );
+            copy_u32_row(&ids[y * row..y * row + w * 4], &mut frame.instance[y * w..(y + 1) * w]);
+        }
+    }
+}
+
+/// Copy 4-byte texels (native endian) into `dst`; a memcpy when the mapped bytes are 4-aligned.
+fn copy_u32_row(src: &[u8], dst: &mut [u32]) {
+    match bytemuck::try_cast_slice::<u8, u32>(src) {
+        Ok(s) => dst.copy_from_slice(s),
+        Err(_) => {
+            for (d, s) in dst.iter_mut().zip(src.chunks_exact(4)) {
                 *d = u32::from_ne_bytes([s[0], s[1], s[2], s[3]]);
             }
         }

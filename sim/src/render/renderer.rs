@@ -224,7 +224,10 @@ impl SceneRenderer {
                         binding: 1,
                         resource: wgpu::BindingResource::TextureView(view.as_ref().unwrap_or(&white)),
                     },
-                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&ctx.pipelines.sampler) },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Sampler(&ctx.pipelines.sampler),
+                    },
                 ],
             }));
         }
@@ -338,9 +341,15 @@ impl SceneRenderer {
         ctx.queue.write_buffer(&target.uniforms, 0, bytemuck::bytes_of(&uniforms));
         let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
-            let clear = |color: wgpu::Color| wgpu::Operations { load: wgpu::LoadOp::Clear(color), store: wgpu::StoreOp::Store };
+            let clear =
+                |color: wgpu::Color| wgpu::Operations { load: wgpu::LoadOp::Clear(color), store: wgpu::StoreOp::Store };
             let attachment = |view, color| {
-                Some(wgpu::RenderPassColorAttachment { view, depth_slice: None, resolve_target: None, ops: clear(color) })
+                Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(color),
+                })
             };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),

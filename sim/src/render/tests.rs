@@ -185,7 +185,7 @@ fn projection_matches_intrinsics_640x480() {
     let last_u = (0..s.width).rev().find(|&u| f.instance[f.index(u, v_mid)] == 3).unwrap();
     let right_u = k.cx + k.fx * 2.0 / 3.0;
     assert!((last_u as f32 + 0.5 - right_u).abs() <= 1.0, "right edge at pixel {last_u}, expected {right_u}");
-    let u_mid = ((first_u + last_u) / 2) as u32;
+    let u_mid = (first_u + last_u) / 2;
     let top_v = (0..s.height).find(|&v| f.instance[f.index(u_mid, v)] == 3).unwrap();
     let edge_v = k.cy - k.fy * 0.5 / 3.0;
     assert!((top_v as f32 + 0.5 - edge_v).abs() <= 1.0, "top edge at row {top_v}, expected {edge_v}");
@@ -201,7 +201,9 @@ fn vulkan_and_gl_agree() {
     let texture = Texture {
         width: 4,
         height: 4,
-        rgba: (0..16).flat_map(|i| if (i % 4 < 2) ^ (i / 4 < 2) { [250, 200, 30, 255] } else { [20, 90, 200, 255] }).collect(),
+        rgba: (0..16)
+            .flat_map(|i| if (i % 4 < 2) ^ (i / 4 < 2) { [250, 200, 30, 255] } else { [20, 90, 200, 255] })
+            .collect(),
     };
     let mut sc = box_scene();
     sc.textures.push(texture);
@@ -248,7 +250,7 @@ fn unaligned_width_reads_back_correctly() {
     }
 }
 
-/// (f) HM3D-style semantic meshes: ids from an id texture and from vertices; render-mesh ids ignored.
+/// (f) HM3D-style semantic meshes: ids from an id texture and from vertices; render-mesh ids ignored (both backends).
 #[test]
 fn semantic_meshes_provide_ids() {
     let mut sc = scene(
@@ -279,22 +281,24 @@ fn semantic_meshes_provide_ids() {
         id_textures: vec![IdTexture { width: 2, height: 2, ids: vec![1, 2, 3, 4] }],
     });
     let s = spec(128, 96, 90.0);
-    let f = render(ctx(), &sc, &s, origin(), DEFAULT_SHADING);
-    let id = |x, y| f.instance[f.index(x, y)];
-    assert_eq!(id(64, 48), 7, "box from vertex ids");
-    assert_eq!(id(100, 15), 2, "top right of wall");
-    assert_eq!(id(20, 80), 3, "bottom left of wall");
-    assert_eq!(id(100, 80), 4, "bottom right of wall");
-    assert_eq!(id(30, 30), 1, "top left of wall");
-    // The render-only occluder hides the wall's semantic surface: no id there.
-    let k = s.intrinsics();
-    let (u, v) = (k.cx + k.fx * -2.1 / 2.0, k.cy - k.fy * 1.4 / 2.0);
-    assert_eq!(id(u as u32, v as u32), 0, "render-only occluder");
-    assert!(!f.instance.contains(&99) && !f.instance.contains(&55) && !f.instance.contains(&98));
-    // Every wall pixel not covered by the box or the occluder got an id (coplanar tolerance works).
-    let wall_px = (0..f.instance.len()).filter(|&i| (f.depth[i] - 3.0).abs() < 0.01).count();
-    let with_id = (0..f.instance.len()).filter(|&i| (f.depth[i] - 3.0).abs() < 0.01 && f.instance[i] != 0).count();
-    assert_eq!(with_id, wall_px, "wall pixels without a semantic id");
+    for backend in [Backend::Vulkan, Backend::Gl] {
+        let f = render(ctx_for(backend), &sc, &s, origin(), DEFAULT_SHADING);
+        let id = |x, y| f.instance[f.index(x, y)];
+        assert_eq!(id(64, 48), 7, "box from vertex ids");
+        assert_eq!(id(100, 15), 2, "top right of wall");
+        assert_eq!(id(20, 80), 3, "bottom left of wall");
+        assert_eq!(id(100, 80), 4, "bottom right of wall");
+        assert_eq!(id(30, 30), 1, "top left of wall");
+        // The render-only occluder hides the wall's semantic surface: no id there.
+        let k = s.intrinsics();
+        let (u, v) = (k.cx + k.fx * -2.1 / 2.0, k.cy - k.fy * 1.4 / 2.0);
+        assert_eq!(id(u as u32, v as u32), 0, "render-only occluder");
+        assert!(!f.instance.contains(&99) && !f.instance.contains(&55) && !f.instance.contains(&98));
+        // Every wall pixel not covered by the box or the occluder got an id (coplanar tolerance works).
+        let wall_px = (0..f.instance.len()).filter(|&i| (f.depth[i] - 3.0).abs() < 0.01).count();
+        let with_id = (0..f.instance.len()).filter(|&i| (f.depth[i] - 3.0).abs() < 0.01 && f.instance[i] != 0).count();
+        assert_eq!(with_id, wall_px, "wall pixels without a semantic id");
+    }
 }
 
 /// (g) Unlit colours: the stored RGB is the sRGB base colour (times texture and vertex colour).
@@ -422,64 +426,137 @@ fn bad_inputs_are_errors() {
     assert_eq!(rgb(&f, 8, 8), [204, 204, 204]);
 }
 
-
 #[test]
-#[ignore]
-fn zz_bench() {
-    // ~70k triangles: a tessellated room plus 1000 boxes over 40 materials, 8 of them textured.
-    let mut sc = Scene::default();
-    for i in 0..40 {
-        let t = if i % 5 == 0 && std::env::var("NOTEX").is_err() { Some(sc.textures.len()) } else { None };
-        if t.is_some() {
-            let rgba = (0..512 * 512).flat_map(|k: u32| [(k % 251) as u8, (k / 512 % 256) as u8, (i * 6) as u8, 255]).collect();
-            sc.textures.push(Texture { width: 512, height: 512, rgba });
-        }
-        sc.materials.push(material([0.3 + 0.017 * i as f32, 0.6, 0.4, 1.0], t, i % 2 == 0));
-    }
-    for face in 0..6 {
-        let mut m = Mesh { material: face, ..Default::default() };
-        let n = 40;
+fn types_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<RenderContext>();
+    check::<SceneRenderer>();
+    check::<SensorTarget>();
+}
+
+/// Minified textures use the mip chain (averaged in linear space); odd sizes upload.
+#[test]
+fn textures_are_mipmapped() {
+    let s = spec(128, 96, 90.0);
+    let checker =
+        (0..64 * 64).flat_map(|i| if (i % 64 + i / 64) % 2 == 0 { [255u8; 4] } else { [0, 0, 0, 255] }).collect();
+    let odd = (0..5 * 3).flat_map(|_| [10u8, 120, 240, 255]).collect();
+    let mut sc = scene(
+        vec![rect([-0.5, 0.5], [-0.5, 0.5], -20.0, 1, 0), rect([-3.0, -1.0], [-1.0, 1.0], -3.0, 2, 1)],
+        vec![material([1.0; 4], Some(0), false), material([1.0; 4], Some(1), false)],
+    );
+    sc.textures = vec![Texture { width: 64, height: 64, rgba: checker }, Texture { width: 5, height: 3, rgba: odd }];
+    let f = render(ctx(), &sc, &s, origin(), 0.0);
+    let p = rgb(&f, 64, 48);
+    assert!(p.iter().all(|&c| (186..=190).contains(&c)), "far checker should average to sRGB(0.5) ~ 188: {p:?}");
+    let k = s.intrinsics();
+    let q = rgb(&f, (k.cx - k.fx * 2.0 / 3.0) as u32, 48);
+    assert_eq!(q, [10, 120, 240]);
+}
+
+/// Semantic geometry coplanar with an oblique render surface but triangulated differently still gets its id.
+#[test]
+fn semantic_ids_on_oblique_coplanar_surface() {
+    // A floor at y = -1.3, seen from a camera pitched down and yawed.
+    let floor = |n: usize, flip: bool, id: u32| {
+        let mut m = Mesh::default();
         for j in 0..n {
             for i in 0..n {
-                let (a, b) = (-5.0 + 10.0 * i as f32 / n as f32, -5.0 + 10.0 * (i + 1) as f32 / n as f32);
-                let (c, d) = (-5.0 + 10.0 * j as f32 / n as f32, -5.0 + 10.0 * (j + 1) as f32 / n as f32);
-                let mut q = rect([a, b], [c, d], -5.0, 0, face);
-                let rot = match face { 0 => Quat::IDENTITY, 1 => Quat::from_rotation_y(1.5708), 2 => Quat::from_rotation_y(3.14159), 3 => Quat::from_rotation_y(-1.5708), 4 => Quat::from_rotation_x(1.5708), _ => Quat::from_rotation_x(-1.5708) };
-                for p in &mut q.positions { *p = (rot * Vec3::from(*p)).to_array(); }
-                for p in &mut q.normals { *p = (rot * Vec3::from(*p)).to_array(); }
+                let x = |k: usize| -20.0 + 40.0 * k as f32 / n as f32;
+                let z = |k: usize| 5.0 - 40.0 * k as f32 / n as f32;
+                let c = [(x(i), z(j)), (x(i + 1), z(j)), (x(i + 1), z(j + 1)), (x(i), z(j + 1))]
+                    .map(|(x, z)| Vec3::new(x, -1.3, z));
+                let mut q = quad(c, id, 0);
+                if flip {
+                    q.indices = vec![0, 1, 3, 1, 2, 3];
+                }
+                m.append(&q);
+            }
+        }
+        m
+    };
+    let mut sc = scene(vec![floor(1, false, 0)], vec![material([0.8; 4], None, true)]);
+    sc.semantic_meshes = Some(SemanticMeshes { meshes: vec![floor(7, true, 5)], id_textures: vec![] });
+    let s = spec(160, 120, 90.0);
+    let pose = Pose::from_yaw_pitch(Vec3::ZERO, 0.4, -0.5);
+    for backend in [Backend::Vulkan, Backend::Gl] {
+        let f = render(ctx_for(backend), &sc, &s, pose, DEFAULT_SHADING);
+        let hit = f.depth.iter().filter(|&&d| d > 0.0).count();
+        let with_id = f.instance.iter().filter(|&&i| i == 5).count();
+        assert!(hit > 1000, "floor visible");
+        assert_eq!(with_id, hit, "{backend}: floor pixels without the semantic id");
+    }
+}
+
+/// Throughput on a ~78k-triangle scene at 640x480 (timing only; run with `--ignored --nocapture`).
+#[test]
+#[ignore = "benchmark"]
+fn render_throughput_640x480() {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    // A tessellated room (6 x 3200 triangles) and ~4900 boxes over 40 materials, 8 of them textured.
+    let mut sc = Scene::default();
+    for i in 0..40u32 {
+        let tex = (i % 5 == 0).then(|| {
+            let rgba =
+                (0..512 * 512u32).flat_map(|k| [(k % 251) as u8, (k / 512 % 256) as u8, (i * 6) as u8, 255]).collect();
+            sc.textures.push(Texture { width: 512, height: 512, rgba });
+            sc.textures.len() - 1
+        });
+        sc.materials.push(material([0.3 + 0.017 * i as f32, 0.6, 0.4, 1.0], tex, i % 2 == 0));
+    }
+    let rotations = [
+        Quat::IDENTITY,
+        Quat::from_rotation_y(FRAC_PI_2),
+        Quat::from_rotation_y(PI),
+        Quat::from_rotation_y(-FRAC_PI_2),
+        Quat::from_rotation_x(FRAC_PI_2),
+        Quat::from_rotation_x(-FRAC_PI_2),
+    ];
+    for (face, rot) in rotations.into_iter().enumerate() {
+        let mut m = Mesh { material: face, ..Default::default() };
+        let n = 40;
+        let at = |k: usize| -5.0 + 10.0 * k as f32 / n as f32;
+        for j in 0..n {
+            for i in 0..n {
+                let mut q = rect([at(i), at(i + 1)], [at(j), at(j + 1)], -5.0, 0, face);
+                for p in q.positions.iter_mut().chain(q.normals.iter_mut()) {
+                    *p = (rot * Vec3::from(*p)).to_array();
+                }
                 m.append(&q);
             }
         }
         sc.meshes.push(m);
     }
-    let mut rng = 12345u32;
-    let mut rnd = || { rng = rng.wrapping_mul(1664525).wrapping_add(1013904223); (rng >> 8) as f32 / (1 << 24) as f32 };
-    for k in 0..5000 {
+    let mut state = 12345u32;
+    let mut rnd = || {
+        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (state >> 8) as f32 / (1 << 24) as f32
+    };
+    for k in 0..5000u32 {
         let c = Vec3::new(rnd() * 8.0 - 4.0, rnd() * 8.0 - 4.0, rnd() * 8.0 - 4.0);
-        if c.length() < 1.5 { continue; }
         let h = 0.05 + rnd() * 0.3;
-        sc.meshes.push(cuboid(c - h, c + h, k + 1, (k % 40) as usize));
+        if c.length() > 1.5 {
+            sc.meshes.push(cuboid(c - h, c + h, k + 1, (k % 40) as usize));
+        }
     }
-    eprintln!("triangles {}", sc.triangle_count());
+    eprintln!("{} triangles", sc.triangle_count());
     for b in [Backend::Vulkan, Backend::Gl] {
         let c = ctx_for(b);
         let t0 = std::time::Instant::now();
-        let mut r = SceneRenderer::new(c, &sc).unwrap();
-        if std::env::var("FLAT").is_ok() { r.shading = 0.0; }
+        let r = SceneRenderer::new(c, &sc).unwrap();
         let mut t = SensorTarget::new(c, &SensorSpec::default()).unwrap();
         let mut f = Frame::default();
         r.render_into(c, &mut t, &origin(), &mut f).unwrap();
-        eprintln!("{b}: upload + first frame {:?}", t0.elapsed());
-        let n = 60;
+        eprintln!("{}: upload + first frame {:?}", c.describe(), t0.elapsed());
         let mut fps = Vec::new();
-        for _round in 0..5 {
+        for _ in 0..5 {
+            let n = 60;
             let t0 = std::time::Instant::now();
             for i in 0..n {
-                let pose = Pose::from_yaw_pitch(Vec3::ZERO, i as f32 * 0.1, 0.1);
-                r.render_into(c, &mut t, &pose, &mut f).unwrap();
+                r.render_into(c, &mut t, &Pose::from_yaw_pitch(Vec3::ZERO, i as f32 * 0.1, 0.1), &mut f).unwrap();
             }
-            fps.push((n as f64 / t0.elapsed().as_secs_f64()) as i32);
+            fps.push((n as f64 / t0.elapsed().as_secs_f64()).round() as u32);
         }
-        eprintln!("{b}: FPS rounds {fps:?}");
+        eprintln!("{b}: FPS per round of 60 frames {fps:?}");
     }
 }

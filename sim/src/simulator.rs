@@ -1,0 +1,102 @@
+//! The simulator: one scene with its renderer, collision world, navmesh and one body.
+
+use crate::body::{Action, BodySpec, BodyState, StepOutcome};
+use crate::nav::{NavMesh, NavMeshSettings};
+use crate::physics::{BodyShape, CollisionWorld};
+use crate::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
+use crate::scene::Scene;
+use crate::sensor::{Frame, Pose, SensorSpec};
+use glam::Vec3;
+use std::path::PathBuf;
+
+/// What a simulator is built from.
+#[derive(Clone, Debug, Default)]
+pub struct SimConfig {
+    pub sensor: SensorSpec,
+    pub body: BodySpec,
+    pub backend: Backend,
+    /// Where baked navmeshes are cached (`None`: no cache).
+    pub navmesh_cache: Option<PathBuf>,
+}
+
+impl SimConfig {
+    /// Navmesh bake settings for this body.
+    pub fn navmesh_settings(&self) -> NavMeshSettings {
+        NavMeshSettings {
+            agent_radius_m: self.body.radius_m,
+            agent_height_m: self.body.height_m,
+            agent_max_climb_m: self.body.max_climb_m,
+            ..NavMeshSettings::default()
+        }
+    }
+}
+
+/// Scene + renderer + collision + navmesh + body state.
+pub struct Simulator {
+    pub scene: Scene,
+    pub config: SimConfig,
+    pub ctx: RenderContext,
+    pub renderer: SceneRenderer,
+    pub target: SensorTarget,
+    pub world: CollisionWorld,
+    pub state: BodyState,
+    navmesh: Option<NavMesh>,
+    frame: Frame,
+}
+
+impl Simulator {
+    pub fn new(scene: Scene, config: SimConfig) -> anyhow_like::Result<Simulator> {
+        config.sensor.validate().map_err(anyhow_like::msg)?;
+        let ctx = RenderContext::new(config.backend)?;
+        let renderer = SceneRenderer::new(&ctx, &scene)?;
+        let target = SensorTarget::new(&ctx, &config.sensor)?;
+        let world = CollisionWorld::new(&scene)?;
+        Ok(Simulator { scene, config, ctx, renderer, target, world, state: BodyState::default(), navmesh: None, frame: Frame::default() })
+    }
+
+    /// The navmesh for this body, baked (or loaded from the cache) on first use.
+    pub fn navmesh(&mut self) -> anyhow_like::Result<&NavMesh> {
+        if self.navmesh.is_none() {
+            let nm = NavMesh::for_scene(&self.scene, &self.config.navmesh_settings(), self.config.navmesh_cache.as_deref())
+                .map_err(anyhow_like::msg)?;
+            self.navmesh = Some(nm);
+        }
+        Ok(self.navmesh.as_ref().unwrap())
+    }
+
+    pub fn body_shape(&self) -> BodyShape {
+        self.config.body.shape()
+    }
+
+    /// Place the body with a heading (pitch resets to level). The position is put on the floor below it and
+    /// pushed out of walls when possible; otherwise it is used as given.
+    pub fn set_state(&mut self, position: Vec3, yaw_rad: f32) {
+        let placed = self.world.place_body(&self.body_shape(), position).unwrap_or(position);
+        self.state = BodyState { position: placed, yaw_rad, pitch_rad: 0.0 };
+    }
+
+    pub fn camera_pose(&self) -> Pose {
+        self.state.camera_pose(&self.config.sensor)
+    }
+
+    /// Apply one discrete action with collision.
+    pub fn step(&mut self, action: Action) -> StepOutcome {
+        self.state.step(action, &self.config.body, &self.world)
+    }
+
+    /// Render the current view (RGB, planar depth, instance ids). The frame is reused between calls.
+    pub fn observe(&mut self) -> anyhow_like::Result<&Frame> {
+        let pose = self.camera_pose();
+        self.renderer.render_into(&self.ctx, &mut self.target, &pose, &mut self.frame)?;
+        Ok(&self.frame)
+    }
+}
+
+/// A minimal boxed error for the simulator's mixed error sources.
+pub mod anyhow_like {
+    pub type Error = Box<dyn std::error::Error + Send + Sync>;
+    pub type Result<T> = std::result::Result<T, Error>;
+    pub fn msg(s: String) -> Error {
+        s.into()
+    }
+}
