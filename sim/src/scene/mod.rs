@@ -259,7 +259,13 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
     Ok(scene)
 }
 
-/// `apt.basis.glb` → `apt`, `room.obj` → `room`.
+/// The scene's short name, from its file name.
+///
+/// ```
+/// use std::path::Path;
+/// assert_eq!(sim::scene::scene_name(Path::new("hm3d/00800-TEEsavR23oF/TEEsavR23oF.basis.glb")), "TEEsavR23oF");
+/// assert_eq!(sim::scene::scene_name(Path::new("room.obj")), "room");
+/// ```
 pub fn scene_name(path: &Path) -> String {
     let file = path.file_name().and_then(|f| f.to_str()).unwrap_or("scene");
     let mut s = file;

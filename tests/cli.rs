@@ -1,0 +1,77 @@
+//! The `mcnav` binary end to end on the bundled scene: outputs, formats and error messages.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const FLAT: &str = "scenes/synthetic_flat/synthetic_flat.obj";
+
+fn mcnav(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_mcnav"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .env("MCNAV_CACHE", std::env::temp_dir().join("mcnav-test-cache"))
+        .output()
+        .expect("run mcnav")
+}
+
+fn stdout(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn render_writes_rgb_depth_semantic_and_pose() {
+    let dir = tempfile::tempdir().unwrap();
+    let out: PathBuf = dir.path().join("r");
+    let o = mcnav(&["render", "--scene", FLAT, "--position", "2.5,0,3.5", "--yaw-deg", "90", "--width", "160", "--height", "120", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rgb = image::open(out.join("rgb.png")).unwrap();
+    assert_eq!((rgb.width(), rgb.height()), (160, 120));
+    assert!(matches!(rgb, image::DynamicImage::ImageRgb8(_)));
+    let depth = image::open(out.join("depth.png")).unwrap();
+    let image::DynamicImage::ImageLuma16(depth) = depth else { panic!("depth.png must be 16-bit grey") };
+    // Facing −X from x = 2.5: the west wall (x = 0) is 2.5 m away at the image centre.
+    let c = depth.get_pixel(80, 60)[0];
+    assert!((c as i32 - 2500).abs() <= 10, "centre depth {c} mm");
+    let sem = image::open(out.join("semantic.png")).unwrap();
+    let image::DynamicImage::ImageLuma16(sem) = sem else { panic!("semantic.png must be 16-bit grey") };
+    // The sofa (instance 1) is at the lower left of this view.
+    assert!(sem.pixels().any(|p| p[0] == 1), "sofa id visible");
+    let pose: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("pose.json")).unwrap()).unwrap();
+    let cam = pose["sensor"]["position"].as_array().unwrap();
+    assert!((cam[1].as_f64().unwrap() - 0.88).abs() < 1e-5, "camera 0.88 m above the floor");
+    assert!(pose["renderer"].as_str().unwrap().contains("llvmpipe") || pose["renderer"].as_str().is_some());
+}
+
+#[test]
+fn geodesic_and_scene_info() {
+    let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "2.5,0,3.5", "--to", "7,0,2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: f32 = stdout(&o).trim().parse().unwrap();
+    // Through the door: at least the straight-line distance, and not much more.
+    let straight = ((4.5f32).powi(2) + 1.5f32.powi(2)).sqrt();
+    assert!(d >= straight - 0.01 && d < straight * 1.1, "{d}");
+    // Far outside the flat: nothing projects (Detour's ±2 m search box) → unreachable.
+    let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "2.5,0,3.5", "--to", "20,0,20"]);
+    assert_eq!(stdout(&o).trim(), "inf");
+    let o = mcnav(&["scene", "info", FLAT]);
+    let s = stdout(&o);
+    assert!(s.contains("triangles: 7836") && s.contains("chair: 3") && s.contains("navigable_area_m2"), "{s}");
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let o = mcnav(&["render", "--scene", "nope.glb", "--position", "0,0,0", "--out", "/tmp/x"]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("nope.glb") && e.contains("no such file") && !e.contains("panicked"), "{e}");
+    let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "1,2", "--to", "0,0,0"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("X,Y,Z"), "{e}");
+    let broken = tempfile::NamedTempFile::with_suffix(".glb").unwrap();
+    std::fs::write(broken.path(), b"glTF\x02\x00\x00\x00garbage").unwrap();
+    let o = mcnav(&["scene", "info", broken.path().to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains(&*broken.path().to_string_lossy()) && !e.contains("panicked"), "{e}");
+    assert!(Path::new(FLAT).exists() || Path::new(env!("CARGO_MANIFEST_DIR")).join(FLAT).exists());
+}
