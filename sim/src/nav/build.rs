@@ -1,6 +1,6 @@
 //! Heightfield voxelisation, walkable nodes, links, erosion and islands.
 
-use super::{NavMesh, NavMeshSettings, NodeId, DIRS, NONE};
+use super::{MinItem, NavMesh, NavMeshSettings, NodeId, DIRS, NONE};
 use glam::Vec3;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -249,20 +249,6 @@ fn link(nm: &NavMesh, ceil: &[f32]) -> Vec<[NodeId; 8]> {
     links
 }
 
-#[derive(PartialEq)]
-struct HeapItem(f32, NodeId);
-impl Eq for HeapItem {}
-impl PartialOrd for HeapItem {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for HeapItem {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.partial_cmp(&self.0).unwrap_or(Ordering::Equal).then(o.1.cmp(&self.1))
-    }
-}
-
 /// Exact-seed Euclidean distance transform from the walkable boundary (edge midpoints of missing cardinal
 /// links), computed up to `limit` (farther nodes get +∞).
 fn clearance(nm: &NavMesh, limit: f32) -> Vec<f32> {
@@ -289,10 +275,10 @@ fn clearance(nm: &NavMesh, limit: f32) -> Vec<f32> {
             }
         }
         if dist[a].is_finite() {
-            heap.push(HeapItem(dist[a], a as NodeId));
+            heap.push(MinItem(dist[a], a as NodeId));
         }
     }
-    while let Some(HeapItem(d, a)) = heap.pop() {
+    while let Some(MinItem(d, a)) = heap.pop() {
         let a = a as usize;
         if d > dist[a] || d >= radius {
             continue;
@@ -306,7 +292,7 @@ fn clearance(nm: &NavMesh, limit: f32) -> Vec<f32> {
             if nd < dist[b] {
                 dist[b] = nd;
                 seed[b] = seed[a];
-                heap.push(HeapItem(nd, b as NodeId));
+                heap.push(MinItem(nd, b as NodeId));
             }
         }
     }

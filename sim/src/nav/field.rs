@@ -1,8 +1,7 @@
 //! Any-angle geodesic distance fields (Lazy Theta* run as a multi-source Dijkstra over navmesh nodes).
 
-use super::{NavMesh, NodeId, DIRS, NONE};
+use super::{MinItem, NavMesh, NodeId, DIRS, NONE};
 use glam::Vec3;
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 /// Geodesic distance from every navmesh node to the nearest of a set of target points.
@@ -19,20 +18,6 @@ pub struct DistanceField<'a> {
     anchor: Vec<Vec3>,
     /// Whether any target projected onto the navmesh.
     any_source: bool,
-}
-
-#[derive(PartialEq)]
-struct Item(f32, NodeId);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.partial_cmp(&self.0).unwrap_or(Ordering::Equal).then(o.1.cmp(&self.1))
-    }
 }
 
 impl<'a> DistanceField<'a> {
@@ -54,12 +39,12 @@ impl<'a> DistanceField<'a> {
                 if f.g[node as usize] > 0.0 {
                     f.g[node as usize] = 0.0;
                     f.anchor[node as usize] = q;
-                    heap.push(Item(0.0, node));
+                    heap.push(MinItem(0.0, node));
                 }
             }
         }
         let mut closed = vec![false; n];
-        while let Some(Item(d, s)) = heap.pop() {
+        while let Some(MinItem(d, s)) = heap.pop() {
             let su = s as usize;
             if closed[su] || d > f.g[su] {
                 continue;
@@ -93,7 +78,7 @@ impl<'a> DistanceField<'a> {
                 if c < f.g[b as usize] {
                     f.g[b as usize] = c;
                     f.parent[b as usize] = pp;
-                    heap.push(Item(c, b));
+                    heap.push(MinItem(c, b));
                 }
             }
         }

@@ -259,6 +259,21 @@ impl NavMesh {
     }
 }
 
+/// A binary-heap entry ordered so the smallest distance pops first (ties by node id, for determinism).
+#[derive(PartialEq)]
+pub(crate) struct MinItem(pub f32, pub NodeId);
+impl Eq for MinItem {}
+impl PartialOrd for MinItem {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for MinItem {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        o.0.partial_cmp(&self.0).unwrap_or(std::cmp::Ordering::Equal).then(o.1.cmp(&self.1))
+    }
+}
+
 trait SubAbs {
     fn sub_abs(self, o: f32) -> f32;
 }
