@@ -4,6 +4,7 @@
 //! ([`physics`], [`body`]), navmesh and geodesics ([`nav`]). It never names the agent.
 
 pub mod body;
+pub mod harness;
 pub mod nav;
 pub mod physics;
 pub mod render;

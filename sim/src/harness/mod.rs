@@ -1,0 +1,148 @@
+//! The evaluation harness: what an agent sees ([`Observation`]), what it is told ([`GoalSpec`]), the [`Agent`]
+//! trait every policy implements, and the episode runner and results recorder.
+//!
+//! Agents see the world only through observations. Ground truth (instance ids and attributes) reaches them only
+//! through [`OracleView`], which the harness fills in only when the run's configuration enables the oracle
+//! sensor; the run records that it did.
+
+use crate::body::Action;
+use crate::sensor::SensorSpec;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The task of an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskKind {
+    /// ObjectNav: find any instance of a category.
+    On,
+    /// Instance-Image Nav: find the instance shown in a goal image.
+    Iin,
+    /// Text-goal Nav: find the instance a description names.
+    Tn,
+}
+
+impl TaskKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TaskKind::On => "on",
+            TaskKind::Iin => "iin",
+            TaskKind::Tn => "tn",
+        }
+    }
+}
+
+impl std::str::FromStr for TaskKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "on" | "objectnav" => Ok(TaskKind::On),
+            "iin" | "instance_imagenav" | "instanceimagenav" => Ok(TaskKind::Iin),
+            "tn" | "textnav" | "text" => Ok(TaskKind::Tn),
+            _ => Err(format!("unknown task '{s}' (expected on, iin or tn)")),
+        }
+    }
+}
+
+/// An RGB image (3 bytes a pixel, rows from the top).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RgbImage {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+}
+
+/// What the agent is told at reset.
+#[derive(Clone, Debug, Default)]
+pub struct GoalSpec {
+    pub task: Option<TaskKind>,
+    /// Goal category (ON: the target; IIN/TN: the goal instance's category, as habitat's IIN gives `object_category`).
+    pub category: String,
+    /// IIN: the goal image rendered from the dataset's image-goal pose.
+    pub image: Option<RgbImage>,
+    /// IIN: the goal camera's horizontal field of view in degrees.
+    pub image_hfov_deg: Option<f32>,
+    /// TN: the description text.
+    pub text: Option<String>,
+}
+
+/// The agent's pose in the episode frame: the start pose is the origin facing −Z (habitat's GPS + compass,
+/// as a 3-D position: x right, y up, −z forward of the start).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AgentPose {
+    pub position: Vec3,
+    /// Heading relative to the start, counter-clockwise seen from above.
+    pub yaw_rad: f32,
+    /// Camera tilt (positive looks up).
+    pub pitch_rad: f32,
+}
+
+/// One annotated instance as the oracle sensor reports it (positions in the episode frame).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OracleInstance {
+    pub id: u32,
+    pub category: String,
+    pub name: String,
+    pub room: Option<String>,
+    pub aabb_min: Vec3,
+    pub aabb_max: Vec3,
+    #[serde(default)]
+    pub attributes: BTreeMap<String, String>,
+}
+
+/// Ground truth for oracle perception and the oracle VLM; present only when the profile enables it.
+#[derive(Clone, Copy, Debug)]
+pub struct OracleView<'a> {
+    /// Instance id per pixel (0 = none), same layout as the depth image.
+    pub instance_ids: &'a [u32],
+    /// All instances of the scene, sorted by id.
+    pub instances: &'a [OracleInstance],
+    /// The episode's goal instance ids (IIN/TN: one; ON: every instance of the category).
+    pub goal_ids: &'a [u32],
+}
+
+impl OracleView<'_> {
+    pub fn instance(&self, id: u32) -> Option<&OracleInstance> {
+        self.instances.binary_search_by_key(&id, |i| i.id).ok().map(|k| &self.instances[k])
+    }
+}
+
+/// Everything the agent sees at one step.
+#[derive(Clone, Copy, Debug)]
+pub struct Observation<'a> {
+    /// Steps taken so far in this episode (0 at reset).
+    pub step: u32,
+    pub sensor: &'a SensorSpec,
+    pub width: u32,
+    pub height: u32,
+    /// 8-bit RGB, 3 bytes a pixel.
+    pub rgb: &'a [u8],
+    /// Planar depth in metres, clipped to the sensor's `[min_depth_m, max_depth_m]` as habitat-lab does
+    /// (a pixel that hit nothing reads `min_depth_m`).
+    pub depth: &'a [f32],
+    pub pose: AgentPose,
+    /// Whether the previous action collided.
+    pub collided: bool,
+    pub oracle: Option<OracleView<'a>>,
+}
+
+/// A policy failure on one episode; the runner records the episode as failed with this reason and goes on.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct AgentError(pub String);
+
+/// A navigation policy. One instance runs one episode at a time; the runner builds one per worker.
+pub trait Agent: Send {
+    /// Short name recorded in results (e.g. `mcnav`, `shortest-path`).
+    fn name(&self) -> &str;
+    /// Start a new episode.
+    fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError>;
+    /// Choose the next action.
+    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError>;
+    /// Decisions and diagnostics since the last call (strategy chosen, VLM scores, …), appended to the episode
+    /// record in order.
+    fn drain_events(&mut self) -> Vec<serde_json::Value> {
+        Vec::new()
+    }
+}
