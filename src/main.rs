@@ -1,6 +1,10 @@
 //! `mcnav`: command-line glue over the `sim` and `agent` crates.
 
+mod agents;
 mod cli_util;
+mod eval_cmd;
+mod vlm_cmd;
+mod scenes_cmd;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
@@ -108,10 +112,30 @@ enum Cmd {
         #[arg(long)]
         path: bool,
     },
+    /// Evaluate an agent on a dataset under a profile; writes results/RUN/ (resumable).
+    Eval(eval_cmd::EvalArgs),
+    /// Combine shard runs (`--shard I/N`) into one run; refuses mismatched configs.
+    Merge {
+        runs: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// List the bundled evaluation profiles.
+    Profiles,
+    /// Episode datasets.
+    Episodes {
+        #[command(subcommand)]
+        cmd: EpisodesCmd,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
         cmd: BenchCmd,
+    },
+    /// VLM tools (`vlm check`: one call of each prompt type to an OpenAI-compatible server).
+    Vlm {
+        #[command(subcommand)]
+        cmd: vlm_cmd::VlmCmd,
     },
 }
 
@@ -138,6 +162,36 @@ enum ScenesCmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Convert a Sweet Home 3D home to OUT/NAME.glb + NAME.semantic.json + NAME.sh3d.json (provenance, cameras, rooms).
+    ///
+    /// INPUT: PATH.sh3d, PATH/Home.xml, jar:JAR!/ENTRY (a Home.xml or .sh3d inside a jar), or example:NAME for
+    /// an example home of the Sweet Home 3D jar (e.g. example:Studio).
+    ImportSh3d {
+        input: String,
+        #[arg(long)]
+        out: PathBuf,
+        /// Scene name (file stem); default: OUT's folder name.
+        #[arg(long)]
+        name: Option<String>,
+        /// Sweet Home 3D's jar, for classpath models and default OBJ materials.
+        #[arg(long, default_value = sim::scene::sh3d::DEFAULT_SH3D_JAR)]
+        sh3d_jar: PathBuf,
+        /// Keep doors closed as modelled (by default doors and floor-level windows are opened).
+        #[arg(long)]
+        closed_doors: bool,
+    },
+    /// Check every scene under DIR: loads, renders, has a navmesh with one main island, lists ObjectNav instances.
+    Validate {
+        dir: PathBuf,
+        #[arg(long, default_value = "auto")]
+        backend: Backend,
+    },
+}
+
+#[derive(Subcommand)]
+enum EpisodesCmd {
+    /// Generate ON / IIN / TN episodes for a scene set in Habitat's formats.
+    Generate(eval_cmd::GenerateArgs),
 }
 
 #[derive(Subcommand)]
@@ -150,6 +204,43 @@ enum BenchCmd {
         steps: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        #[command(flatten)]
+        render: RenderOpts,
+    },
+    /// Median time of a full-grid fast-marching solve on the 720×720 benchmark grid; last line `fmm_ms_median=<n>`.
+    Fmm {
+        /// Read the grid from this binary PGM (0 obstacle, 255 free, 128 goal) instead of generating it.
+        #[arg(long)]
+        grid: Option<PathBuf>,
+        /// Write the grid used as binary PGM (for `agent/scripts/fmm_vs_skfmm.py`).
+        #[arg(long)]
+        write_grid: Option<PathBuf>,
+        /// Write the last distance field (little-endian f32, row-major, inf = unreached).
+        #[arg(long)]
+        write_field: Option<PathBuf>,
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// 1 = first-order, 2 = second-order upwind scheme.
+        #[arg(long, default_value_t = 2)]
+        order: u8,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Per-step time of mcnav-base's map update + frontier update + plan while it runs ObjectNav episodes in a
+    /// scene (rendering and detection excluded); last line `step_ms_median=<n>`.
+    Agent {
+        #[arg(long, default_value = "scenes/synthetic_flat/synthetic_flat.obj")]
+        scene: PathBuf,
+        #[arg(long, default_value_t = 300)]
+        steps: u32,
+        /// Start position (floor contact point) X,Y,Z.
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, default_value = "2.5,0,3.5")]
+        start: Vec3,
+        #[arg(long, default_value_t = 90.0, allow_hyphen_values = true)]
+        yaw_deg: f32,
+        /// Detector backend: oracle or nanodet.
+        #[arg(long, default_value = "oracle")]
+        perception: agent::config::PerceptionKind,
         #[command(flatten)]
         render: RenderOpts,
     },
@@ -226,6 +317,10 @@ fn run(cli: Cli) -> Result<()> {
             scene::export::write_obj(&s, &out)?;
             println!("wrote {} ({} triangles, {} instances)", out.display(), s.triangle_count(), s.semantics.instances.len());
         }
+        Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors } } => {
+            scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors)?
+        }
+        Cmd::Scenes { cmd: ScenesCmd::Validate { dir, backend } } => scenes_cmd::validate_dir(&dir, backend, cli_util::navmesh_cache_dir())?,
         Cmd::Geodesic { scene, from, to, radius_m, height_m, path } => {
             if to.is_empty() {
                 bail!("--to needs at least one X,Y,Z");
@@ -245,7 +340,35 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
         }
+        Cmd::Eval(a) => eval_cmd::eval(a)?,
+        Cmd::Merge { runs, out } => eval_cmd::merge_cmd(&runs, &out)?,
+        Cmd::Profiles => eval_cmd::profiles(),
+        Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
         Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, render } } => bench_sim(&scene, steps, seed, &render)?,
+        Cmd::Bench { cmd: BenchCmd::Fmm { grid, write_grid, write_field, runs, order, seed } } => {
+            let g = match grid {
+                Some(p) => agent::bench::BenchGrid::read_pgm(&p).map_err(anyhow::Error::msg)?,
+                None => agent::bench::fmm_grid(seed),
+            };
+            if let Some(p) = write_grid {
+                g.write_pgm(&p).with_context(|| p.display().to_string())?;
+            }
+            if order != 1 && order != 2 {
+                bail!("--order must be 1 or 2");
+            }
+            agent::bench::bench_fmm(&g, runs, order, write_field.as_deref()).map_err(anyhow::Error::msg)?;
+        }
+        Cmd::Bench { cmd: BenchCmd::Agent { scene, steps, start, yaw_deg, perception, render } } => {
+            let mut config = agent::config::AgentConfig::default();
+            config.perception.kind = perception;
+            let sim = render.sim_config()?;
+            config.forward_step_m = sim.body.forward_step_m;
+            config.turn_deg = sim.body.turn_deg;
+            config.body_radius_m = sim.body.radius_m;
+            let b = agent::bench::AgentBench { scene: &scene, sim, start, start_yaw_rad: yaw_deg.to_radians(), steps, config };
+            agent::bench::bench_agent(b).map_err(anyhow::Error::msg)?;
+        }
+        Cmd::Vlm { cmd } => vlm_cmd::run(cmd)?,
     }
     Ok(())
 }

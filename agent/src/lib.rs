@@ -4,3 +4,12 @@
 //! It sees the world only through `sim`'s observations. Nothing is implemented here yet: the base navigation
 //! system, the VLM layer and the memory modules are issues 5, 6 and 7, and they plug into the harness's
 //! `Agent` trait from issue 4.
+
+pub mod config;
+pub mod driver;
+pub mod mapping;
+pub mod perception;
+pub mod planning;
+pub mod policy;
+pub mod bench;
+pub mod vlm;

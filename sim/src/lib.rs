@@ -11,6 +11,7 @@ pub mod render;
 pub mod scene;
 pub mod sensor;
 pub mod simulator;
+pub mod task;
 
 /// Re-exports of the math and engine crates that appear in this crate's API.
 pub mod external {

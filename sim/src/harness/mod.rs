@@ -5,6 +5,10 @@
 //! through [`OracleView`], which the harness fills in only when the run's configuration enables the oracle
 //! sensor; the run records that it did.
 
+pub mod agents;
+pub mod eval;
+pub mod runner;
+
 use crate::body::Action;
 use crate::sensor::SensorSpec;
 use glam::Vec3;
@@ -65,6 +69,8 @@ pub struct GoalSpec {
     pub image_hfov_deg: Option<f32>,
     /// TN: the description text.
     pub text: Option<String>,
+    /// Seed for the agent's randomness in this episode (derived from the run seed and the episode key).
+    pub seed: u64,
 }
 
 /// The agent's pose in the episode frame: the start pose is the origin facing −Z (habitat's GPS + compass,
@@ -92,7 +98,7 @@ pub struct OracleInstance {
 }
 
 /// Ground truth for oracle perception and the oracle VLM; present only when the profile enables it.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy)]
 pub struct OracleView<'a> {
     /// Instance id per pixel (0 = none), same layout as the depth image.
     pub instance_ids: &'a [u32],
@@ -100,6 +106,8 @@ pub struct OracleView<'a> {
     pub instances: &'a [OracleInstance],
     /// The episode's goal instance ids (IIN/TN: one; ON: every instance of the category).
     pub goal_ids: &'a [u32],
+    /// The geodesic shortest-path action from here (habitat's `ShortestPathFollower`).
+    pub follower: Option<&'a dyn runner::NextAction>,
 }
 
 impl OracleView<'_> {
@@ -109,7 +117,7 @@ impl OracleView<'_> {
 }
 
 /// Everything the agent sees at one step.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy)]
 pub struct Observation<'a> {
     /// Steps taken so far in this episode (0 at reset).
     pub step: u32,

@@ -117,7 +117,8 @@ fn load_bytes(path: &Path, bytes: &[u8], up: UpAxis) -> Result<Scene, SceneError
         Some(s) => s.nodes().collect(),
         None => doc.nodes().collect(), // no scene: draw every node as a root is wrong for children; take parentless ones
     };
-    let mut stack: Vec<(gltf::Node, Mat4, u32, usize)> = roots.into_iter().map(|n| (n, root, NO_INSTANCE, 0)).collect();
+    // Depth-first in document order (the stack is popped from the end), so meshes come out in file order.
+    let mut stack: Vec<(gltf::Node, Mat4, u32, usize)> = roots.into_iter().rev().map(|n| (n, root, NO_INSTANCE, 0)).collect();
     while let Some((node, parent, inst, depth)) = stack.pop() {
         if depth > 256 {
             return Err(SceneError::new(path, "node hierarchy deeper than 256 (cycle?)"));
@@ -131,7 +132,8 @@ fn load_bytes(path: &Path, bytes: &[u8], up: UpAxis) -> Result<Scene, SceneError
                 }
             }
         }
-        for c in node.children() {
+        let children: Vec<gltf::Node> = node.children().collect();
+        for c in children.into_iter().rev() {
             stack.push((c, world, inst, depth + 1));
         }
     }

@@ -9,8 +9,10 @@ pub mod hm3d;
 mod obj_load;
 mod semantic;
 pub mod export;
+pub mod sh3d;
 pub mod shapes;
 pub mod synth;
+pub mod validate;
 
 pub use gltf_load::UpAxis;
 pub use semantic::{Instance, Region, SemanticScene};

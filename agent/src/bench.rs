@@ -1,0 +1,257 @@
+//! Benchmarks behind `mcnav bench fmm` and `mcnav bench agent`.
+//!
+//! - [`fmm_grid`]: the benchmark's 720 × 720 masked grid (rooms with doors, seeded clutter, a goal disk); written
+//!   and read as binary PGM (0 obstacle, 255 free, 128 goal) so `agent/scripts/fmm_vs_skfmm.py` runs
+//!   scikit-fmm on the very same grid.
+//! - [`bench_fmm`]: median wall time of full-grid FMM solves from the goal.
+//! - [`bench_agent`]: per-step time of the navigation core (map update + frontier update + plan) while
+//!   `mcnav-base` runs episodes in a scene; rendering and detection are timed separately and excluded.
+
+use crate::config::AgentConfig;
+use crate::driver::EpisodeDriver;
+use crate::planning::fmm::Fmm;
+use crate::policy::McnavBase;
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sim::body::Action;
+use sim::harness::{Agent, GoalSpec, TaskKind};
+use sim::simulator::{SimConfig, Simulator};
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+pub const GRID: usize = 720;
+
+/// A grid: `mask[i]` 0 obstacle, 255 free, 128 goal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchGrid {
+    pub width: usize,
+    pub height: usize,
+    pub cells: Vec<u8>,
+}
+
+impl BenchGrid {
+    pub fn traversable(&self) -> Vec<u8> {
+        self.cells.iter().map(|&c| (c != 0) as u8).collect()
+    }
+    pub fn goal_sources(&self) -> Vec<(u32, f32)> {
+        self.cells.iter().enumerate().filter(|(_, &c)| c == 128).map(|(i, _)| (i as u32, 0.0)).collect()
+    }
+    pub fn write_pgm(&self, path: &Path) -> std::io::Result<()> {
+        let mut f = std::fs::File::create(path)?;
+        write!(f, "P5\n{} {}\n255\n", self.width, self.height)?;
+        f.write_all(&self.cells)
+    }
+    pub fn read_pgm(path: &Path) -> Result<BenchGrid, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let err = || format!("{}: not a binary PGM (P5, maxval 255)", path.display());
+        // Header: four whitespace-separated tokens.
+        let mut tokens = Vec::new();
+        let mut i = 0;
+        while tokens.len() < 4 && i < bytes.len() {
+            while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            let s = i;
+            while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+                i += 1;
+            }
+            tokens.push(String::from_utf8_lossy(&bytes[s..i]).to_string());
+        }
+        if tokens.len() < 4 || tokens[0] != "P5" || tokens[3] != "255" {
+            return Err(err());
+        }
+        let w: usize = tokens[1].parse().map_err(|_| err())?;
+        let h: usize = tokens[2].parse().map_err(|_| err())?;
+        let data = &bytes[i + 1..];
+        if data.len() != w * h {
+            return Err(format!("{}: {} data bytes for {w}x{h}", path.display(), data.len()));
+        }
+        Ok(BenchGrid { width: w, height: h, cells: data.to_vec() })
+    }
+}
+
+/// The benchmark grid: a 6 × 6 block of 6 m rooms (walls 2 cells thick, a 1 m door in each wall), 300 seeded
+/// furniture boxes, and a goal disk of radius 3 cells in a central room.
+pub fn fmm_grid(seed: u64) -> BenchGrid {
+    let n = GRID;
+    let mut g = vec![255u8; n * n];
+    let room = n / 6;
+    for k in 0..=6 {
+        let p = (k * room).min(n - 2);
+        for t in 0..n {
+            for d in 0..2 {
+                g[t * n + p + d] = 0; // vertical wall
+                g[(p + d) * n + t] = 0; // horizontal wall
+            }
+        }
+    }
+    // Doors in the middle of every wall segment between rooms.
+    for k in 1..6 {
+        let p = k * room;
+        for seg in 0..6 {
+            let mid = seg * room + room / 2;
+            for t in mid - 10..mid + 10 {
+                for d in 0..2 {
+                    g[t * n + p + d] = 255;
+                    g[(p + d) * n + t] = 255;
+                }
+            }
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for _ in 0..300 {
+        let (w, h) = (rng.random_range(6..30), rng.random_range(6..30));
+        let (x, y) = (rng.random_range(4..n - w - 4), rng.random_range(4..n - h - 4));
+        for yy in y..y + h {
+            for xx in x..x + w {
+                g[yy * n + xx] = 0;
+            }
+        }
+    }
+    let (cx, cy) = (room * 3 - room / 2, room * 3 - room / 2);
+    for dy in -6i32..=6 {
+        for dx in -6i32..=6 {
+            let i = (cy as i32 + dy) as usize * n + (cx as i32 + dx) as usize;
+            if dx * dx + dy * dy <= 9 {
+                g[i] = 128;
+            } else if g[i] == 0 {
+                g[i] = 255; // keep the goal's surroundings free
+            }
+        }
+    }
+    BenchGrid { width: n, height: n, cells: g }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * p).round() as usize] }
+}
+
+/// Time `runs` full-grid solves (after one warm-up) and print a report; returns the median (ms). With
+/// `write_field`, the last field is written as little-endian f32 (+∞ unreached).
+pub fn bench_fmm(grid: &BenchGrid, runs: usize, order: u8, write_field: Option<&Path>) -> Result<f64, String> {
+    let trav = grid.traversable();
+    let src = grid.goal_sources();
+    if src.is_empty() {
+        return Err("grid has no goal cells (value 128)".into());
+    }
+    let mut fmm = Fmm::new();
+    fmm.solve(grid.width, grid.height, &trav, &src, order, None);
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs.max(1) {
+        let t = Instant::now();
+        fmm.solve(grid.width, grid.height, &trav, &src, order, None);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let field = fmm.field();
+    let reached = field.iter().filter(|v| v.is_finite()).count();
+    let free = trav.iter().filter(|&&t| t != 0).count();
+    if let Some(p) = write_field {
+        let bytes: Vec<u8> = field.iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(p, bytes).map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    let med = median(&mut times.clone());
+    println!("grid: {}x{} ({free} traversable cells, {} goal cells, {reached} reached)", grid.width, grid.height, src.len());
+    println!("fmm: order {order}, bucket-queue narrow band, {} runs", times.len());
+    println!("fmm_ms: min {:.2}  median {med:.2}  max {:.2}", percentile(&mut times, 0.0), percentile(&mut times, 1.0));
+    println!("fmm_ms_median={med:.3}");
+    Ok(med)
+}
+
+/// Options of [`bench_agent`].
+pub struct AgentBench<'a> {
+    pub scene: &'a Path,
+    pub sim: SimConfig,
+    pub start: Vec3,
+    pub start_yaw_rad: f32,
+    pub steps: u32,
+    pub config: AgentConfig,
+}
+
+/// Run `mcnav-base` (ON episodes cycling through goal categories, each starting where the last ended) until
+/// `steps` agent steps are collected; print the per-stage medians; returns the median core step (ms).
+pub fn bench_agent(b: AgentBench) -> Result<f64, String> {
+    let scene = sim::scene::load(b.scene).map_err(|e| e.to_string())?;
+    let tris = scene.triangle_count();
+    let sim = Simulator::new(scene, b.sim.clone()).map_err(|e| e.to_string())?;
+    let renderer = sim.ctx.describe();
+    let cats = ["bed", "plant", "tv_monitor", "sofa", "chair", "toilet"];
+    let mut driver = EpisodeDriver::new(sim, b.start, b.start_yaw_rad, cats[0], true);
+    let mut agent = McnavBase::new(b.config.clone()).map_err(|e| e.0)?;
+    let (mut core, mut map, mut fr, mut plan, mut det, mut render) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut episodes = 0;
+    let mut total = 0u32;
+    while total < b.steps {
+        let cat = cats[episodes % cats.len()];
+        let pos = driver.sim.state.position;
+        let yaw = driver.sim.state.yaw_rad;
+        let sim = driver.sim;
+        driver = EpisodeDriver::new(sim, pos, yaw, cat, true);
+        agent.reset(&GoalSpec { task: Some(TaskKind::On), category: cat.into(), seed: episodes as u64, ..Default::default() }).map_err(|e| e.0)?;
+        episodes += 1;
+        let mut ep_steps = 0;
+        while total < b.steps && ep_steps < 500 {
+            let t = Instant::now();
+            driver.render().map_err(|e| e.0)?;
+            render.push(t.elapsed().as_secs_f64() * 1e3);
+            let a = agent.act(&driver.observation()).map_err(|e| e.0)?;
+            let s = *agent.timings().last().unwrap();
+            core.push(s.core_ms());
+            map.push(s.map_ms);
+            fr.push(s.frontier_ms);
+            plan.push(s.plan_ms);
+            det.push(s.detect_ms);
+            total += 1;
+            ep_steps += 1;
+            if a == Action::Stop {
+                break;
+            }
+            driver.apply(a);
+        }
+        agent.drain_events();
+    }
+    println!("scene: {} ({tris} triangles)", b.scene.display());
+    println!("renderer: {renderer}");
+    println!("sensor: {}x{}, perception: {}", b.sim.sensor.width, b.sim.sensor.height, b.config.perception.kind.as_str());
+    println!("steps: {total} in {episodes} episodes");
+    println!(
+        "median_ms: map {:.3}  frontier {:.3}  plan {:.3}  (detect {:.3}, render+readback {:.3}, excluded)",
+        median(&mut map),
+        median(&mut fr),
+        median(&mut plan),
+        median(&mut det),
+        median(&mut render)
+    );
+    let p90 = percentile(&mut core.clone(), 0.9);
+    let max = percentile(&mut core.clone(), 1.0);
+    let med = median(&mut core);
+    println!("core_step_ms: median {med:.3}  p90 {p90:.3}  max {max:.3}");
+    println!("step_ms_median={med:.3}");
+    Ok(med)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_round_trips_through_pgm_and_is_mostly_reachable() {
+        let g = fmm_grid(0);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("g.pgm");
+        g.write_pgm(&p).unwrap();
+        assert_eq!(BenchGrid::read_pgm(&p).unwrap(), g);
+        let mut f = Fmm::new();
+        let field = f.solve(g.width, g.height, &g.traversable(), &g.goal_sources(), 2, None);
+        let free = g.cells.iter().filter(|&&c| c != 0).count();
+        let reached = field.iter().filter(|v| v.is_finite()).count();
+        assert!(reached as f32 > 0.9 * free as f32, "{reached} of {free}");
+    }
+}

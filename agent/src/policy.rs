@@ -1,0 +1,745 @@
+//! [`McnavBase`]: the paper's base navigation system (§IV-B; ablation row a) as a [`sim::harness::Agent`].
+//!
+//! Per step: collision bookkeeping → depth integration into the semantic occupancy map → incremental
+//! frontier update → detection (every `detect_every` steps) with the masks projected into the semantic
+//! channels → decision → fast-marching plan → one discrete action.
+//!
+//! Decision, in order:
+//! 1. the initial look-around (`initial_spin_steps` left turns);
+//! 2. a goal candidate — detections of the goal category merged per object — overrides exploration once it is
+//!    eligible: ON/TN by category (≥ `min_detections` frames, or one frame within 2 m); IIN by category and
+//!    then keypoint verification against the goal image (`accept_inliers` anywhere; within
+//!    `verify_distance_m`, `reject_inliers` accepts at the stop distance and 3 close views below it reject).
+//!    The agent plans to the cells within the stop distance (`success_distance_m − stop_margin_m`) of the
+//!    candidate's mapped cells and stops there;
+//! 3. stuck recovery (after `stuck_collisions` failed forward moves: a random earlier position ≥ 0.8 m away as
+//!    a temporary goal, as UniGoal does);
+//! 4. exploration: the long-term goal is the nearest frontier cluster by FMM path length (skipping those nearer
+//!    than `min_goal_distance_m` when a farther one exists), re-chosen every `replan_interval_steps`, when
+//!    reached, when its frontier vanished, or when unreachable; goals reached without clearing their frontier,
+//!    unreachable, or without progress are blacklisted. No frontier left → go to the best remaining candidate,
+//!    else stop.
+//!
+//! Events (drained by the harness into the episode record): `reset`, `goal_seen`, `goal_detection`,
+//! `candidate_confirmed`, `candidate_rejected`, `long_term_goal`, `frontier_blacklisted`, `stuck_recovery`,
+//! `stop` (with its `reason`: `goal_reached`, `goal_close_unreachable`, `best_candidate_after_exploration`,
+//! `exploration_done`).
+
+use crate::config::{AgentConfig, PerceptionKind};
+use crate::mapping::frontier::Frontiers;
+use crate::mapping::SemanticMap;
+use crate::perception::keypoints::{self, Features, Gray};
+use crate::perception::{build_detector, Detection, Detector};
+use crate::planning::{action_toward, wrap_angle, yaw_of, Planner};
+use glam::Vec2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+use sim::body::Action;
+use sim::harness::{Agent, AgentError, AgentPose, GoalSpec, Observation, TaskKind};
+use std::time::Instant;
+
+/// Per-step wall time of the agent's stages (milliseconds).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTiming {
+    pub map_ms: f64,
+    pub frontier_ms: f64,
+    pub detect_ms: f64,
+    pub match_ms: f64,
+    pub plan_ms: f64,
+}
+
+impl StepTiming {
+    /// Map update + frontier update + plan (the navigation core, without perception).
+    pub fn core_ms(&self) -> f64 {
+        self.map_ms + self.frontier_ms + self.plan_ms
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Status {
+    Pending,
+    Confirmed,
+    Rejected,
+}
+
+#[derive(Clone, Debug)]
+struct Candidate {
+    id: u32,
+    cells: Vec<u32>,
+    centroid: Vec2,
+    detections: u32,
+    best_score: f32,
+    best_inliers: usize,
+    close_views: u32,
+    status: Status,
+    unreachable_steps: u32,
+    facing_attempts: u32,
+    seen_step: Option<u32>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct LongTermGoal {
+    cell: u32,
+    chosen_step: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Recovery {
+    cell: u32,
+    until_step: u32,
+}
+
+pub struct McnavBase {
+    cfg: AgentConfig,
+    map: SemanticMap,
+    frontiers: Frontiers,
+    planner: Planner,
+    detector: Box<dyn Detector>,
+    task: Option<TaskKind>,
+    category: String,
+    goal_features: Option<Features>,
+    candidates: Vec<Candidate>,
+    ltg: Option<LongTermGoal>,
+    blacklist: Vec<Vec2>,
+    recovery: Option<Recovery>,
+    events: Vec<Value>,
+    last_pose: Option<AgentPose>,
+    last_action: Option<Action>,
+    consecutive_collisions: u32,
+    collisions: u32,
+    trajectory: Vec<Vec2>,
+    spin_left: u32,
+    step: u32,
+    goal_seen: bool,
+    rng: ChaCha8Rng,
+    timings: Vec<StepTiming>,
+}
+
+fn fnv1a(bytes: impl IntoIterator<Item = u8>, mut h: u64) -> u64 {
+    for b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+impl McnavBase {
+    /// Build from a validated config; loads the detector (NanoDet: the ONNX model).
+    pub fn new(cfg: AgentConfig) -> Result<McnavBase, AgentError> {
+        cfg.validate().map_err(AgentError)?;
+        let detector = build_detector(&cfg.perception)?;
+        Ok(McnavBase::with_detector(cfg, detector))
+    }
+
+    /// Build with a given detector (tests, custom backends).
+    pub fn with_detector(cfg: AgentConfig, detector: Box<dyn Detector>) -> McnavBase {
+        let map = SemanticMap::new(&cfg.map);
+        let frontiers = Frontiers::new(cfg.map.size_cells);
+        let planner = Planner::new(cfg.map.size_cells, cfg.map.resolution_m, &cfg.planner);
+        McnavBase {
+            map,
+            frontiers,
+            planner,
+            detector,
+            task: None,
+            category: String::new(),
+            goal_features: None,
+            candidates: Vec::new(),
+            ltg: None,
+            blacklist: Vec::new(),
+            recovery: None,
+            events: Vec::new(),
+            last_pose: None,
+            last_action: None,
+            consecutive_collisions: 0,
+            collisions: 0,
+            trajectory: Vec::new(),
+            spin_left: cfg.initial_spin_steps,
+            step: 0,
+            goal_seen: false,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            timings: Vec::new(),
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &AgentConfig {
+        &self.cfg
+    }
+    pub fn map(&self) -> &SemanticMap {
+        &self.map
+    }
+    pub fn frontiers(&self) -> &Frontiers {
+        &self.frontiers
+    }
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+    /// Per-step timings of the current episode.
+    pub fn timings(&self) -> &[StepTiming] {
+        &self.timings
+    }
+
+    fn res(&self) -> f32 {
+        self.map.resolution_m
+    }
+
+    fn emit(&mut self, v: Value) {
+        self.events.push(v);
+    }
+
+    fn cell_xz(&self, cell: u32) -> Vec2 {
+        let s = self.map.size as i32;
+        self.map.cell_center(cell as i32 / s, cell as i32 % s)
+    }
+
+    fn cell_of_xz(&self, p: Vec2) -> Option<u32> {
+        let (r, c) = self.map.cell_of(p.x, p.y);
+        self.map.in_bounds(r, c).then(|| self.map.index(r, c) as u32)
+    }
+
+    fn nearest_cell_distance(&self, cand: &Candidate, p: Vec2) -> f32 {
+        cand.cells.iter().map(|&c| (self.cell_xz(c) - p).length()).fold(f32::INFINITY, f32::min)
+    }
+
+    fn blacklisted(&self, p: Vec2) -> bool {
+        let r = self.cfg.frontier.blacklist_radius_m;
+        self.blacklist.iter().any(|b| (*b - p).length() <= r)
+    }
+
+    /// Merge one goal-category detection into the candidates; returns the candidate index (None: too few
+    /// points, out of range, or on a rejected candidate).
+    fn add_goal_detection(&mut self, det: &Detection, pts: &[Vec2], pose: &AgentPose, inliers: Option<usize>) -> Option<usize> {
+        if pts.len() < 3 {
+            return None;
+        }
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        let centroid = pts.iter().copied().sum::<Vec2>() / pts.len() as f32;
+        let near = pts.iter().map(|p| (*p - agent).length()).fold(f32::INFINITY, f32::min);
+        if near > self.cfg.goal.max_candidate_distance_m {
+            return None;
+        }
+        let md = self.cfg.goal.merge_distance_m;
+        let hit = self.candidates.iter().position(|c| (c.centroid - centroid).length() <= md);
+        if let Some(k) = hit {
+            if self.candidates[k].status == Status::Rejected {
+                return None;
+            }
+        }
+        let mut cells: Vec<u32> = pts.iter().filter_map(|p| self.cell_of_xz(*p)).collect();
+        let k = match hit {
+            Some(k) => {
+                let c = &mut self.candidates[k];
+                let n = c.detections as f32;
+                c.centroid = (c.centroid * n + centroid) / (n + 1.0);
+                c.cells.append(&mut cells);
+                c.cells.sort_unstable();
+                c.cells.dedup();
+                c.cells.truncate(4000);
+                c.detections += 1;
+                c.best_score = c.best_score.max(det.score);
+                k
+            }
+            None => {
+                cells.sort_unstable();
+                cells.dedup();
+                let id = self.candidates.len() as u32;
+                self.candidates.push(Candidate {
+                    id,
+                    cells,
+                    centroid,
+                    detections: 1,
+                    best_score: det.score,
+                    best_inliers: 0,
+                    close_views: 0,
+                    status: Status::Pending,
+                    unreachable_steps: 0,
+                    facing_attempts: 0,
+                    seen_step: None,
+                });
+                self.candidates.len() - 1
+            }
+        };
+        let step = self.step;
+        let c = &mut self.candidates[k];
+        c.seen_step = Some(step);
+        if let Some(inl) = inliers {
+            c.best_inliers = c.best_inliers.max(inl);
+            if near <= self.cfg.goal.keypoints.verify_distance_m {
+                c.close_views += 1;
+            }
+        }
+        let cid = c.id;
+        if !self.goal_seen {
+            self.goal_seen = true;
+            self.emit(json!({"event": "goal_seen", "step": step, "candidate": cid, "distance_m": near, "score": det.score}));
+        }
+        self.emit(json!({
+            "event": "goal_detection", "step": step, "candidate": cid, "score": det.score, "distance_m": near,
+            "inliers": inliers, "source_instance": det.source_instance,
+        }));
+        // IIN verification.
+        if self.task == Some(TaskKind::Iin) {
+            let (accept, reject) = (self.cfg.goal.keypoints.accept_inliers, self.cfg.goal.keypoints.reject_inliers);
+            let (status, inl, close) = (self.candidates[k].status, self.candidates[k].best_inliers, self.candidates[k].close_views);
+            if status == Status::Pending && inl >= accept {
+                self.candidates[k].status = Status::Confirmed;
+                self.emit(json!({"event": "candidate_confirmed", "step": step, "candidate": cid, "inliers": inl}));
+            } else if status == Status::Pending && close >= 3 && inl < reject {
+                self.reject(k, "keypoints_below_threshold", json!(inl));
+            }
+        }
+        Some(k)
+    }
+
+    fn reject(&mut self, k: usize, reason: &str, detail: Value) {
+        self.candidates[k].status = Status::Rejected;
+        let id = self.candidates[k].id;
+        self.emit(json!({"event": "candidate_rejected", "step": self.step, "candidate": id, "reason": reason, "detail": detail}));
+    }
+
+    fn eligible(&self, c: &Candidate, agent: Vec2) -> bool {
+        match c.status {
+            Status::Rejected => false,
+            Status::Confirmed => true,
+            Status::Pending => match self.task {
+                Some(TaskKind::Iin) => true, // go and verify
+                _ => c.detections >= self.cfg.goal.min_detections || self.nearest_cell_distance(c, agent) < 2.0,
+            },
+        }
+    }
+
+    fn select_candidate(&self, agent: Vec2) -> Option<usize> {
+        let mut best: Option<(u8, f32, usize)> = None;
+        for (k, c) in self.candidates.iter().enumerate() {
+            if !self.eligible(c, agent) {
+                continue;
+            }
+            let rank = if c.status == Status::Confirmed { 0 } else { 1 };
+            let d = self.nearest_cell_distance(c, agent);
+            if best.is_none_or(|b| (rank, d) < (b.0, b.1)) {
+                best = Some((rank, d, k));
+            }
+        }
+        best.map(|b| b.2)
+    }
+
+    fn stop(&mut self, reason: &str, extra: Value) -> Action {
+        let explored = self.map.explored.iter().filter(|&&e| e != 0).count() as f32 * self.res() * self.res();
+        self.emit(json!({
+            "event": "stop", "step": self.step, "reason": reason, "detail": extra, "goal_seen": self.goal_seen,
+            "explored_m2": explored, "frontiers": self.frontiers.len(), "collisions": self.collisions,
+            "candidates": self.candidates.len(),
+        }));
+        Action::Stop
+    }
+
+    /// Go to candidate `k`; `None` when it cannot be pursued this step (rejected, or unreachable for now).
+    fn pursue(&mut self, k: usize, pose: &AgentPose, final_fallback: bool) -> Option<Action> {
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        let stop_d = self.cfg.stop_distance_m();
+        let d_near = self.nearest_cell_distance(&self.candidates[k], agent);
+        let is_iin = self.task == Some(TaskKind::Iin);
+        let cid = self.candidates[k].id;
+        if d_near <= stop_d {
+            let c = &self.candidates[k];
+            let kc = &self.cfg.goal.keypoints;
+            if !is_iin || c.status == Status::Confirmed || final_fallback {
+                let reason = if final_fallback && c.status != Status::Confirmed && is_iin { "best_candidate_after_exploration" } else { "goal_reached" };
+                return Some(self.stop(reason, json!({"candidate": cid, "distance_m": d_near, "detections": c.detections, "inliers": c.best_inliers})));
+            }
+            if c.best_inliers >= kc.reject_inliers {
+                self.candidates[k].status = Status::Confirmed;
+                let inl = self.candidates[k].best_inliers;
+                self.emit(json!({"event": "candidate_confirmed", "step": self.step, "candidate": cid, "inliers": inl, "close": true}));
+                return Some(self.stop("goal_reached", json!({"candidate": cid, "distance_m": d_near, "inliers": inl})));
+            }
+            // Face it to collect close views; give up after a few looks.
+            let seen_now = c.seen_step == Some(self.step);
+            let to = c.centroid - agent;
+            let a = action_toward(pose.yaw_rad, yaw_of(to.x, to.y), self.cfg.turn_deg);
+            if a == Action::MoveForward || seen_now {
+                self.candidates[k].facing_attempts += 1;
+            }
+            if self.candidates[k].facing_attempts > 3 || self.candidates[k].close_views >= 3 {
+                let inl = self.candidates[k].best_inliers;
+                self.reject(k, "keypoints_below_threshold_at_goal", json!(inl));
+                return None;
+            }
+            return Some(if a == Action::MoveForward { Action::TurnLeft } else { a });
+        }
+        let cells = self.candidates[k].cells.clone();
+        let radius = stop_d / self.res();
+        let plan = self.planner.plan(&self.map, pose, &cells, radius, self.cfg.turn_deg, &self.cfg.planner);
+        if let Some(a) = plan.action {
+            self.candidates[k].unreachable_steps = 0;
+            return Some(a);
+        }
+        // Unreachable (or no improving step): close enough counts; else wait, then give up.
+        if d_near <= self.cfg.goal.success_distance_m && (!is_iin || self.candidates[k].status == Status::Confirmed || final_fallback) {
+            return Some(self.stop("goal_close_unreachable", json!({"candidate": cid, "distance_m": d_near})));
+        }
+        self.candidates[k].unreachable_steps += 1;
+        if self.candidates[k].unreachable_steps > self.cfg.goal.unreachable_patience_steps || final_fallback {
+            self.reject(k, "unreachable", json!({"distance_m": d_near}));
+        }
+        None
+    }
+
+    /// A frontier target: for every cluster not blacklisted, its traversable cell nearest the centroid, with
+    /// its FMM path length from the agent. Returns (cell, path length m).
+    fn choose_frontier(&mut self, pose: &AgentPose) -> Option<(u32, f32)> {
+        let mut cells = Vec::new();
+        let mut owners = Vec::new();
+        let clusters: Vec<_> = self.frontiers.clusters().map(|c| (c.centroid, c.cells.clone())).collect();
+        for (k, (centroid, cl)) in clusters.iter().enumerate() {
+            let s = self.map.size as i32;
+            let cxz = self.map.cell_center(centroid.0.round() as i32, centroid.1.round() as i32);
+            if self.blacklisted(cxz) {
+                continue;
+            }
+            let _ = s;
+            for &c in cl {
+                cells.push(c);
+                owners.push(k);
+            }
+        }
+        if cells.is_empty() {
+            return None;
+        }
+        let dist = self.planner.distances_from_agent(&self.map, pose, &cells, &self.cfg.planner);
+        // Per cluster: the reachable cell nearest its centroid.
+        let mut per: Vec<Option<(f32, u32, f32)>> = vec![None; clusters.len()]; // (dist to centroid, cell, path)
+        for ((&c, &k), &d) in cells.iter().zip(&owners).zip(&dist) {
+            if !d.is_finite() {
+                continue;
+            }
+            let s = self.map.size as i32;
+            let (r, col) = ((c as i32 / s) as f32, (c as i32 % s) as f32);
+            let dc = ((r - clusters[k].0 .0).powi(2) + (col - clusters[k].0 .1).powi(2)).sqrt();
+            if per[k].is_none_or(|p| dc < p.0) {
+                per[k] = Some((dc, c, d));
+            }
+        }
+        let min_d = self.cfg.frontier.min_goal_distance_m;
+        let mut far: Option<(f32, u32)> = None;
+        let mut near: Option<(f32, u32)> = None;
+        for &(_, c, d) in per.iter().flatten() {
+            let slot = if d >= min_d { &mut far } else { &mut near };
+            if slot.is_none_or(|s| d < s.0) {
+                *slot = Some((d, c));
+            }
+        }
+        far.or(near).map(|(d, c)| (c, d))
+    }
+
+    fn ltg_valid(&self, cell: u32) -> bool {
+        // Some frontier cell within 3 cells of the target.
+        let s = self.map.size as i32;
+        let (r, c) = (cell as i32 / s, cell as i32 % s);
+        for dr in -3..=3 {
+            for dc in -3..=3 {
+                let (rr, cc) = (r + dr, c + dc);
+                if self.map.in_bounds(rr, cc) && self.frontiers.flag[self.map.index(rr, cc)] != 0 {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    fn blacklist_ltg(&mut self, reason: &str) {
+        if let Some(g) = self.ltg.take() {
+            let p = self.cell_xz(g.cell);
+            self.blacklist.push(p);
+            self.emit(json!({"event": "frontier_blacklisted", "step": self.step, "x": p.x, "z": p.y, "reason": reason}));
+        }
+    }
+
+    fn explore(&mut self, pose: &AgentPose) -> Action {
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        for attempt in 0..3 {
+            let need_new = match self.ltg {
+                None => true,
+                Some(g) => {
+                    let reached = (self.cell_xz(g.cell) - agent).length() <= self.cfg.frontier.reached_distance_m;
+                    if reached && self.ltg_valid(g.cell) {
+                        self.blacklist_ltg("reached_but_not_cleared");
+                        true
+                    } else {
+                        reached || self.step >= g.chosen_step + self.cfg.frontier.replan_interval_steps || !self.ltg_valid(g.cell)
+                    }
+                }
+            };
+            if need_new {
+                match self.choose_frontier(pose) {
+                    Some((cell, d)) => {
+                        let p = self.cell_xz(cell);
+                        let changed = self.ltg.is_none_or(|g| g.cell != cell);
+                        self.ltg = Some(LongTermGoal { cell, chosen_step: self.step });
+                        if changed {
+                            let n = self.frontiers.len();
+                            self.emit(json!({"event": "long_term_goal", "step": self.step, "x": p.x, "z": p.y, "path_m": d, "frontiers": n}));
+                        }
+                    }
+                    None => {
+                        self.ltg = None;
+                        // Exploration is over: the best remaining candidate, else stop.
+                        let best = self
+                            .candidates
+                            .iter()
+                            .enumerate()
+                            .filter(|(_, c)| c.status != Status::Rejected)
+                            .max_by(|a, b| (a.1.best_inliers, a.1.detections).cmp(&(b.1.best_inliers, b.1.detections)))
+                            .map(|(k, _)| k);
+                        if let Some(k) = best {
+                            if let Some(a) = self.pursue(k, pose, true) {
+                                return a;
+                            }
+                            continue;
+                        }
+                        return self.stop("exploration_done", json!({}));
+                    }
+                }
+            }
+            let g = self.ltg.unwrap();
+            let plan = self.planner.plan(&self.map, pose, &[g.cell], 3.0, self.cfg.turn_deg, &self.cfg.planner);
+            match plan.action {
+                Some(a) => return a,
+                None if plan.distance_m.is_finite() => {
+                    // Inside the goal disk: treat as reached.
+                    self.blacklist_ltg("reached_no_step");
+                }
+                None => self.blacklist_ltg("unreachable"),
+            }
+            let _ = attempt;
+        }
+        Action::TurnLeft
+    }
+
+    fn recovery_action(&mut self, pose: &AgentPose) -> Option<Action> {
+        let r = self.recovery?;
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        if self.step > r.until_step || (self.cell_xz(r.cell) - agent).length() < 0.15 {
+            self.recovery = None;
+            return None;
+        }
+        let plan = self.planner.plan(&self.map, pose, &[r.cell], 1.0, self.cfg.turn_deg, &self.cfg.planner);
+        if plan.action.is_none() {
+            self.recovery = None;
+        }
+        plan.action
+    }
+
+    fn start_recovery(&mut self, pose: &AgentPose) {
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        for _ in 0..100 {
+            if self.trajectory.is_empty() {
+                break;
+            }
+            let p = self.trajectory[self.rng.random_range(0..self.trajectory.len())];
+            if (p - agent).length() >= 0.8 {
+                if let Some(cell) = self.cell_of_xz(p) {
+                    self.recovery = Some(Recovery { cell, until_step: self.step + 20 });
+                    self.emit(json!({"event": "stuck_recovery", "step": self.step, "x": p.x, "z": p.y}));
+                    return;
+                }
+            }
+        }
+        // Nowhere to go back to: turn away.
+        self.emit(json!({"event": "stuck_recovery", "step": self.step, "x": null, "z": null}));
+    }
+
+    fn decide(&mut self, pose: &AgentPose) -> Action {
+        if self.spin_left > 0 {
+            self.spin_left -= 1;
+            return Action::TurnLeft;
+        }
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        for _ in 0..3 {
+            let Some(k) = self.select_candidate(agent) else { break };
+            match self.pursue(k, pose, false) {
+                Some(a) => return a,
+                None => {
+                    if self.candidates[k].status != Status::Rejected {
+                        break; // unreachable for now: explore meanwhile
+                    }
+                }
+            }
+        }
+        if self.consecutive_collisions >= self.cfg.planner.stuck_collisions && self.recovery.is_none() {
+            self.consecutive_collisions = 0;
+            self.start_recovery(pose);
+            if self.recovery.is_none() {
+                return if self.rng.random::<bool>() { Action::TurnLeft } else { Action::TurnRight };
+            }
+        }
+        if let Some(a) = self.recovery_action(pose) {
+            return a;
+        }
+        // No progress watchdog on the current frontier.
+        let n = self.cfg.planner.no_progress_steps as usize;
+        if self.ltg.is_some() && self.trajectory.len() > n {
+            let past = self.trajectory[self.trajectory.len() - 1 - n];
+            let moved = self.trajectory[self.trajectory.len() - n..].iter().map(|p| (*p - past).length()).fold(0.0f32, f32::max);
+            let g = self.ltg.unwrap();
+            if moved < self.cfg.planner.no_progress_m && self.step >= g.chosen_step + n as u32 {
+                self.blacklist_ltg("no_progress");
+            }
+        }
+        self.explore(pose)
+    }
+
+    fn episode_seed(&self, goal: &GoalSpec) -> u64 {
+        let mut h = fnv1a(goal.category.bytes(), 0xcbf2_9ce4_8422_2325 ^ self.cfg.seed ^ goal.seed.rotate_left(17));
+        if let Some(t) = &goal.text {
+            h = fnv1a(t.bytes(), h);
+        }
+        if let Some(img) = &goal.image {
+            h = fnv1a(img.rgb.iter().step_by(97).copied(), h);
+        }
+        if let Some(task) = goal.task {
+            h = fnv1a(task.as_str().bytes(), h);
+        }
+        h
+    }
+}
+
+impl Agent for McnavBase {
+    fn name(&self) -> &str {
+        "mcnav-base"
+    }
+
+    fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
+        let base = self.cfg.map.semantic_categories.clone();
+        self.map.reset(&base, Some(&goal.category));
+        self.frontiers.reset();
+        self.planner.reset();
+        let seed = self.episode_seed(goal);
+        self.detector.reset(seed);
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.task = goal.task;
+        self.category = goal.category.clone();
+        self.goal_features = match (&goal.image, goal.task) {
+            (Some(img), Some(TaskKind::Iin)) if img.width > 0 && img.height > 0 => {
+                let g = Gray::from_rgb(&img.rgb, img.width as usize, img.height as usize);
+                Some(keypoints::extract(&g, &self.cfg.goal.keypoints))
+            }
+            _ => None,
+        };
+        self.candidates.clear();
+        self.ltg = None;
+        self.blacklist.clear();
+        self.recovery = None;
+        self.events.clear();
+        self.last_pose = None;
+        self.last_action = None;
+        self.consecutive_collisions = 0;
+        self.collisions = 0;
+        self.trajectory.clear();
+        self.spin_left = self.cfg.initial_spin_steps;
+        self.step = 0;
+        self.goal_seen = false;
+        self.timings.clear();
+        let kp = self.goal_features.as_ref().map(|f| f.keypoints.len());
+        self.emit(json!({
+            "event": "reset", "agent": "mcnav-base", "task": goal.task.map(|t| t.as_str()), "category": goal.category,
+            "perception": self.cfg.perception.kind.as_str(), "goal_image_keypoints": kp,
+            "semantic_channels": self.map.categories,
+        }));
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+        let n = (obs.width * obs.height) as usize;
+        if obs.depth.len() != n || obs.rgb.len() != 3 * n {
+            return Err(AgentError(format!("observation buffers do not match {}x{}", obs.width, obs.height)));
+        }
+        self.step = obs.step;
+        let pose = obs.pose;
+        let mut t = StepTiming::default();
+        let t0 = Instant::now();
+        // Collision map: a forward move that did not move.
+        if let (Some(Action::MoveForward), Some(prev)) = (self.last_action, self.last_pose) {
+            let moved = Vec2::new(pose.position.x - prev.position.x, pose.position.z - prev.position.z).length();
+            if obs.collided || moved < self.cfg.planner.collision_threshold_m {
+                self.consecutive_collisions += 1;
+                self.collisions += 1;
+                let width = (0.15 + 0.1 * (self.consecutive_collisions as f32 - 1.0)).min(0.35);
+                self.planner.mark_collision(&self.map, &prev, self.cfg.body_radius_m, width, 0.1);
+            } else {
+                self.consecutive_collisions = 0;
+            }
+        }
+        // Map.
+        let stats = self.map.integrate_depth(obs.depth, obs.sensor, &pose, &self.cfg.map);
+        self.planner.add_obstacles(&stats.new_obstacles);
+        self.map.update_agent(&pose, self.cfg.body_radius_m);
+        self.trajectory.push(Vec2::new(pose.position.x, pose.position.z));
+        let t1 = Instant::now();
+        t.map_ms = (t1 - t0).as_secs_f64() * 1e3;
+        // Frontiers.
+        let changed = self.map.take_changed();
+        self.frontiers.update(&self.map, changed, &self.cfg.frontier);
+        let t2 = Instant::now();
+        t.frontier_ms = (t2 - t1).as_secs_f64() * 1e3;
+        // Detection.
+        if obs.step % self.cfg.perception.detect_every == 0 {
+            let vocab = self.map.categories.clone();
+            let dets = self.detector.detect(obs, &vocab)?;
+            let t3 = Instant::now();
+            t.detect_ms = (t3 - t2).as_secs_f64() * 1e3;
+            let mut view_feats: Option<Features> = None;
+            for det in &dets {
+                let pts = self.map.integrate_detection(&det.mask, &det.category, obs.depth, obs.sensor, &pose, &self.cfg.map, 2);
+                if det.category != self.category || self.category.is_empty() {
+                    continue;
+                }
+                let inliers = match &self.goal_features {
+                    Some(gf) => {
+                        let tm = Instant::now();
+                        if view_feats.is_none() {
+                            let g = Gray::from_rgb(obs.rgb, obs.width as usize, obs.height as usize);
+                            view_feats = Some(keypoints::extract(&g, &self.cfg.goal.keypoints));
+                        }
+                        let vf = view_feats.as_ref().unwrap();
+                        let pad = 16;
+                        let b = det.bbox;
+                        let region = [b[0].saturating_sub(pad), b[1].saturating_sub(pad), (b[2] + pad).min(obs.width), (b[3] + pad).min(obs.height)];
+                        let (_, inl) = keypoints::match_score(gf, vf, Some(region), &self.cfg.goal.keypoints);
+                        t.match_ms += tm.elapsed().as_secs_f64() * 1e3;
+                        Some(inl)
+                    }
+                    None => None,
+                };
+                self.add_goal_detection(det, &pts, &pose, inliers);
+            }
+        }
+        // Decide and plan.
+        let t4 = Instant::now();
+        let action = self.decide(&pose);
+        t.plan_ms = t4.elapsed().as_secs_f64() * 1e3;
+        self.timings.push(t);
+        self.last_action = Some(action);
+        self.last_pose = Some(pose);
+        Ok(action)
+    }
+
+    fn drain_events(&mut self) -> Vec<Value> {
+        std::mem::take(&mut self.events)
+    }
+}
+
+/// Whether a config's perception needs the oracle sensor (for the harness to check before running).
+pub fn needs_oracle(cfg: &AgentConfig) -> bool {
+    cfg.perception.kind == PerceptionKind::Oracle
+}
+
+/// Wrap an angle difference (re-exported for callers that turn toward things).
+pub fn angle_diff(a: f32, b: f32) -> f32 {
+    wrap_angle(a - b)
+}
+
+#[cfg(test)]
+mod sim_tests;

@@ -1,0 +1,154 @@
+//! End-to-end tests in rendered scenes (software Vulkan/GL renderer, as the sim crate's render tests use).
+
+use super::*;
+use crate::config::{AgentConfig, PerceptionKind};
+use crate::driver::EpisodeDriver;
+use crate::perception::nanodet::NanodetDetector;
+use glam::Vec3;
+use sim::render::Backend;
+use sim::scene::{Instance, SemanticScene};
+use sim::scene::shapes::{box_mesh, floor_quad, scene_from};
+use sim::scene::{Aabb, Scene};
+use sim::sensor::SensorSpec;
+use sim::simulator::{SimConfig, Simulator};
+use std::path::Path;
+
+fn sim_config(width: u32, height: u32) -> SimConfig {
+    SimConfig { sensor: SensorSpec { width, height, ..SensorSpec::default() }, backend: Backend::Auto, ..SimConfig::default() }
+}
+
+/// A 1.5 m wide, 10 m long corridor along −Z with a chair (instance 1) at its far end.
+fn corridor() -> (Scene, Aabb) {
+    let chair = Aabb { min: Vec3::new(-0.3, 0.0, -8.6), max: Vec3::new(0.3, 0.9, -8.0) };
+    let meshes = vec![
+        floor_quad(-1.0, -10.0, 1.0, 1.5, 0.0, 0),
+        box_mesh(Vec3::new(-0.95, 0.0, -10.0), Vec3::new(-0.75, 2.5, 1.5), 1, 0),
+        box_mesh(Vec3::new(0.75, 0.0, -10.0), Vec3::new(0.95, 2.5, 1.5), 1, 0),
+        box_mesh(Vec3::new(-1.0, 0.0, -9.2), Vec3::new(1.0, 2.5, -9.0), 1, 0),
+        box_mesh(Vec3::new(-1.0, 0.0, 1.0), Vec3::new(1.0, 2.5, 1.2), 1, 0),
+        box_mesh(chair.min, chair.max, 2, 1),
+    ];
+    let mut s = scene_from(meshes, &[[0.6, 0.6, 0.6, 1.0], [0.85, 0.8, 0.7, 1.0], [0.7, 0.2, 0.2, 1.0]]);
+    s.semantics = SemanticScene {
+        instances: vec![Instance { id: 1, category: "chair".into(), raw_category: "chair".into(), name: "chair_1".into(), region: None, aabb: chair, attributes: Default::default() }],
+        regions: vec![],
+    };
+    (s, chair)
+}
+
+fn aabb_distance_2d(b: &Aabb, p: Vec3) -> f32 {
+    let dx = (b.min.x - p.x).max(0.0).max(p.x - b.max.x);
+    let dz = (b.min.z - p.z).max(0.0).max(p.z - b.max.z);
+    (dx * dx + dz * dz).sqrt()
+}
+
+#[test]
+fn policy_reaches_a_goal_in_a_corridor() {
+    let (scene, chair) = corridor();
+    let sim = Simulator::new(scene, sim_config(320, 240)).expect("renderer (lavapipe or llvmpipe) must be available");
+    let mut driver = EpisodeDriver::new(sim, Vec3::new(0.0, 0.0, 0.0), 0.0, "chair", true);
+    let mut cfg = AgentConfig::default();
+    cfg.perception.kind = PerceptionKind::Oracle;
+    let mut agent = McnavBase::new(cfg).unwrap();
+    let goal = GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() };
+    let actions = driver.run(&mut agent, &goal, 200).unwrap();
+    let events = agent.drain_events();
+    let end = driver.sim.state.position;
+    let d = aabb_distance_2d(&chair, end);
+    let stop = events.iter().find(|e| e["event"] == "stop").cloned();
+    assert_eq!(actions.last(), Some(&Action::Stop), "never stopped; {} actions, end {end:?}", actions.len());
+    assert!(d < 1.0, "stopped {d:.2} m from the chair at {end:?}; stop event {stop:?}");
+    assert_eq!(stop.unwrap()["reason"], "goal_reached");
+    assert!(events.iter().any(|e| e["event"] == "goal_seen"));
+    // Spin (12) + about 7.5 m / 0.25 m of forward moves, with little waste.
+    assert!(actions.len() < 80, "{} actions", actions.len());
+    let t = agent.timings();
+    let mut core: Vec<f64> = t.iter().map(|s| s.core_ms()).collect();
+    core.sort_by(f64::total_cmp);
+    eprintln!("corridor: {} steps, stop {d:.2} m from the chair, median core step {:.2} ms", actions.len(), core[core.len() / 2]);
+}
+
+#[test]
+fn exploration_ends_when_no_frontier_is_left() {
+    // The corridor without any chair: the agent explores it, finds no goal and stops for lack of frontiers.
+    let (mut scene, _) = corridor();
+    scene.meshes.pop();
+    scene.semantics.instances.clear();
+    let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
+    let mut driver = EpisodeDriver::new(sim, Vec3::ZERO, 0.0, "chair", true);
+    let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
+    let goal = GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() };
+    let actions = driver.run(&mut agent, &goal, 300).unwrap();
+    let events = agent.drain_events();
+    let stop = events.iter().find(|e| e["event"] == "stop").expect("stops");
+    assert_eq!(stop["reason"], "exploration_done", "{stop}");
+    assert!(!events.iter().any(|e| e["event"] == "goal_seen"));
+    assert!(actions.len() < 300);
+    // It went down the corridor before concluding.
+    assert!(driver.sim.state.position.z < -4.0, "{:?}", driver.sim.state.position);
+}
+
+fn flat_path() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/synthetic_flat/synthetic_flat.obj"))
+}
+
+/// Render the bundled flat from a pose and run NanoDet on it: (category, score, box, instance at the box
+/// centre, IoU of the box with that instance's pixel box).
+fn nanodet_on_flat(det: &mut NanodetDetector, position: Vec3, yaw_deg: f32) -> Vec<(String, f32, [u32; 4], Option<u32>, f32)> {
+    let scene = sim::scene::load(flat_path()).unwrap();
+    let sim = Simulator::new(scene, sim_config(640, 480)).unwrap();
+    let mut driver = EpisodeDriver::new(sim, position, yaw_deg.to_radians(), "chair", true);
+    driver.render().unwrap();
+    let obs = driver.observation();
+    let vocab: Vec<String> = AgentConfig::default().map.semantic_categories;
+    let dets = det.detect(&obs, &vocab).unwrap();
+    let ids = obs.oracle.unwrap().instance_ids;
+    dets.into_iter()
+        .map(|d| {
+            // The instance most of the box's centre region shows.
+            let (cx, cy) = ((d.bbox[0] + d.bbox[2]) / 2, (d.bbox[1] + d.bbox[3]) / 2);
+            let id = ids[(cy * obs.width + cx) as usize];
+            let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+            for (i, &v) in ids.iter().enumerate() {
+                if v == id {
+                    let (x, y) = (i as u32 % obs.width, i as u32 / obs.width);
+                    (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+                }
+            }
+            let b = d.bbox;
+            let iw = (b[2].min(x1) as f32 - b[0].max(x0) as f32).max(0.0);
+            let ih = (b[3].min(y1) as f32 - b[1].max(y0) as f32).max(0.0);
+            let area = |a: [u32; 4]| ((a[2] - a[0]) * (a[3] - a[1])) as f32;
+            let iou = if id == 0 { 0.0 } else { iw * ih / (area(b) + area([x0, y0, x1, y1]) - iw * ih) };
+            (d.category, d.score, d.bbox, (id != 0).then_some(id), iou)
+        })
+        .collect()
+}
+
+#[test]
+fn nanodet_loads_quickly_and_finds_objects_in_the_bundled_flat() {
+    let t = std::time::Instant::now();
+    let mut det = NanodetDetector::load(&Default::default()).expect("vendored model");
+    let load_s = t.elapsed().as_secs_f32();
+    assert!(load_s < 10.0, "load took {load_s:.1} s");
+    let scene = sim::scene::load(flat_path()).unwrap();
+    let cat_of = |id: u32| scene.semantics.instance(id).map(|i| i.category.clone()).unwrap_or_default();
+    let mut found = Vec::new();
+    for (pos, yaw) in FLAT_VIEWS {
+        let dets = nanodet_on_flat(&mut det, Vec3::from(*pos), *yaw);
+        eprintln!("view {pos:?} yaw {yaw}: {dets:?}");
+        for (cat, score, _, id, iou) in dets {
+            if let Some(id) = id {
+                if cat_of(id) == cat {
+                    assert!(iou > 0.5, "{cat} box poorly aligned with the instance (IoU {iou:.2})");
+                    found.push((cat, score));
+                }
+            }
+        }
+    }
+    eprintln!("nanodet: load {load_s:.2} s; true detections {found:?}");
+    assert!(found.iter().any(|(c, _)| c == "chair" || c == "bed" || c == "plant"), "no chair, bed or plant found: {found:?}");
+}
+
+/// Views of the bundled flat (body position, yaw in degrees) facing its chairs, plant and bed.
+const FLAT_VIEWS: &[([f32; 3], f32)] = &[([2.7, 0.0, 3.8], 0.0), ([3.0, 0.0, 2.5], 60.0), ([6.3, 0.0, 2.8], -130.0), ([6.2, 0.0, 2.5], 0.0)];

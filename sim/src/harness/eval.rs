@@ -1,0 +1,418 @@
+//! The evaluation runner: a dataset × a profile × an agent → `results/<run>/`.
+//!
+//! Writes `config.toml` (the configuration in force), `episodes.jsonl` (one record per finished episode,
+//! appended and flushed, so a rerun resumes; rewritten sorted by episode key at the end, so the file does not
+//! depend on the thread count), `summary.json` and `summary.md`. Episodes run in parallel, grouped by scene so
+//! each worker loads a scene once per group. An agent that errors or panics fails that episode only.
+
+use super::runner::{run_episode, EpisodeRecord, EpisodeRun, Outcome, SceneWorld};
+use super::{Agent, TaskKind};
+use crate::render::Backend;
+use crate::simulator::SimConfig;
+use crate::task::{resolve_scene, Dataset, Episode, Profile};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// What a run is, as saved in `config.toml`. Two runs with equal configs (shard aside) can be merged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub profile_name: String,
+    pub agent: String,
+    pub episodes: String,
+    pub scenes: String,
+    pub seed: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limit: Option<usize>,
+    /// `[index, count]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<[usize; 2]>,
+    /// Backends and models the agent uses (perception, VLM), as the agent reports them.
+    #[serde(default)]
+    pub backends: BTreeMap<String, String>,
+    pub profile: Profile,
+}
+
+impl RunConfig {
+    pub fn same_run_as(&self, o: &RunConfig) -> bool {
+        let strip = |c: &RunConfig| RunConfig { shard: None, ..c.clone() };
+        strip(self) == strip(o)
+    }
+}
+
+/// Everything `evaluate` needs besides the agent factory.
+pub struct EvalOptions {
+    pub config: RunConfig,
+    pub out_dir: PathBuf,
+    pub jobs: usize,
+    pub backend: Backend,
+    pub navmesh_cache: Option<PathBuf>,
+}
+
+/// Aggregates: plain means over episodes (habitat-lab `benchmark.py`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Aggregate {
+    pub num_episodes: usize,
+    pub success: f64,
+    pub spl: f64,
+    pub soft_spl: f64,
+    /// Mean over episodes whose final distance is finite.
+    pub distance_to_goal: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub task: Option<TaskKind>,
+    pub agent: String,
+    pub profile: String,
+    #[serde(flatten)]
+    pub overall: Aggregate,
+    pub per_category: BTreeMap<String, Aggregate>,
+    pub per_scene: BTreeMap<String, Aggregate>,
+    pub outcomes: BTreeMap<String, usize>,
+    pub backends: BTreeMap<String, String>,
+}
+
+pub fn aggregate<'a>(recs: impl Iterator<Item = &'a EpisodeRecord>) -> Aggregate {
+    let mut a = Aggregate::default();
+    let mut dn = 0usize;
+    for r in recs {
+        a.num_episodes += 1;
+        a.success += r.success as f64;
+        a.spl += r.spl as f64;
+        a.soft_spl += r.soft_spl as f64;
+        if let Some(d) = r.distance_to_goal {
+            a.distance_to_goal += d as f64;
+            dn += 1;
+        }
+    }
+    if a.num_episodes > 0 {
+        let n = a.num_episodes as f64;
+        a.success /= n;
+        a.spl /= n;
+        a.soft_spl /= n;
+    }
+    if dn > 0 {
+        a.distance_to_goal /= dn as f64;
+    }
+    a
+}
+
+pub fn summarize(cfg: &RunConfig, recs: &[EpisodeRecord]) -> Summary {
+    let mut by_cat: BTreeMap<String, Vec<&EpisodeRecord>> = BTreeMap::new();
+    let mut by_scene: BTreeMap<String, Vec<&EpisodeRecord>> = BTreeMap::new();
+    let mut outcomes = BTreeMap::new();
+    for r in recs {
+        by_cat.entry(r.object_category.clone()).or_default().push(r);
+        by_scene.entry(r.key.split(':').next().unwrap_or("").to_string()).or_default().push(r);
+        *outcomes.entry(serde_json::to_value(r.outcome).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()).or_insert(0) += 1;
+    }
+    Summary {
+        task: Some(cfg.profile.task),
+        agent: cfg.agent.clone(),
+        profile: cfg.profile_name.clone(),
+        overall: aggregate(recs.iter()),
+        per_category: by_cat.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
+        per_scene: by_scene.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
+        outcomes,
+        backends: cfg.backends.clone(),
+    }
+}
+
+/// `summary.md`: the paper's Table 1 layout (SR and SPL per task, in percent), then breakdowns.
+pub fn summary_markdown(s: &Summary) -> String {
+    let mut md = String::new();
+    let pct = |x: f64| format!("{:.1}", 100.0 * x);
+    let (mut cols, task) = (["–", "–", "–", "–", "–", "–"].map(String::from), s.task.unwrap_or(TaskKind::On));
+    let k = match task {
+        TaskKind::Iin => 0,
+        TaskKind::Tn => 2,
+        TaskKind::On => 4,
+    };
+    cols[k] = pct(s.overall.success);
+    cols[k + 1] = pct(s.overall.spl);
+    md.push_str(&format!("# {} on {} ({} episodes)\n\n", s.agent, s.profile, s.overall.num_episodes));
+    md.push_str("| Method | IIN SR | IIN SPL | TN SR | TN SPL | ON SR | ON SPL |\n|---|---|---|---|---|---|---|\n");
+    md.push_str(&format!("| {} | {} |\n\n", s.agent, cols.join(" | ")));
+    md.push_str(&format!(
+        "SoftSPL {:.3}, mean final distance to goal {:.2} m.\n\nBackends: {}\n\n",
+        s.overall.soft_spl,
+        s.overall.distance_to_goal,
+        s.backends.iter().map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join("; ")
+    ));
+    md.push_str("| category | episodes | SR | SPL | SoftSPL |\n|---|---|---|---|---|\n");
+    for (c, a) in &s.per_category {
+        md.push_str(&format!("| {c} | {} | {} | {} | {:.3} |\n", a.num_episodes, pct(a.success), pct(a.spl), a.soft_spl));
+    }
+    md.push_str("\n| scene | episodes | SR | SPL |\n|---|---|---|---|\n");
+    for (c, a) in &s.per_scene {
+        md.push_str(&format!("| {c} | {} | {} | {} |\n", a.num_episodes, pct(a.success), pct(a.spl)));
+    }
+    md.push_str("\n| outcome | episodes |\n|---|---|\n");
+    for (o, n) in &s.outcomes {
+        md.push_str(&format!("| {o} | {n} |\n"));
+    }
+    md
+}
+
+/// Read `episodes.jsonl`, ignoring a truncated last line (a run killed mid-write).
+pub fn read_records(path: &Path) -> Result<Vec<EpisodeRecord>, String> {
+    let Ok(f) = std::fs::File::open(path) else { return Ok(Vec::new()) };
+    let mut out = Vec::new();
+    let lines: Vec<String> = std::io::BufReader::new(f).lines().map_while(Result::ok).collect();
+    let n = lines.len();
+    for (i, l) in lines.into_iter().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<EpisodeRecord>(&l) {
+            Ok(r) => out.push(r),
+            Err(_) if i + 1 == n => {} // torn last line: that episode reruns
+            Err(e) => return Err(format!("{}: line {}: {e}", path.display(), i + 1)),
+        }
+    }
+    Ok(out)
+}
+
+/// Write records sorted by key, atomically.
+pub fn write_records_sorted(path: &Path, recs: &mut Vec<EpisodeRecord>) -> Result<(), String> {
+    recs.sort_by(|a, b| a.key.cmp(&b.key));
+    let mut text = String::new();
+    for r in recs.iter() {
+        text.push_str(&serde_json::to_string(r).map_err(|e| e.to_string())?);
+        text.push('\n');
+    }
+    let tmp = path.with_extension("jsonl.tmp");
+    std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Write summary.json and summary.md for these records.
+pub fn write_summary(dir: &Path, cfg: &RunConfig, recs: &[EpisodeRecord]) -> Result<Summary, String> {
+    let s = summarize(cfg, recs);
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    std::fs::write(dir.join("summary.md"), summary_markdown(&s)).map_err(|e| e.to_string())?;
+    Ok(s)
+}
+
+/// Seed of one episode: a hash of the run seed and the episode key.
+pub fn episode_seed(run_seed: u64, key: &str) -> u64 {
+    use sha2::{Digest, Sha256};
+    let d = Sha256::new().chain_update(run_seed.to_le_bytes()).chain_update(key.as_bytes()).finalize();
+    u64::from_le_bytes(d[..8].try_into().unwrap())
+}
+
+/// The episodes of a run, in order: sorted by key, then `limit`, then the shard's share (every N-th).
+pub fn select_episodes(ds: &Dataset, limit: Option<usize>, shard: Option<[usize; 2]>) -> Vec<Episode> {
+    let mut eps = ds.episodes.clone();
+    eps.sort_by(|a, b| a.key().cmp(&b.key()));
+    if let Some(l) = limit {
+        eps.truncate(l);
+    }
+    if let Some([i, n]) = shard {
+        eps = eps.into_iter().enumerate().filter(|(k, _)| k % n == i).map(|(_, e)| e).collect();
+    }
+    eps
+}
+
+/// A progress report after each finished episode.
+pub struct Progress<'a> {
+    pub done: usize,
+    pub total: usize,
+    pub record: &'a EpisodeRecord,
+    pub success_rate: f64,
+    pub spl: f64,
+    pub eta_s: f64,
+}
+
+/// Run (or resume) an evaluation. `make_agent` builds one agent per worker.
+pub fn evaluate(
+    opts: &EvalOptions,
+    make_agent: &(dyn Fn() -> Result<Box<dyn Agent>, String> + Sync),
+    interrupt: &AtomicBool,
+    on_progress: &(dyn Fn(&Progress) + Sync),
+) -> Result<Summary, String> {
+    let cfg = &opts.config;
+    let ds = Dataset::load(Path::new(&cfg.episodes)).map_err(|e| e.to_string())?;
+    check_task(&ds, cfg.profile.task, &cfg.episodes)?;
+    let episodes = select_episodes(&ds, cfg.limit, cfg.shard);
+    let dir = &opts.out_dir;
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let cfg_path = dir.join("config.toml");
+    if cfg_path.is_file() {
+        let old: RunConfig = toml::from_str(&std::fs::read_to_string(&cfg_path).map_err(|e| e.to_string())?)
+            .map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+        if old != *cfg {
+            return Err(format!("{} holds a run with another configuration; resume only with the same options, or choose a new --out", dir.display()));
+        }
+    } else {
+        std::fs::write(&cfg_path, toml::to_string_pretty(cfg).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    }
+    let jsonl = dir.join("episodes.jsonl");
+    let mut done_recs = read_records(&jsonl)?;
+    let wanted: BTreeSet<String> = episodes.iter().map(Episode::key).collect();
+    done_recs.retain(|r| wanted.contains(&r.key));
+    let mut seen = BTreeSet::new();
+    done_recs.retain(|r| seen.insert(r.key.clone()));
+    // Rewrite without a torn last line before appending.
+    write_records_sorted(&jsonl, &mut done_recs)?;
+    let todo: Vec<&Episode> = episodes.iter().filter(|e| !seen.contains(&e.key())).collect();
+    let mut groups: BTreeMap<String, Vec<&Episode>> = BTreeMap::new();
+    for e in todo {
+        groups.entry(e.scene_id.clone()).or_default().push(e);
+    }
+    let queue = Mutex::new(groups.into_iter().rev().collect::<Vec<_>>());
+    let writer = Mutex::new(std::fs::OpenOptions::new().append(true).open(&jsonl).map_err(|e| format!("{}: {e}", jsonl.display()))?);
+    let stats = Mutex::new((done_recs.len(), done_recs.iter().map(|r| (r.success as f64, r.spl as f64)).fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1))));
+    let total = episodes.len();
+    let started = Instant::now();
+    let fresh_done = AtomicUsize::new(0);
+    let first_error: Mutex<Option<String>> = Mutex::new(None);
+    let scenes_root = PathBuf::from(&cfg.scenes);
+
+    std::thread::scope(|s| {
+        for _ in 0..opts.jobs.max(1) {
+            s.spawn(|| {
+                let mut agent = match make_agent() {
+                    Ok(a) => a,
+                    Err(e) => {
+                        first_error.lock().unwrap().get_or_insert(format!("agent: {e}"));
+                        interrupt.store(true, Ordering::Relaxed);
+                        return;
+                    }
+                };
+                loop {
+                    if interrupt.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let Some((scene_id, eps)) = queue.lock().unwrap().pop() else { return };
+                    let world = resolve_scene(&scenes_root, &scene_id).and_then(|p| {
+                        let scene = crate::scene::load(&p).map_err(|e| e.to_string())?;
+                        let sc = SimConfig { backend: opts.backend, navmesh_cache: opts.navmesh_cache.clone(), ..Default::default() };
+                        SceneWorld::new(scene, &cfg.profile, sc)
+                    });
+                    let (mut world, scene_error) = match world {
+                        Ok(w) => (Some(w), String::new()),
+                        Err(e) => {
+                            log::error!("scene {scene_id}: {e}");
+                            (None, format!("scene failed to load: {e}"))
+                        }
+                    };
+                    for ep in eps {
+                        let key = ep.key();
+                        let seed = episode_seed(cfg.seed, &key);
+                        let rec = match world.as_mut() {
+                            Some(w) => {
+                                let text = ep.goal_key().and_then(|k| ds.text_goals.get(&k));
+                                let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed, interrupt };
+                                match run_episode(w, agent.as_mut(), &run) {
+                                    Some(r) => r,
+                                    None => return,
+                                }
+                            }
+                            None => failed_record(ep, &cfg.profile, agent.name(), seed, &scene_error),
+                        };
+                        let line = serde_json::to_string(&rec).unwrap_or_default();
+                        {
+                            let mut w = writer.lock().unwrap();
+                            if let Err(e) = writeln!(w, "{line}").and_then(|_| w.flush()) {
+                                first_error.lock().unwrap().get_or_insert(format!("{}: {e}", jsonl.display()));
+                                interrupt.store(true, Ordering::Relaxed);
+                                return;
+                            }
+                        }
+                        let fd = fresh_done.fetch_add(1, Ordering::Relaxed) + 1;
+                        let mut st = stats.lock().unwrap();
+                        st.0 += 1;
+                        st.1 .0 += rec.success as f64;
+                        st.1 .1 += rec.spl as f64;
+                        let left = total.saturating_sub(st.0);
+                        let eta = started.elapsed().as_secs_f64() / fd as f64 * left as f64 / opts.jobs.max(1) as f64;
+                        on_progress(&Progress { done: st.0, total, record: &rec, success_rate: st.1 .0 / st.0 as f64, spl: st.1 .1 / st.0 as f64, eta_s: eta });
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().unwrap() {
+        return Err(e);
+    }
+    let mut recs = read_records(&jsonl)?;
+    let mut seen = BTreeSet::new();
+    recs.retain(|r| wanted.contains(&r.key) && seen.insert(r.key.clone()));
+    write_records_sorted(&jsonl, &mut recs)?;
+    write_summary(dir, cfg, &recs)
+}
+
+fn failed_record(ep: &Episode, profile: &Profile, agent: &str, seed: u64, why: &str) -> EpisodeRecord {
+    EpisodeRecord {
+        key: ep.key(),
+        episode_id: ep.episode_id.clone(),
+        scene_id: ep.scene_id.clone(),
+        task: profile.task,
+        object_category: ep.object_category.clone(),
+        goal_object_id: ep.goal_object_id.clone(),
+        agent: agent.into(),
+        seed,
+        outcome: Outcome::HarnessError,
+        success: 0.0,
+        spl: 0.0,
+        soft_spl: 0.0,
+        distance_to_goal: None,
+        start_distance: None,
+        path_length: 0.0,
+        num_steps: 0,
+        collisions: 0,
+        stop_called: false,
+        actions: String::new(),
+        error: Some(why.into()),
+        events: vec![],
+    }
+}
+
+fn check_task(ds: &Dataset, task: TaskKind, path: &str) -> Result<(), String> {
+    let ok = match (ds.task, task) {
+        (Some(TaskKind::On), TaskKind::On) => true,
+        (Some(TaskKind::Iin) | Some(TaskKind::Tn), TaskKind::Iin) => true,
+        (Some(TaskKind::Tn), TaskKind::Tn) => true,
+        _ => false,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{path}: a {:?} dataset cannot run under a {} profile", ds.task.map(|t| t.as_str()).unwrap_or("empty"), task.as_str()))
+    }
+}
+
+/// Combine shard runs into one: configs must agree (shard aside) and no episode may appear twice.
+pub fn merge(runs: &[PathBuf], out: &Path) -> Result<Summary, String> {
+    let mut cfg: Option<RunConfig> = None;
+    let mut recs: Vec<EpisodeRecord> = Vec::new();
+    let mut seen = BTreeSet::new();
+    for r in runs {
+        let p = r.join("config.toml");
+        let c: RunConfig = toml::from_str(&std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?).map_err(|e| format!("{}: {e}", p.display()))?;
+        match &cfg {
+            Some(c0) if !c0.same_run_as(&c) => return Err(format!("{}: configuration differs from {} (only --shard may differ)", p.display(), runs[0].display())),
+            _ => {}
+        }
+        cfg.get_or_insert(c);
+        for rec in read_records(&r.join("episodes.jsonl"))? {
+            if !seen.insert(rec.key.clone()) {
+                return Err(format!("episode {} appears in more than one run", rec.key));
+            }
+            recs.push(rec);
+        }
+    }
+    let mut cfg = cfg.ok_or("merge needs at least one run")?;
+    cfg.shard = None;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(out.join("config.toml"), toml::to_string_pretty(&cfg).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    write_records_sorted(&out.join("episodes.jsonl"), &mut recs)?;
+    write_summary(out, &cfg, &recs)
+}

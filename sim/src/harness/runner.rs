@@ -1,0 +1,413 @@
+//! Running one episode: reset, the observe → act → step loop, measures, and the episode record.
+
+use super::{Agent, AgentPose, GoalSpec, Observation, OracleInstance, OracleView, RgbImage, TaskKind};
+use crate::body::{Action, BodyState};
+use crate::nav::{DistanceField, NavMesh, NavMeshSettings};
+use crate::render::SensorTarget;
+use crate::scene::Scene;
+use crate::sensor::{Pose, SensorSpec};
+use crate::simulator::{SimConfig, Simulator};
+use crate::task::episode::{quat, v3};
+use crate::task::{Episode, Measures, Profile, TextGoal};
+use glam::{Quat, Vec3};
+use serde::{Deserialize, Serialize};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Extra clearance of the privileged shortest-path follower's navmesh over the body radius, so its paths keep
+/// the collision cylinder off walls at corners.
+pub const FOLLOWER_MARGIN_M: f32 = 0.05;
+
+/// How an episode ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Success,
+    /// STOP called farther than the success distance.
+    StoppedFar,
+    /// The step limit was reached without STOP.
+    Timeout,
+    /// The agent returned an error or panicked; the episode counts as failed.
+    AgentError,
+    /// No goal is reachable from the start on the navmesh.
+    UnreachableGoal,
+    /// The harness could not run the episode (scene failed to load, render error).
+    HarnessError,
+}
+
+/// One finished episode, as a line of `episodes.jsonl`. Deterministic for a config and seed (no timings).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// `<scene stem>:<episode_id>`: unique within a dataset; records are sorted by it.
+    pub key: String,
+    pub episode_id: String,
+    pub scene_id: String,
+    pub task: TaskKind,
+    pub object_category: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_object_id: Option<String>,
+    pub agent: String,
+    pub seed: u64,
+    pub outcome: Outcome,
+    pub success: f32,
+    pub spl: f32,
+    pub soft_spl: f32,
+    /// Final geodesic distance to the goal (metres); `null` when unreachable.
+    pub distance_to_goal: Option<f32>,
+    /// Geodesic distance at the start (SPL's d₀); `null` when unreachable.
+    pub start_distance: Option<f32>,
+    pub path_length: f32,
+    pub num_steps: u32,
+    pub collisions: u32,
+    pub stop_called: bool,
+    /// Habitat action ids, one digit a step (0 stop, 1 forward, 2 left, 3 right, 4 look up, 5 look down).
+    pub actions: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The agent's decisions and diagnostics, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<serde_json::Value>,
+}
+
+/// A loaded scene ready to run episodes: simulator, privileged follower navmesh and the oracle instance table.
+pub struct SceneWorld {
+    pub sim: Simulator,
+    follower_nav: NavMesh,
+    instances_world: Vec<OracleInstance>,
+}
+
+impl SceneWorld {
+    pub fn new(scene: Scene, profile: &Profile, sim_config: SimConfig) -> Result<SceneWorld, String> {
+        let mut cfg = sim_config;
+        cfg.sensor = profile.sensor.clone();
+        cfg.body = profile.body.clone();
+        let mut instances_world: Vec<OracleInstance> = scene
+            .semantics
+            .instances
+            .iter()
+            .map(|i| OracleInstance {
+                id: i.id,
+                category: i.category.clone(),
+                name: i.name.clone(),
+                room: i.region.and_then(|r| scene.semantics.region(r)).map(|r| r.name.clone()).filter(|n| !n.is_empty()),
+                aabb_min: i.aabb.min,
+                aabb_max: i.aabb.max,
+                attributes: i.attributes.clone(),
+            })
+            .collect();
+        instances_world.sort_by_key(|i| i.id);
+        let mut sim = Simulator::new(scene, cfg.clone()).map_err(|e| e.to_string())?;
+        sim.navmesh().map_err(|e| e.to_string())?;
+        let fs = NavMeshSettings { agent_radius_m: cfg.body.radius_m + FOLLOWER_MARGIN_M, ..cfg.navmesh_settings() };
+        let follower_nav = NavMesh::for_scene(&sim.scene, &fs, cfg.navmesh_cache.as_deref())?;
+        Ok(SceneWorld { sim, follower_nav, instances_world })
+    }
+
+    /// Render an RGB image from a world camera pose with its own size and field of view (IIN goal images).
+    pub fn render_view(&self, pose: &Pose, width: u32, height: u32, hfov_deg: f32) -> Result<RgbImage, String> {
+        let spec = SensorSpec { width, height, hfov_deg, ..SensorSpec::default() };
+        let mut target = SensorTarget::new(&self.sim.ctx, &spec).map_err(|e| e.to_string())?;
+        let f = self.sim.renderer.render(&self.sim.ctx, &mut target, pose).map_err(|e| e.to_string())?;
+        Ok(RgbImage { width, height, rgb: f.rgb })
+    }
+}
+
+/// What the privileged follower needs at one step.
+struct Follower<'a> {
+    field: &'a DistanceField<'a>,
+    fallback: &'a DistanceField<'a>,
+    world: &'a crate::physics::CollisionWorld,
+    body: &'a crate::body::BodySpec,
+    position: Vec3,
+    yaw: f32,
+    distance_to_goal: f32,
+    success_distance: f32,
+    /// Set after a turn taken because forward was blocked: the next forward may be off the path's heading.
+    recovering: &'a std::cell::Cell<bool>,
+}
+
+/// A source of the geodesic shortest-path action (habitat's `ShortestPathFollower`), offered to agents only
+/// through the oracle sensor.
+pub trait NextAction {
+    fn next_action(&self) -> Action;
+}
+
+impl Follower<'_> {
+    /// Follower-geodesic distance after a forward step with heading `yaw` (physics applied), and the distance moved.
+    fn forward_outcome(&self, yaw: f32) -> (f32, f32) {
+        let dir = Vec3::new(-yaw.sin(), 0.0, -yaw.cos());
+        let m = self.world.move_body(&self.body.shape(), self.position, dir * self.body.forward_step_m, self.body.sliding);
+        (self.field.distance(m.end).min(self.fallback.distance(m.end) + 1.0), m.end.distance(self.position))
+    }
+}
+
+impl NextAction for Follower<'_> {
+    /// Greedy on the geodesic, like habitat-sim's `GreedyGeodesicFollower`: go forward when aligned with the
+    /// path (or when forward still makes good progress), otherwise turn toward the path; a blocked forward step
+    /// turns to the side whose next forward step gets closer.
+    fn next_action(&self) -> Action {
+        if self.distance_to_goal < self.success_distance {
+            return Action::Stop;
+        }
+        let path = self.field.path(self.position).or_else(|| self.fallback.path(self.position));
+        let Some(path) = path else { return Action::Stop };
+        let flat = |a: Vec3, b: Vec3| glam::Vec2::new(b.x - a.x, b.z - a.z);
+        let Some(target) = path.iter().find(|w| flat(self.position, **w).length() > 0.1).or(path.last()) else {
+            return Action::Stop;
+        };
+        let d = flat(self.position, *target);
+        let turn = self.body.turn_deg.to_radians();
+        let err = if d.length() < 1e-3 { 0.0 } else { wrap((-d.x).atan2(-d.y) - self.yaw) };
+        let now = self.field.distance(self.position).min(self.fallback.distance(self.position) + 1.0);
+        let (after, moved) = self.forward_outcome(self.yaw);
+        let step = self.body.forward_step_m;
+        let aligned = err.abs() <= 0.5 * turn + 1e-3;
+        if moved > 0.2 * step && ((aligned && after < now - 0.01) || (self.recovering.get() && after < now - 0.5 * step)) {
+            self.recovering.set(false);
+            return Action::MoveForward;
+        }
+        if aligned {
+            // Blocked straight ahead: turn to the side that leads closer.
+            self.recovering.set(true);
+            let (l, _) = self.forward_outcome(self.yaw + turn);
+            let (r, _) = self.forward_outcome(self.yaw - turn);
+            return if l <= r { Action::TurnLeft } else { Action::TurnRight };
+        }
+        if err > 0.0 {
+            Action::TurnLeft
+        } else {
+            Action::TurnRight
+        }
+    }
+}
+
+fn wrap(a: f32) -> f32 {
+    let t = std::f32::consts::TAU;
+    (a + std::f32::consts::PI).rem_euclid(t) - std::f32::consts::PI
+}
+
+/// The episode frame: start position at the origin, start heading along −Z.
+struct EpisodeFrame {
+    origin: Vec3,
+    inv_rot: Quat,
+    yaw0: f32,
+}
+
+impl EpisodeFrame {
+    fn point(&self, p: Vec3) -> Vec3 {
+        self.inv_rot * (p - self.origin)
+    }
+    fn pose(&self, s: &BodyState) -> AgentPose {
+        AgentPose { position: self.point(s.position), yaw_rad: wrap(s.yaw_rad - self.yaw0), pitch_rad: s.pitch_rad }
+    }
+    fn instance(&self, i: &OracleInstance) -> OracleInstance {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for k in 0..8 {
+            let c = Vec3::new(
+                if k & 1 == 0 { i.aabb_min.x } else { i.aabb_max.x },
+                if k & 2 == 0 { i.aabb_min.y } else { i.aabb_max.y },
+                if k & 4 == 0 { i.aabb_min.z } else { i.aabb_max.z },
+            );
+            let p = self.point(c);
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        OracleInstance { aabb_min: lo, aabb_max: hi, ..i.clone() }
+    }
+}
+
+/// Inputs of one episode beyond the world and the agent.
+pub struct EpisodeRun<'a> {
+    pub episode: &'a Episode,
+    pub profile: &'a Profile,
+    pub text_goal: Option<&'a TextGoal>,
+    pub seed: u64,
+    /// Set by Ctrl-C: the episode stops early and is not recorded (`None` is returned).
+    pub interrupt: &'a AtomicBool,
+}
+
+/// Run one episode to the end. Returns `None` only when interrupted.
+pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeRun) -> Option<EpisodeRecord> {
+    let ep = run.episode;
+    let profile = run.profile;
+    let mut rec = EpisodeRecord {
+        key: ep.key(),
+        episode_id: ep.episode_id.clone(),
+        scene_id: ep.scene_id.clone(),
+        task: profile.task,
+        object_category: ep.object_category.clone(),
+        goal_object_id: ep.goal_object_id.clone(),
+        agent: agent.name().to_string(),
+        seed: run.seed,
+        outcome: Outcome::HarnessError,
+        success: 0.0,
+        spl: 0.0,
+        soft_spl: 0.0,
+        distance_to_goal: None,
+        start_distance: None,
+        path_length: 0.0,
+        num_steps: 0,
+        collisions: 0,
+        stop_called: false,
+        actions: String::new(),
+        error: None,
+        events: Vec::new(),
+    };
+
+    // Reset: place the body, measure d₀ live (habitat-lab's SPL does not read info.geodesic_distance).
+    world.sim.set_state(ep.start_position(), ep.start_yaw());
+    let start = world.sim.state.position;
+    let frame = EpisodeFrame { origin: start, inv_rot: Quat::from_rotation_y(-ep.start_yaw()), yaw0: ep.start_yaw() };
+    let targets = ep.goal_targets(profile.measures.distance_to);
+    let nav = match world.sim.navmesh() {
+        Ok(n) => n.clone(),
+        Err(e) => {
+            rec.error = Some(format!("navmesh: {e}"));
+            return Some(rec);
+        }
+    };
+    let field = DistanceField::new(&nav, &targets);
+    let follower_field = DistanceField::new(&world.follower_nav, &targets);
+    let d0 = field.distance(start);
+    let mut m = Measures::reset(profile.measures, start, d0);
+    rec.start_distance = d0.is_finite().then_some(d0);
+    if !d0.is_finite() {
+        rec.outcome = Outcome::UnreachableGoal;
+        rec.error = Some(format!("no goal is reachable from the start ({} goal points)", targets.len()));
+        return Some(rec);
+    }
+
+    let goal = match goal_spec(world, ep, profile, run) {
+        Ok(g) => g,
+        Err(e) => {
+            rec.error = Some(e);
+            return Some(rec);
+        }
+    };
+    let oracle_on = profile.oracle.sensor;
+    let instances: Vec<OracleInstance> = if oracle_on { world.instances_world.iter().map(|i| frame.instance(i)).collect() } else { Vec::new() };
+    let goal_ids: Vec<u32> = match profile.task {
+        TaskKind::On => world.instances_world.iter().filter(|i| i.category == ep.object_category).map(|i| i.id).collect(),
+        _ => ep.goal_object_id.as_deref().and_then(|s| s.parse().ok()).into_iter().collect(),
+    };
+    if let Err(e) = guarded(|| agent.reset(&goal)) {
+        rec.outcome = Outcome::AgentError;
+        rec.error = Some(format!("reset: {e}"));
+        return Some(rec);
+    }
+
+    let (min_d, max_d) = (profile.sensor.min_depth_m, profile.sensor.max_depth_m);
+    let mut depth = Vec::new();
+    let mut collided = false;
+    let mut dtg = d0;
+    let recovering = std::cell::Cell::new(false);
+    loop {
+        if run.interrupt.load(Ordering::Relaxed) {
+            return None;
+        }
+        let frame_obs = match world.sim.observe() {
+            Ok(f) => f.clone(),
+            Err(e) => {
+                rec.error = Some(format!("render: {e}"));
+                rec.outcome = Outcome::HarnessError;
+                break;
+            }
+        };
+        depth.clear();
+        depth.extend(frame_obs.depth.iter().map(|d| d.clamp(min_d, max_d)));
+        let follower = Follower {
+            field: &follower_field,
+            fallback: &field,
+            world: &world.sim.world,
+            body: &profile.body,
+            position: world.sim.state.position,
+            yaw: world.sim.state.yaw_rad,
+            distance_to_goal: dtg,
+            success_distance: profile.measures.success_distance,
+            recovering: &recovering,
+        };
+        let obs = Observation {
+            step: m.num_steps,
+            sensor: &profile.sensor,
+            width: frame_obs.width,
+            height: frame_obs.height,
+            rgb: &frame_obs.rgb,
+            depth: &depth,
+            pose: frame.pose(&world.sim.state),
+            collided,
+            oracle: oracle_on.then_some(OracleView { instance_ids: &frame_obs.instance, instances: &instances, goal_ids: &goal_ids, follower: Some(&follower) }),
+        };
+        let action = match guarded(|| agent.act(&obs)) {
+            Ok(a) => a,
+            Err(e) => {
+                rec.outcome = Outcome::AgentError;
+                rec.error = Some(format!("step {}: {e}", m.num_steps));
+                break;
+            }
+        };
+        rec.actions.push(char::from(b'0' + action.id()));
+        let stop = action == Action::Stop;
+        collided = if stop { false } else { world.sim.step(action).collided };
+        let p = world.sim.state.position;
+        if m.needs_distance(p) {
+            dtg = field.distance(p);
+        }
+        m.update(p, dtg, stop, collided);
+        rec.events.extend(agent.drain_events());
+        if stop || m.num_steps >= profile.max_episode_steps {
+            rec.outcome = if m.success > 0.0 {
+                Outcome::Success
+            } else if stop {
+                Outcome::StoppedFar
+            } else {
+                Outcome::Timeout
+            };
+            break;
+        }
+    }
+    rec.events.extend(agent.drain_events());
+    rec.success = m.success;
+    rec.spl = m.spl;
+    rec.soft_spl = m.soft_spl;
+    rec.distance_to_goal = m.distance_to_goal.is_finite().then_some(m.distance_to_goal);
+    rec.path_length = m.path_length;
+    rec.num_steps = m.num_steps;
+    rec.collisions = m.collisions;
+    rec.stop_called = m.stop_called;
+    Some(rec)
+}
+
+/// Call into the agent, turning a panic into an error.
+fn guarded<T>(f: impl FnOnce() -> Result<T, super::AgentError>) -> Result<T, String> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(e.0),
+        Err(p) => {
+            let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+            Err(format!("agent panicked: {msg}"))
+        }
+    }
+}
+
+/// The goal sensors: ON → category; IIN → the goal image rendered from `image_goals[goal_image_id]`;
+/// TN → the description.
+fn goal_spec(world: &SceneWorld, ep: &Episode, profile: &Profile, run: &EpisodeRun) -> Result<GoalSpec, String> {
+    let mut g = GoalSpec { task: Some(profile.task), category: ep.object_category.clone(), seed: run.seed, ..Default::default() };
+    match profile.task {
+        TaskKind::On => {}
+        TaskKind::Iin => {
+            let goal = ep.goals.first().ok_or("IIN episode without a goal")?;
+            let ig = ep.goal_image_id.and_then(|i| goal.image_goals.get(i)).ok_or("IIN episode without goal_image_id")?;
+            let pose = Pose::new(v3(ig.position), quat(ig.rotation));
+            let [h, w] = ig.image_dimensions;
+            g.image = Some(world.render_view(&pose, w, h, ig.hfov as f32)?);
+            g.image_hfov_deg = Some(ig.hfov as f32);
+        }
+        TaskKind::Tn => {
+            let t = run.text_goal.ok_or_else(|| format!("TN episode {}: no text goal for '{}'", ep.episode_id, ep.goal_key().unwrap_or_default()))?;
+            g.text = Some(t.description());
+        }
+    }
+    Ok(g)
+}

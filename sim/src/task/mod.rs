@@ -1,0 +1,12 @@
+//! Habitat tasks: episode datasets (ObjectNav, InstanceImageNav, text goals), measures and profiles.
+
+pub mod dataset;
+pub mod episode;
+pub mod generate;
+pub mod measures;
+pub mod profile;
+
+pub use dataset::{resolve_scene, Dataset, DatasetError};
+pub use episode::{DistanceTo, Episode, ObjectGoal, TextGoal};
+pub use measures::{MeasureConfig, Measures};
+pub use profile::Profile;

@@ -1,0 +1,173 @@
+//! `mcnav eval`, `mcnav merge`, `mcnav profiles`, `mcnav episodes generate`: glue over `sim::harness` and
+//! `sim::task`.
+
+use anyhow::{anyhow, bail, Result};
+use sim::harness::eval::{evaluate, merge, EvalOptions, Progress, RunConfig};
+use sim::harness::{Agent, TaskKind};
+use sim::render::Backend;
+use sim::task::generate::{find_scenes, generate, GenerateOptions};
+use sim::task::{profile, Profile};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static INTERRUPT: AtomicBool = AtomicBool::new(false);
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Bundled profile name (`mcnav profiles`) or a TOML file.
+    #[arg(long)]
+    pub profile: String,
+    /// Dataset split folder or split file (`…/val/` or `…/val/val.json.gz`).
+    #[arg(long)]
+    pub episodes: PathBuf,
+    /// Root that episodes' `scene_id`s resolve under.
+    #[arg(long, default_value = "scenes")]
+    pub scenes: PathBuf,
+    /// Agent: shortest-path, random, forward (harness agents) or an MCNav agent.
+    #[arg(long)]
+    pub agent: String,
+    /// Output folder `results/RUN`; rerunning with the same options resumes it.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Parallel episodes.
+    #[arg(short = 'j', long, default_value_t = 1)]
+    pub jobs: usize,
+    /// `I/N`: run every N-th episode starting at I (combine shards with `mcnav merge`).
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<[usize; 2]>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Override a profile key: `--set body.sliding=true` (repeatable; values in TOML syntax).
+    #[arg(long = "set")]
+    pub overrides: Vec<String>,
+    #[arg(long, default_value = "auto")]
+    pub backend: Backend,
+    /// Print the summary table when done (on by default).
+    #[arg(long, default_value_t = false)]
+    pub quiet: bool,
+}
+
+fn parse_shard(s: &str) -> Result<[usize; 2], String> {
+    let (i, n) = s.split_once('/').ok_or_else(|| format!("--shard '{s}' must be I/N"))?;
+    let (i, n): (usize, usize) = (i.parse().map_err(|_| format!("--shard '{s}': I is not a number"))?, n.parse().map_err(|_| format!("--shard '{s}': N is not a number"))?);
+    if n == 0 || i >= n {
+        return Err(format!("--shard '{s}' needs 0 <= I < N"));
+    }
+    Ok([i, n])
+}
+
+/// Build agents by name: the harness agents, or the MCNav agents from the `agent` crate.
+pub fn make_agent(name: &str, profile: &Profile) -> Result<Box<dyn Agent>, String> {
+    if let Some(a) = sim::harness::agents::by_name(name) {
+        return Ok(a);
+    }
+    crate::agents::make(name, profile).ok_or_else(|| {
+        let mut names: Vec<&str> = sim::harness::agents::NAMES.to_vec();
+        names.extend(crate::agents::NAMES);
+        format!("unknown agent '{name}' (known: {})", names.join(", "))
+    })?
+}
+
+pub fn eval(a: EvalArgs) -> Result<()> {
+    let mut overrides = a.overrides.clone();
+    if a.agent == "shortest-path" {
+        // The follower is privileged: it reads the oracle sensor, and the saved config says so.
+        overrides.push("oracle.sensor=true".into());
+    }
+    let profile = Profile::resolve(&a.profile, &overrides).map_err(|e| anyhow!(e))?;
+    // Fail early on an unknown agent or a bad agent config.
+    let probe = make_agent(&a.agent, &profile).map_err(|e| anyhow!(e))?;
+    let mut backends = crate::agents::backends(&a.agent, &profile);
+    backends.insert("oracle_sensor".into(), profile.oracle.sensor.to_string());
+    backends.insert("renderer_requested".into(), a.backend.as_str().into());
+    drop(probe);
+    let config = RunConfig {
+        profile_name: a.profile.clone(),
+        agent: a.agent.clone(),
+        episodes: a.episodes.display().to_string(),
+        scenes: a.scenes.display().to_string(),
+        seed: a.seed,
+        limit: a.limit,
+        shard: a.shard,
+        backends,
+        profile: profile.clone(),
+    };
+    let opts = EvalOptions { config, out_dir: a.out.clone(), jobs: a.jobs.max(1), backend: a.backend, navmesh_cache: crate::cli_util::navmesh_cache_dir() };
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPT.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupt: finishing the episodes in flight is skipped; finished episodes are saved. Ctrl-C again to quit at once.");
+    });
+    let name = a.agent.clone();
+    let progress = |p: &Progress| {
+        let r = p.record;
+        eprintln!(
+            "[{}/{}] SR {:.3} SPL {:.3} ETA {:.0}s | {} {:?} steps {} d={}",
+            p.done,
+            p.total,
+            p.success_rate,
+            p.spl,
+            p.eta_s,
+            r.key,
+            r.outcome,
+            r.num_steps,
+            r.distance_to_goal.map(|d| format!("{d:.2}")).unwrap_or("inf".into())
+        );
+    };
+    let factory = |profile: &Profile| make_agent(&name, profile);
+    let s = evaluate(&opts, &|| factory(&profile), &INTERRUPT, &progress).map_err(|e| anyhow!(e))?;
+    if INTERRUPT.load(Ordering::SeqCst) {
+        eprintln!("interrupted: rerun the same command to resume {}", a.out.display());
+    }
+    if !a.quiet {
+        print!("{}", sim::harness::eval::summary_markdown(&s));
+    }
+    Ok(())
+}
+
+pub fn merge_cmd(runs: &[PathBuf], out: &PathBuf) -> Result<()> {
+    let s = merge(runs, out).map_err(|e| anyhow!(e))?;
+    print!("{}", sim::harness::eval::summary_markdown(&s));
+    Ok(())
+}
+
+pub fn profiles() {
+    for (name, text) in profile::BUNDLED {
+        let p = Profile::resolve(name, &[]).expect("bundled profiles are valid");
+        let _ = text;
+        println!("{name:<16} {:<4} {}", p.task.as_str(), p.description);
+    }
+}
+
+#[derive(clap::Args)]
+pub struct GenerateArgs {
+    #[arg(long)]
+    pub task: TaskKind,
+    /// Folder of scenes (`DIR/NAME/NAME.glb` or `.obj`).
+    #[arg(long)]
+    pub scenes: PathBuf,
+    #[arg(long, default_value_t = 10)]
+    pub per_scene: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output split folder, e.g. `episodes/on/val` (its name is the split).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value = "auto")]
+    pub backend: Backend,
+}
+
+pub fn generate_cmd(a: GenerateArgs) -> Result<()> {
+    let scenes = find_scenes(&a.scenes).map_err(|e| anyhow!(e))?;
+    if scenes.is_empty() {
+        bail!("{}: no scenes (expected NAME/NAME.glb or NAME/NAME.obj folders)", a.scenes.display());
+    }
+    let opts = GenerateOptions { task: a.task, per_scene: a.per_scene, seed: a.seed, ..Default::default() };
+    let ds = generate(&scenes, &opts, a.backend, crate::cli_util::navmesh_cache_dir().as_deref(), &|m| eprintln!("{m}")).map_err(|e| anyhow!(e))?;
+    ds.save(&a.out).map_err(|e| anyhow!(e.to_string()))?;
+    println!("wrote {} {} episodes to {}", ds.episodes.len(), a.task.as_str(), a.out.display());
+    Ok(())
+}

@@ -1,0 +1,89 @@
+//! `mcnav scenes import-sh3d` and `mcnav scenes validate`: printing around `sim::scene::{sh3d, validate}`.
+
+use anyhow::{bail, Context, Result};
+use sim::render::{Backend, RenderContext};
+use sim::scene::{sh3d, validate};
+use std::path::{Path, PathBuf};
+
+/// Import a Sweet Home 3D home into `out/NAME.{glb,semantic.json,sh3d.json}`. Nothing is written on error.
+pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path, closed_doors: bool) -> Result<()> {
+    let opts = sh3d::ImportOptions { sh3d_jar: sh3d_jar.to_path_buf(), open_doors: !closed_doors };
+    let imported = sh3d::import(input, &opts)?;
+    let name = match name {
+        Some(n) => n.to_string(),
+        None => out
+            .file_name()
+            .and_then(|f| f.to_str())
+            .filter(|f| !f.is_empty() && *f != "." && *f != "..")
+            .map(str::to_string)
+            .unwrap_or_else(|| imported.scene.name.clone()),
+    };
+    for w in &imported.record.warnings {
+        eprintln!("warning: {w}");
+    }
+    let glb = sh3d::write(&imported, out, &name)?;
+    let s = &imported.scene;
+    println!(
+        "wrote {} ({} triangles, {} instances, {} rooms, {} stored cameras; geometry {})",
+        glb.display(),
+        s.triangle_count(),
+        s.semantics.instances.len(),
+        imported.record.rooms.len(),
+        imported.record.cameras.len(),
+        imported.record.geometry_hash
+    );
+    for (cat, n) in s.semantics.counts_by_category() {
+        println!("  {cat}: {n}");
+    }
+    Ok(())
+}
+
+/// Validate every scene under `dir`; errors (non-zero exit) when any fails, after reporting each.
+pub fn validate_dir(dir: &Path, backend: Backend, cache: Option<PathBuf>) -> Result<()> {
+    let scenes = validate::find_scenes(dir);
+    if scenes.is_empty() {
+        bail!("{}: no scene files (.glb, .gltf, .obj) found", dir.display());
+    }
+    let ctx = RenderContext::new(backend).context("cannot start the renderer")?;
+    let settings = sim::nav::NavMeshSettings::default();
+    let mut failed = Vec::new();
+    for p in &scenes {
+        let r = validate::validate_scene(p, &ctx, &settings, cache.as_deref());
+        let status = if r.ok() { "ok" } else { "FAIL" };
+        println!(
+            "{}: {status} ({} triangles, {} instances; navigable {:.1} m², main island {:.1} m², {} islands)",
+            p.display(),
+            r.triangles,
+            r.instances,
+            r.navigable_m2,
+            r.main_island_m2,
+            r.islands
+        );
+        for (cat, names) in &r.objectnav {
+            println!("  objectnav {cat} ({}): {}", names.len(), names.join(" "));
+        }
+        if !r.rooms.is_empty() {
+            let reach = r.rooms.iter().filter(|x| x.on_main_island).count();
+            let off: Vec<String> = r.rooms.iter().filter(|x| !x.on_main_island).map(|x| format!("'{}'", x.name)).collect();
+            if off.is_empty() {
+                println!("  rooms: {reach}/{} on the main island", r.rooms.len());
+            } else {
+                println!("  rooms: {reach}/{} on the main island; not reachable: {}", r.rooms.len(), off.join(", "));
+            }
+        }
+        for w in &r.warnings {
+            println!("  warning: {w}");
+        }
+        for why in &r.reasons {
+            println!("  reason: {why}");
+        }
+        if !r.ok() {
+            failed.push(format!("{}: {}", p.display(), r.reasons.join("; ")));
+        }
+    }
+    if !failed.is_empty() {
+        bail!("{} of {} scenes failed:\n  {}", failed.len(), scenes.len(), failed.join("\n  "));
+    }
+    println!("{} scenes ok", scenes.len());
+    Ok(())
+}

@@ -1,0 +1,150 @@
+//! `mcnav vlm …` and the `--vlm*` options shared with the commands that run the agent. The logic lives in
+//! `agent::vlm`.
+
+use anyhow::{bail, Context, Result};
+use agent::vlm::{self, openai::ImageFormat, BackendKind, VlmConfig};
+use clap::Subcommand;
+use std::path::{Path, PathBuf};
+
+/// VLM backend options (`--vlm`, the OpenAI client's options, the cache and the oracle seed), for the commands
+/// that run the agent: `#[command(flatten)] vlm: VlmOpts`, then `agent::vlm::build(&vlm.config())`.
+#[derive(clap::Args, Clone, Debug)]
+#[allow(dead_code)] // not yet flattened into `mcnav eval`
+pub struct VlmOpts {
+    /// `oracle` (scene ground truth with seeded noise; the offline default) or `openai` (any OpenAI-compatible
+    /// server: vLLM, SGLang, Ollama, llama.cpp).
+    #[arg(long = "vlm", default_value = "oracle")]
+    pub backend: BackendKind,
+    #[command(flatten)]
+    pub openai: OpenAiOpts,
+    /// Response cache directory; a rerun answers repeated calls from it.
+    #[arg(long = "vlm-cache")]
+    pub cache: Option<PathBuf>,
+    /// Answer from the cache only (a miss is an error, handled by the agent's fallback).
+    #[arg(long = "vlm-offline")]
+    pub offline: bool,
+    /// Oracle VLM seed.
+    #[arg(long = "vlm-seed", default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// OpenAI-compatible client options. The API key, if any, comes from $MCNAV_VLM_API_KEY or $OPENAI_API_KEY.
+#[derive(clap::Args, Clone, Debug)]
+pub struct OpenAiOpts {
+    /// Server base URL (`http://host:port`, `…/v1`, or the full `…/chat/completions`).
+    #[arg(long = "vlm-url", default_value = "http://127.0.0.1:8000")]
+    pub url: String,
+    /// Model name as the server knows it.
+    #[arg(long = "vlm-model")]
+    pub model: Option<String>,
+    /// Requests in flight at once, over all parallel episodes.
+    #[arg(long = "vlm-concurrency", default_value_t = 4)]
+    pub concurrency: usize,
+    /// Read timeout per request (seconds).
+    #[arg(long = "vlm-timeout-s", default_value_t = 120.0)]
+    pub timeout_s: f64,
+    /// Retries after timeouts, connection errors, 429 and 5xx.
+    #[arg(long = "vlm-max-retries", default_value_t = 3)]
+    pub max_retries: u32,
+    #[arg(long = "vlm-max-tokens", default_value_t = 512)]
+    pub max_tokens: u32,
+    /// png or jpeg.
+    #[arg(long = "vlm-image-format", default_value = "png")]
+    pub image_format: ImageFormat,
+    /// Ask for JSON output (`response_format: json_object`) on JSON prompts.
+    #[arg(long = "vlm-json-mode")]
+    pub json_mode: bool,
+}
+
+impl OpenAiOpts {
+    pub fn config(&self) -> agent::vlm::openai::OpenAiConfig {
+        agent::vlm::openai::OpenAiConfig {
+            url: self.url.clone(),
+            model: self.model.clone().unwrap_or_default(),
+            concurrency: self.concurrency,
+            read_timeout_s: self.timeout_s,
+            max_retries: self.max_retries,
+            max_tokens: self.max_tokens,
+            image_format: self.image_format,
+            json_mode: self.json_mode,
+            ..Default::default()
+        }
+    }
+}
+
+#[allow(dead_code)]
+impl VlmOpts {
+    pub fn config(&self) -> VlmConfig {
+        let mut c = match self.backend {
+            BackendKind::Oracle => VlmConfig::new_oracle(self.seed),
+            BackendKind::Openai => VlmConfig::new_openai(&self.openai.url, ""),
+        };
+        c.openai = self.openai.config();
+        c.oracle.seed = self.seed;
+        c.cache_dir = self.cache.clone();
+        c.offline = self.offline;
+        c
+    }
+}
+
+#[derive(Subcommand)]
+pub enum VlmCmd {
+    /// Send one call of each prompt type to an OpenAI-compatible server (no cache)
+    /// and report which answers parse, with the latency. Exit status 1 if any fails.
+    Check {
+        #[command(flatten)]
+        openai: OpenAiOpts,
+        /// Image to send (PNG/JPEG). Default: a frame rendered from the bundled scene.
+        #[arg(long)]
+        image: Option<PathBuf>,
+        /// Scene to render the default frame from.
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/synthetic_flat/synthetic_flat.obj"))]
+        scene: PathBuf,
+        /// Print the report as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(cmd: VlmCmd) -> Result<()> {
+    match cmd {
+        VlmCmd::Check { openai, image, scene, json } => {
+            if openai.model.as_deref().unwrap_or("").is_empty() {
+                bail!("--vlm-model NAME is required");
+            }
+            let cfg = VlmConfig { openai: openai.config(), ..VlmConfig::new_openai(&openai.url, "") };
+            let backend = vlm::build(&cfg).map_err(anyhow::Error::msg)?;
+            let img = match image {
+                Some(p) => load_image(&p)?,
+                None => render_default(&scene)?,
+            };
+            eprintln!("checking {} prompt kinds against {} ({}×{} image)…", vlm::PromptKind::ALL.len(), backend.info().label(), img.width, img.height);
+            let report = vlm::check::run_check(backend.as_ref(), img, None);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("{}", report.to_text());
+            }
+            let failed = report.entries.len() - report.passed();
+            if failed > 0 {
+                bail!("{failed} of {} prompt kinds did not parse", report.entries.len());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn load_image(p: &Path) -> Result<sim::harness::RgbImage> {
+    let img = image::open(p).with_context(|| format!("cannot read {}", p.display()))?.to_rgb8();
+    Ok(sim::harness::RgbImage { width: img.width(), height: img.height(), rgb: img.into_raw() })
+}
+
+/// A 640×480 frame of `scene` from the README's render pose.
+fn render_default(scene: &Path) -> Result<sim::harness::RgbImage> {
+    let s = sim::scene::load(scene).with_context(|| format!("cannot load {} (pass --image PATH instead)", scene.display()))?;
+    let cfg = sim::simulator::SimConfig { navmesh_cache: crate::cli_util::navmesh_cache_dir(), ..Default::default() };
+    let mut sim = sim::simulator::Simulator::new(s, cfg).map_err(|e| anyhow::anyhow!("{e} (pass --image PATH instead)"))?;
+    sim.set_state(glam::Vec3::new(2.5, 0.0, 3.5), 90f32.to_radians());
+    let f = sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(sim::harness::RgbImage { width: f.width, height: f.height, rgb: f.rgb.clone() })
+}

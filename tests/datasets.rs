@@ -1,0 +1,130 @@
+//! Dataset readers on the real Habitat episode files in ../shared/data/habitat-episodes, round trips and errors.
+
+use sim::harness::TaskKind;
+use sim::task::{resolve_scene, Dataset, DistanceTo};
+use std::path::{Path, PathBuf};
+
+fn shared(rel: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/habitat-episodes").join(rel);
+    assert!(p.exists(), "{} missing: the shared Habitat episode files sit beside the repository", p.display());
+    p
+}
+
+#[test]
+fn objectnav_v1_and_v2_val_mini_load() {
+    for v in ["objectnav_hm3d_v1", "objectnav_hm3d_v2"] {
+        let ds = Dataset::load(&shared(&format!("{v}/val_mini/val_mini.json.gz"))).unwrap();
+        assert_eq!(ds.task, Some(TaskKind::On));
+        assert_eq!(ds.episodes.len(), 30, "{v}: 15 + 15 episodes");
+        let ids = ds.category_to_task_category_id.as_ref().unwrap();
+        assert_eq!(ids.len(), 6);
+        for e in &ds.episodes {
+            assert!(!e.goals.is_empty(), "goals attached from goals_by_category");
+            assert!(e.goals.iter().all(|g| g.object_category == e.object_category));
+            assert!(!e.goal_targets(DistanceTo::ViewPoints).is_empty());
+            assert!(e.start_rotation[0] == 0.0 && e.start_rotation[2] == 0.0, "yaw-only starts");
+        }
+        // habitat-lab replaces episode_id with the index within its content file.
+        assert_eq!(ds.episodes[0].episode_id, "0");
+    }
+    // The bed of TEEsavR23oF from the reference: object 16 with 329 view points.
+    let ds = Dataset::load(&shared("objectnav_hm3d_v1/val_mini")).unwrap();
+    let bed = ds.episodes.iter().flat_map(|e| &e.goals).find(|g| g.object_name.as_deref() == Some("bed_16"));
+    if let Some(bed) = bed {
+        assert_eq!(bed.view_points.len(), 329);
+    }
+}
+
+#[test]
+fn instance_imagenav_v3_val_mini_loads() {
+    let ds = Dataset::load(&shared("instance_imagenav_hm3d_v3/val_mini")).unwrap();
+    assert_eq!(ds.task, Some(TaskKind::Iin));
+    assert_eq!(ds.episodes.len(), 48, "27 + 21 episodes");
+    for e in &ds.episodes {
+        assert_eq!(e.goals.len(), 1);
+        let g = &e.goals[0];
+        assert_eq!(e.goal_object_id.as_deref(), Some(g.object_id.to_string().as_str()));
+        let ig = &g.image_goals[e.goal_image_id.unwrap()];
+        assert_eq!(ig.image_dimensions, [512, 512]);
+        assert!((60.0..=120.0).contains(&ig.hfov));
+    }
+    let tee: Vec<_> = ds.episodes.iter().filter(|e| e.scene_stem() == "TEEsavR23oF").collect();
+    assert_eq!(tee.len(), 27);
+    // IIN keeps the stored episode ids.
+    assert!(tee.iter().any(|e| e.episode_id != "0"));
+}
+
+#[test]
+fn write_read_round_trips_exactly() {
+    for rel in ["objectnav_hm3d_v1/val_mini", "instance_imagenav_hm3d_v3/val_mini"] {
+        let ds = Dataset::load(&shared(rel)).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("val_mini");
+        ds.save(&out).unwrap();
+        let back = Dataset::load(&out).unwrap();
+        assert_eq!(back, ds, "{rel}");
+        // Writing is deterministic: the same dataset gives the same bytes.
+        let out2 = dir.path().join("again/val_mini");
+        back.save(&out2).unwrap();
+        for f in ["val_mini.json.gz", "content/TEEsavR23oF.json.gz"] {
+            assert_eq!(std::fs::read(out.join(f)).unwrap(), std::fs::read(out2.join(f)).unwrap(), "{f}");
+        }
+    }
+}
+
+#[test]
+fn hand_written_fixtures_in_habitat_layout_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let split = dir.path().join("val");
+    std::fs::create_dir_all(split.join("content")).unwrap();
+    let gz = |p: PathBuf, s: &str| {
+        let mut e = flate2::write::GzEncoder::new(std::fs::File::create(p).unwrap(), flate2::Compression::default());
+        std::io::Write::write_all(&mut e, s.as_bytes()).unwrap();
+        e.finish().unwrap();
+    };
+    gz(split.join("val.json.gz"), r#"{"episodes": []}"#);
+    // InstanceImageNav-v1, v3 layout, from the reference's example.
+    gz(
+        split.join("content/TEEsavR23oF.json.gz"),
+        r#"{"goals": {"TEEsavR23oF_10": {"position":[-0.15,4.30,-4.85], "object_id":10, "object_name":"tv_10",
+            "object_category":"tv_monitor", "object_surface_area":2.31,
+            "view_points":[{"agent_state":{"position":[-0.15,3.16,-5.55],"rotation":[0,1.0,0,0.001]},"iou":1.02}],
+            "image_goals":[{"position":[-1.30,4.40,-5.82], "rotation":[-0.027,-0.915,-0.062,0.399], "hfov":65,
+                            "image_dimensions":[512,512], "frame_coverage":0.252, "object_coverage":0.858}]}},
+          "episodes": [{"episode_id":"331", "scene_id":"hm3d_v0.2/minival/00800-TEEsavR23oF/TEEsavR23oF.basis.glb",
+            "scene_dataset_config":"./data/scene_datasets/hm3d_v0.2/hm3d_annotated_basis.scene_dataset_config.json",
+            "additional_obj_config_paths":[], "start_position":[-5.97,3.16,-3.32], "start_rotation":[0,0.8907,0,0.4547],
+            "info":{"geodesic_distance":5.67,"euclidean_distance":4.60},
+            "goals":[], "object_category":"tv_monitor", "goal_object_id":"10", "goal_image_id":0}]}"#,
+    );
+    let ds = Dataset::load(&split).unwrap();
+    assert_eq!(ds.episodes[0].episode_id, "331");
+    assert_eq!(ds.episodes[0].goal_key().as_deref(), Some("TEEsavR23oF_10"));
+    assert!((ds.episodes[0].start_yaw() - 2.0 * 0.8907f32.atan2(0.4547)).abs() < 1e-3);
+    // Adding UniGoal's attribute file makes it a text-goal dataset.
+    gz(split.join("val_text.json.gz"), r#"{"attribute_data": {"TEEsavR23oF_10": {"intrinsic_attributes": "a black flat tv", "extrinsic_attributes": "above a wooden cabinet"}}}"#);
+    let ds = Dataset::load(&split).unwrap();
+    assert_eq!(ds.task, Some(TaskKind::Tn));
+    assert_eq!(ds.text_goals["TEEsavR23oF_10"].description(), "a black flat tv above a wooden cabinet");
+    // Errors name the file, the episode and the field.
+    gz(split.join("val_text.json.gz"), r#"{"attribute_data": {}}"#);
+    let e = Dataset::load(&split).unwrap_err().to_string();
+    assert!(e.contains("val_text.json.gz") && e.contains("331") && e.contains("TEEsavR23oF_10"), "{e}");
+    std::fs::remove_file(split.join("val_text.json.gz")).unwrap();
+    gz(split.join("content/TEEsavR23oF.json.gz"), r#"{"goals": {}, "episodes": [{"episode_id":"7", "scene_id":"a/b.glb", "start_position":[0,0,0], "start_rotation":[0,0,0,1], "object_category":"tv", "goal_object_id":"3"}]}"#);
+    let e = Dataset::load(&split).unwrap_err().to_string();
+    assert!(e.contains("TEEsavR23oF.json.gz") && e.contains("episode 7") && e.contains("b_3"), "{e}");
+    gz(split.join("content/TEEsavR23oF.json.gz"), r#"{"goals_by_category": {}, "episodes": [{"episode_id":"7", "scene_id":"a/b.glb", "start_rotation":[0,0,0,1], "object_category":"tv"}]}"#);
+    let e = Dataset::load(&split).unwrap_err().to_string();
+    assert!(e.contains("episode #0") && e.contains("start_position"), "{e}");
+}
+
+#[test]
+fn scene_ids_resolve_under_the_root_only() {
+    let root = Path::new("/data/scenes");
+    assert_eq!(resolve_scene(root, "data/scene_datasets/hm3d/val/x/x.basis.glb").unwrap(), root.join("hm3d/val/x/x.basis.glb"));
+    assert_eq!(resolve_scene(root, "Studio/Studio.glb").unwrap(), root.join("Studio/Studio.glb"));
+    assert!(resolve_scene(root, "../etc/passwd").is_err());
+    assert!(resolve_scene(root, "/etc/passwd").is_err());
+    assert!(resolve_scene(root, "a/../../b.glb").is_err());
+}
