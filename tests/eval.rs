@@ -1,0 +1,197 @@
+//! The evaluation runner end to end: determinism across thread counts, shards + merge, resume after SIGKILL,
+//! failing agents, and habitat-lab's step-limit rule.
+
+use sim::body::Action;
+use sim::harness::eval::{evaluate, read_records, EvalOptions, RunConfig};
+use sim::harness::{Agent, AgentError, GoalSpec, Observation, TaskKind};
+use sim::render::Backend;
+use sim::task::generate::{generate, GenerateOptions, SceneEntry};
+use sim::task::Profile;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::AtomicBool;
+use std::sync::OnceLock;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// A small ObjectNav dataset on the bundled synthetic flat, generated once per test binary.
+fn dataset() -> &'static PathBuf {
+    static DS: OnceLock<PathBuf> = OnceLock::new();
+    DS.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("mcnav-eval-test-{}", std::process::id()));
+        let out = dir.join("on/val");
+        let scenes = [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
+        let opts = GenerateOptions { task: TaskKind::On, per_scene: 6, seed: 7, ..Default::default() };
+        let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
+        assert_eq!(ds.episodes.len(), 6);
+        ds.save(&out).unwrap();
+        out
+    })
+}
+
+fn mcnav(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_mcnav")).args(args).current_dir(ROOT).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap()
+}
+
+fn eval_args<'a>(ds: &'a str, out: &'a str, agent: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec!["eval", "--profile", "mcnav-on", "--episodes", ds, "--scenes", "scenes", "--agent", agent, "--out", out, "--quiet", "--set", "sensor.width=160", "--set", "sensor.height=120"];
+    v.extend_from_slice(extra);
+    v
+}
+
+#[test]
+fn shortest_path_is_near_perfect_and_threads_do_not_change_results() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let (o1, o2) = (tmp.path().join("j1"), tmp.path().join("j2"));
+    for (o, j) in [(&o1, "1"), (&o2, "2")] {
+        let out = mcnav(&eval_args(&ds, o.to_str().unwrap(), "shortest-path", &["-j", j]));
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let a = std::fs::read(o1.join("episodes.jsonl")).unwrap();
+    assert_eq!(a, std::fs::read(o2.join("episodes.jsonl")).unwrap(), "-j 1 and -j 2 give byte-identical records");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(o1.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["num_episodes"], 6);
+    assert!(s["success"].as_f64().unwrap() >= 0.98, "{s}");
+    assert!(s["spl"].as_f64().unwrap() >= 0.85, "{s}");
+    for f in ["config.toml", "summary.md"] {
+        assert!(o1.join(f).is_file());
+    }
+    let cfg = std::fs::read_to_string(o1.join("config.toml")).unwrap();
+    assert!(cfg.contains("sensor = true"), "the privileged follower's oracle sensor is recorded:\n{cfg}");
+}
+
+#[test]
+fn shards_merge_to_the_unsharded_run() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |n: &str| tmp.path().join(n).to_str().unwrap().to_string();
+    let (all, s0, s1, merged) = (p("all"), p("s0"), p("s1"), p("merged"));
+    assert!(mcnav(&eval_args(&ds, &all, "random", &[])).status.success());
+    assert!(mcnav(&eval_args(&ds, &s0, "random", &["--shard", "0/2"])).status.success());
+    assert!(mcnav(&eval_args(&ds, &s1, "random", &["--shard", "1/2"])).status.success());
+    let m = mcnav(&["merge", &s0, &s1, "--out", &merged]);
+    assert!(m.status.success(), "{}", String::from_utf8_lossy(&m.stderr));
+    assert_eq!(std::fs::read(Path::new(&all).join("episodes.jsonl")).unwrap(), std::fs::read(Path::new(&merged).join("episodes.jsonl")).unwrap());
+    assert_eq!(std::fs::read(Path::new(&all).join("summary.json")).unwrap(), std::fs::read(Path::new(&merged).join("summary.json")).unwrap());
+    // Mismatched configs are refused.
+    let other = p("other");
+    assert!(mcnav(&eval_args(&ds, &other, "forward", &["--limit", "2"])).status.success());
+    let m = mcnav(&["merge", &s0, &other, "--out", &p("bad")]);
+    assert!(!m.status.success());
+    assert!(String::from_utf8_lossy(&m.stderr).contains("differs"));
+}
+
+#[test]
+fn resume_after_sigkill_finishes_every_episode_once() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = out.to_str().unwrap();
+    // The forward agent runs to the 500-step limit, so episodes take a while: kill after the first record.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mcnav"))
+        .args(eval_args(&ds, o, "forward", &[]))
+        .current_dir(ROOT)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let jsonl = out.join("episodes.jsonl");
+    let t0 = std::time::Instant::now();
+    while read_records(&jsonl).map(|r| r.len()).unwrap_or(0) < 1 {
+        assert!(t0.elapsed().as_secs() < 300, "no episode finished");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let partial = read_records(&jsonl).unwrap().len();
+    assert!(partial < 6, "killed mid-way ({partial} done)");
+    assert!(mcnav(&eval_args(&ds, o, "forward", &[])).status.success());
+    let recs = read_records(&jsonl).unwrap();
+    let mut keys: Vec<_> = recs.iter().map(|r| r.key.clone()).collect();
+    keys.dedup();
+    assert_eq!(keys.len(), 6, "every episode exactly once");
+    assert_eq!(recs.len(), 6);
+    // Resuming with other options is refused.
+    let bad = mcnav(&eval_args(&ds, o, "random", &[]));
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("another configuration"));
+}
+
+/// Fails in three ways on different episodes, and otherwise follows the oracle's shortest path.
+struct Flaky {
+    n: usize,
+    budget: Option<u32>,
+}
+
+impl Agent for Flaky {
+    fn name(&self) -> &str {
+        "flaky"
+    }
+    fn reset(&mut self, _g: &GoalSpec) -> Result<(), AgentError> {
+        self.n += 1;
+        Ok(())
+    }
+    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+        match (self.n, obs.step) {
+            (1, 2) => return Err(AgentError("lost my map".into())),
+            (2, 3) => panic!("index out of bounds"),
+            _ => {}
+        }
+        let a = obs.oracle.unwrap().follower.unwrap().next_action();
+        // With a step budget: STOP exactly on the last allowed step, wherever we are.
+        if let Some(b) = self.budget {
+            if obs.step + 1 == b {
+                return Ok(Action::Stop);
+            }
+        }
+        Ok(a)
+    }
+}
+
+fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<sim::harness::runner::EpisodeRecord> {
+    let profile = Profile::resolve("mcnav-on", &["oracle.sensor=true".into(), "sensor.width=160".into(), "sensor.height=120".into(), format!("max_episode_steps={max_steps}")]).unwrap();
+    let config = RunConfig {
+        profile_name: "mcnav-on".into(),
+        agent: "flaky".into(),
+        episodes: dataset().display().to_string(),
+        scenes: Path::new(ROOT).join("scenes").display().to_string(),
+        seed: 0,
+        limit: Some(3),
+        shard: None,
+        backends: Default::default(),
+        profile,
+    };
+    let opts = EvalOptions { config, out_dir: out.to_path_buf(), jobs: 1, backend: Backend::Auto, navmesh_cache: None };
+    let stop = AtomicBool::new(false);
+    evaluate(&opts, &|| Ok(Box::new(Flaky { n: 0, budget: agent_budget }) as Box<dyn Agent>), &stop, &|_| {}).unwrap();
+    read_records(&out.join("episodes.jsonl")).unwrap()
+}
+
+#[test]
+fn failing_agents_fail_their_episode_only() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recs = run_with(None, 500, tmp.path());
+    assert_eq!(recs.len(), 3);
+    let errors: Vec<_> = recs.iter().filter_map(|r| r.error.clone()).collect();
+    assert_eq!(errors.len(), 2, "{errors:?}");
+    assert!(errors.iter().any(|e| e.contains("lost my map")));
+    assert!(errors.iter().any(|e| e.contains("panicked") && e.contains("index out of bounds")));
+    assert!(recs.iter().any(|r| r.success == 1.0), "the third episode still runs and succeeds");
+}
+
+#[test]
+fn stop_on_the_last_allowed_step_counts() {
+    // First find how many steps the follower needs on episode 3, then cap the episode at exactly that.
+    let tmp = tempfile::tempdir().unwrap();
+    let free = run_with(None, 500, &tmp.path().join("free"));
+    let ok = free.iter().find(|r| r.success == 1.0).unwrap().clone();
+    let n = ok.num_steps;
+    let capped = run_with(Some(n), n, &tmp.path().join("capped"));
+    let r = capped.iter().find(|r| r.key == ok.key).unwrap();
+    assert_eq!(r.num_steps, n);
+    assert_eq!(r.success, 1.0, "STOP as the {n}th and last action is scored");
+    // One step fewer: the limit ends the episode before STOP → timeout, success 0.
+    let short = run_with(None, n - 1, &tmp.path().join("short"));
+    let r = short.iter().find(|r| r.key == ok.key).unwrap();
+    assert_eq!((r.success, r.stop_called), (0.0, false));
+}
