@@ -122,8 +122,6 @@ struct Follower<'a> {
     yaw: f32,
     distance_to_goal: f32,
     success_distance: f32,
-    /// Set after a turn taken because forward was blocked: the next forward may be off the path's heading.
-    recovering: &'a std::cell::Cell<bool>,
 }
 
 /// A source of the geodesic shortest-path action (habitat's `ShortestPathFollower`), offered to agents only
@@ -133,50 +131,73 @@ pub trait NextAction {
 }
 
 impl Follower<'_> {
-    /// Follower-geodesic distance after a forward step with heading `yaw` (physics applied), and the distance moved.
-    fn forward_outcome(&self, yaw: f32) -> (f32, f32) {
+    /// Follower distance at a position (falling back to the body-radius navmesh, penalised, off the margin one).
+    fn dist(&self, p: Vec3) -> f32 {
+        self.field.distance(p).min(self.fallback.distance(p) + 1.0)
+    }
+
+    /// Smallest distance reachable within `depth` more actions from (`pos`, `yaw`), with physics; `last` is the
+    /// previous turn (a turn straight back is pointless).
+    fn search(&self, pos: Vec3, yaw: f32, depth: u32, last: Option<Action>) -> f32 {
+        let here = self.dist(pos);
+        if depth == 0 {
+            return here;
+        }
+        let turn = self.body.turn_deg.to_radians();
+        let mut best = here;
         let dir = Vec3::new(-yaw.sin(), 0.0, -yaw.cos());
-        let m = self.world.move_body(&self.body.shape(), self.position, dir * self.body.forward_step_m, self.body.sliding);
-        (self.field.distance(m.end).min(self.fallback.distance(m.end) + 1.0), m.end.distance(self.position))
+        let m = self.world.move_body(&self.body.shape(), pos, dir * self.body.forward_step_m, self.body.sliding);
+        if m.end.distance(pos) > 0.02 {
+            best = best.min(self.search(m.end, yaw, depth - 1, None));
+        }
+        if last != Some(Action::TurnRight) {
+            best = best.min(self.search(pos, yaw + turn, depth - 1, Some(Action::TurnLeft)));
+        }
+        if last != Some(Action::TurnLeft) {
+            best = best.min(self.search(pos, yaw - turn, depth - 1, Some(Action::TurnRight)));
+        }
+        best
     }
 }
 
 impl NextAction for Follower<'_> {
-    /// Greedy on the geodesic, like habitat-sim's `GreedyGeodesicFollower`: go forward when aligned with the
-    /// path (or when forward still makes good progress), otherwise turn toward the path; a blocked forward step
-    /// turns to the side whose next forward step gets closer.
+    /// Greedy on the geodesic with lookahead, like habitat-sim's `GreedyGeodesicFollower`: simulate every action
+    /// sequence of length 4 (forward / left / right, with collisions) and take the first action of the one that
+    /// ends closest to the goal, preferring forward on ties. Stops within the success distance.
     fn next_action(&self) -> Action {
         if self.distance_to_goal < self.success_distance {
             return Action::Stop;
         }
-        let path = self.field.path(self.position).or_else(|| self.fallback.path(self.position));
-        let Some(path) = path else { return Action::Stop };
-        let flat = |a: Vec3, b: Vec3| glam::Vec2::new(b.x - a.x, b.z - a.z);
-        let Some(target) = path.iter().find(|w| flat(self.position, **w).length() > 0.1).or(path.last()) else {
-            return Action::Stop;
-        };
-        let d = flat(self.position, *target);
+        const DEPTH: u32 = 4;
         let turn = self.body.turn_deg.to_radians();
-        let err = if d.length() < 1e-3 { 0.0 } else { wrap((-d.x).atan2(-d.y) - self.yaw) };
-        let now = self.field.distance(self.position).min(self.fallback.distance(self.position) + 1.0);
-        let (after, moved) = self.forward_outcome(self.yaw);
-        let step = self.body.forward_step_m;
-        let aligned = err.abs() <= 0.5 * turn + 1e-3;
-        if moved > 0.2 * step && ((aligned && after < now - 0.01) || (self.recovering.get() && after < now - 0.5 * step)) {
-            self.recovering.set(false);
-            return Action::MoveForward;
+        let (pos, yaw) = (self.position, self.yaw);
+        let dir = Vec3::new(-yaw.sin(), 0.0, -yaw.cos());
+        let m = self.world.move_body(&self.body.shape(), pos, dir * self.body.forward_step_m, self.body.sliding);
+        let fwd = if m.end.distance(pos) > 0.02 { self.search(m.end, yaw, DEPTH - 1, None) } else { f32::INFINITY };
+        let left = self.search(pos, yaw + turn, DEPTH - 1, Some(Action::TurnLeft));
+        let right = self.search(pos, yaw - turn, DEPTH - 1, Some(Action::TurnRight));
+        let now = self.dist(pos);
+        let best = fwd.min(left).min(right);
+        if best < now - 0.02 {
+            // Ties (within 1 cm) go to forward, then to the turn toward the path.
+            if fwd <= best + 0.01 {
+                return Action::MoveForward;
+            }
+            return if left <= right { Action::TurnLeft } else { Action::TurnRight };
         }
-        if aligned {
-            // Blocked straight ahead: turn to the side that leads closer.
-            self.recovering.set(true);
-            let (l, _) = self.forward_outcome(self.yaw + turn);
-            let (r, _) = self.forward_outcome(self.yaw - turn);
-            return if l <= r { Action::TurnLeft } else { Action::TurnRight };
-        }
-        if err > 0.0 {
-            Action::TurnLeft
-        } else {
-            Action::TurnRight
+        // No progress within the lookahead: turn toward the path's next waypoint.
+        let path = self.field.path(pos).or_else(|| self.fallback.path(pos));
+        let flat = |a: Vec3, b: Vec3| glam::Vec2::new(b.x - a.x, b.z - a.z);
+        match path.as_ref().and_then(|p| p.iter().find(|w| flat(pos, **w).length() > 0.1)) {
+            Some(t) => {
+                let d = flat(pos, *t);
+                if wrap((-d.x).atan2(-d.y) - yaw) >= 0.0 {
+                    Action::TurnLeft
+                } else {
+                    Action::TurnRight
+                }
+            }
+            None => Action::Stop,
         }
     }
 }
@@ -227,8 +248,48 @@ pub struct EpisodeRun<'a> {
     pub interrupt: &'a AtomicBool,
 }
 
+// --- Frame sink hook (episode videos, issue 8) -------------------------------------------------------------
+
+/// What a [`FrameSink`] sees at one step: the observation the agent acted on (before the action), the action
+/// it chose and the measures at that moment. After the episode ends the sink gets one more frame, rendered at
+/// the final pose with `action: None` and the outcome, so a recording has `num_steps + 1` frames.
+pub struct StepFrame<'a> {
+    /// Steps taken before this observation (0 at reset).
+    pub step: u32,
+    /// The rendered observation: RGB, planar depth in metres (0 = no hit, unclipped), instance ids.
+    pub frame: &'a crate::sensor::Frame,
+    /// World pose of the body at this observation.
+    pub state: BodyState,
+    /// The action chosen from this observation; `None` on the final frame.
+    pub action: Option<Action>,
+    /// Geodesic distance to the goal at this observation (metres; +∞ when unreachable).
+    pub distance_to_goal: f32,
+    /// Whether the action before this observation collided.
+    pub collided: bool,
+    pub collisions: u32,
+    pub path_length: f32,
+    /// The episode's goal instance ids (ON: every instance of the category).
+    pub goal_ids: &'a [u32],
+    /// Events the agent emitted for this decision.
+    pub events: &'a [serde_json::Value],
+    /// The agent's own top-down map ([`Agent::debug_map`]).
+    pub agent_map: Option<RgbImage>,
+    /// The outcome, on the final frame only.
+    pub outcome: Option<Outcome>,
+}
+
+/// Receives every step of an episode (e.g. a video recorder). It only observes: it cannot change the episode.
+pub trait FrameSink {
+    fn frame(&mut self, f: &StepFrame);
+}
+
 /// Run one episode to the end. Returns `None` only when interrupted.
 pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeRun) -> Option<EpisodeRecord> {
+    run_episode_with(world, agent, run, None)
+}
+
+/// [`run_episode`], reporting each step to `sink` when given (the record is the same with or without one).
+pub fn run_episode_with(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeRun, mut sink: Option<&mut dyn FrameSink>) -> Option<EpisodeRecord> {
     let ep = run.episode;
     let profile = run.profile;
     let mut rec = EpisodeRecord {
@@ -301,7 +362,6 @@ pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeR
     let mut depth = Vec::new();
     let mut collided = false;
     let mut dtg = d0;
-    let recovering = std::cell::Cell::new(false);
     loop {
         if run.interrupt.load(Ordering::Relaxed) {
             return None;
@@ -325,7 +385,6 @@ pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeR
             yaw: world.sim.state.yaw_rad,
             distance_to_goal: dtg,
             success_distance: profile.measures.success_distance,
-            recovering: &recovering,
         };
         let obs = Observation {
             step: m.num_steps,
@@ -347,6 +406,7 @@ pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeR
             }
         };
         rec.actions.push(char::from(b'0' + action.id()));
+        let before = (m.num_steps, world.sim.state, dtg, collided, m.collisions, m.path_length);
         let stop = action == Action::Stop;
         collided = if stop { false } else { world.sim.step(action).collided };
         let p = world.sim.state.position;
@@ -354,7 +414,13 @@ pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeR
             dtg = field.distance(p);
         }
         m.update(p, dtg, stop, collided);
-        rec.events.extend(agent.drain_events());
+        let events = agent.drain_events();
+        if let Some(s) = sink.as_deref_mut() {
+            let (step, state, distance_to_goal, collided, collisions, path_length) = before;
+            let agent_map = agent.debug_map();
+            s.frame(&StepFrame { step, frame: &frame_obs, state, action: Some(action), distance_to_goal, collided, collisions, path_length, goal_ids: &goal_ids, events: &events, agent_map, outcome: None });
+        }
+        rec.events.extend(events);
         if stop || m.num_steps >= profile.max_episode_steps {
             rec.outcome = if m.success > 0.0 {
                 Outcome::Success
@@ -366,7 +432,16 @@ pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeR
             break;
         }
     }
-    rec.events.extend(agent.drain_events());
+    let events = agent.drain_events();
+    if let Some(s) = sink {
+        // The final frame: the pose the episode ended in, with its outcome.
+        let agent_map = agent.debug_map();
+        let state = world.sim.state;
+        if let Ok(f) = world.sim.observe() {
+            s.frame(&StepFrame { step: m.num_steps, frame: f, state, action: None, distance_to_goal: dtg, collided, collisions: m.collisions, path_length: m.path_length, goal_ids: &goal_ids, events: &events, agent_map, outcome: Some(rec.outcome) });
+        }
+    }
+    rec.events.extend(events);
     rec.success = m.success;
     rec.spl = m.spl;
     rec.soft_spl = m.soft_spl;
