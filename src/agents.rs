@@ -1,20 +1,48 @@
 //! The MCNav agents from the `agent` crate, by name, for `mcnav eval`.
+//!
+//! The agent's settings come from the profile's `[agent]` table (any key of `agent::config::AgentConfig`, e.g.
+//! `--set agent.perception.kind=nanodet`); the body's step, turn and radius always come from the profile's
+//! `[body]`, so the agent's model of its own motion matches the simulator's.
 
+use agent::config::{AgentConfig, PerceptionKind};
 use sim::harness::Agent;
 use sim::task::Profile;
 use std::collections::BTreeMap;
 
 /// Agent names served by the `agent` crate.
-pub const NAMES: [&str; 0] = [];
+pub const NAMES: [&str; 1] = ["mcnav-base"];
+
+/// The agent config a profile asks for.
+pub fn agent_config(profile: &Profile) -> Result<AgentConfig, String> {
+    let mut cfg: AgentConfig = toml::Value::Table(profile.agent.clone()).try_into().map_err(|e: toml::de::Error| format!("[agent]: {}", e.message()))?;
+    cfg.forward_step_m = profile.body.forward_step_m;
+    cfg.turn_deg = profile.body.turn_deg;
+    cfg.body_radius_m = profile.body.radius_m;
+    cfg.validate().map_err(|e| format!("[agent]: {e}"))?;
+    Ok(cfg)
+}
 
 /// Build an MCNav agent; `None` for an unknown name.
-pub fn make(_name: &str, _profile: &Profile) -> Option<Result<Box<dyn Agent>, String>> {
-    None
+pub fn make(name: &str, profile: &Profile) -> Option<Result<Box<dyn Agent>, String>> {
+    match name {
+        "mcnav-base" => Some(agent_config(profile).and_then(|cfg| {
+            if cfg.perception.kind == PerceptionKind::Oracle && !profile.oracle.sensor {
+                return Err("mcnav-base with oracle perception needs the oracle sensor: add --set oracle.sensor=true (or use --set agent.perception.kind=nanodet)".into());
+            }
+            agent::policy::McnavBase::new(cfg).map(|a| Box::new(a) as Box<dyn Agent>).map_err(|e| e.0)
+        })),
+        _ => None,
+    }
 }
 
 /// What backends an agent will use (perception, VLM), for the run's record.
-pub fn backends(name: &str, _profile: &Profile) -> BTreeMap<String, String> {
+pub fn backends(name: &str, profile: &Profile) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     m.insert("agent".to_string(), name.to_string());
+    if NAMES.contains(&name) {
+        if let Ok(cfg) = agent_config(profile) {
+            m.insert("perception".to_string(), cfg.perception.kind.as_str().to_string());
+        }
+    }
     m
 }

@@ -196,6 +196,12 @@ enum EpisodesCmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Median per-step time of the cognitive-map update + strategy selection on a synthetic room (640×480
+    /// ray-cast boxes; rendering excluded); last line `memory_step_ms_median=<n>`.
+    Memory {
+        #[arg(long, default_value_t = 300)]
+        steps: usize,
+    },
     /// Steps/s of (physics step + render + readback of RGB, depth and ids) for a random-walk body.
     Sim {
         #[arg(long)]
@@ -367,6 +373,11 @@ fn run(cli: Cli) -> Result<()> {
             config.body_radius_m = sim.body.radius_m;
             let b = agent::bench::AgentBench { scene: &scene, sim, start, start_yaw_rad: yaw_deg.to_radians(), steps, config };
             agent::bench::bench_agent(b).map_err(anyhow::Error::msg)?;
+        }
+        Cmd::Bench { cmd: BenchCmd::Memory { steps } } => {
+            let r = agent::memory::bench::bench_memory(steps);
+            println!("steps={} nodes={} candidates={} p95_ms={:.3}", r.steps, r.nodes, r.candidates, r.p95_ms);
+            println!("memory_step_ms_median={:.3}", r.median_ms);
         }
         Cmd::Vlm { cmd } => vlm_cmd::run(cmd)?,
     }

@@ -5,10 +5,11 @@
     cargo build --release
     python3 agent/scripts/fmm_vs_skfmm.py [--mcnav target/release/mcnav] [--runs 20]
 
-1. ``mcnav bench fmm --write-grid G --write-field F`` writes the benchmark grid (binary PGM: 0 obstacle, 255 free,
-   128 goal) and times mcnav's solver (full grid, from the goal cells) in its own process;
-2. this script reads the same grid and times ``skfmm.distance(phi, dx=1)`` with phi = -1 on goal cells, +1 elsewhere,
-   obstacles masked (the SemExp/UniGoal ``FMMPlanner`` call), each solve after one warm-up, median of ``--runs``;
+1. ``mcnav bench fmm --write-grid G`` writes the benchmark grid (binary PGM: 0 obstacle, 255 free, 128 goal);
+2. in ``--rounds`` interleaved rounds, ``mcnav bench fmm --grid G`` times mcnav's solver (full grid, from the goal
+   cells, in its own process) and this script times ``skfmm.distance(phi, dx=1)`` on the same grid, phi = -1 on
+   goal cells, +1 elsewhere, obstacles masked (the SemExp/UniGoal ``FMMPlanner`` call), orders 2 and 1, each
+   after a warm-up; each side's figure is the median of its per-round medians;
 3. it compares the two fields on the reached free cells (skfmm's zero level set lies half a cell outside the goal
    cells, where mcnav measures from goal cell centres, so skfmm + 0.5 is compared) and prints the speed ratio.
 """
@@ -43,32 +44,44 @@ def read_pgm(path):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mcnav", default="target/release/mcnav")
-    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--order", type=int, default=2, help="mcnav's scheme order (skfmm.distance is run with order 2, its default, and 1)")
     args = ap.parse_args()
 
     tmp = tempfile.mkdtemp(prefix="fmm_vs_skfmm_")
     grid_p, field_p = os.path.join(tmp, "grid.pgm"), os.path.join(tmp, "field.f32")
-    out = subprocess.run([args.mcnav, "bench", "fmm", "--write-grid", grid_p, "--write-field", field_p,
-                          "--runs", str(args.runs), "--order", str(args.order)], check=True, capture_output=True, text=True).stdout
-    print(out.rstrip())
-    ours_ms = float([l for l in out.splitlines() if l.startswith("fmm_ms_median=")][-1].split("=")[1])
-
+    subprocess.run([args.mcnav, "bench", "fmm", "--write-grid", grid_p, "--runs", "1"], check=True, capture_output=True)
     grid = read_pgm(grid_p)
     h, w = grid.shape
     phi = np.ones((h, w))
     phi[grid == 128] = -1.0
     phi = np.ma.MaskedArray(phi, mask=(grid == 0))
-    results = {}
+
+    # Interleaved rounds, so both sides see the same machine load: each round runs mcnav (its own process,
+    # `--runs` solves after a warm-up) and then `--runs` skfmm solves of each order.
+    ours_rounds, sk_rounds, out = [], {1: [], 2: []}, ""
+    sk = {}
+    for r in range(args.rounds):
+        out = subprocess.run([args.mcnav, "bench", "fmm", "--grid", grid_p, "--write-field", field_p,
+                              "--runs", str(args.runs), "--order", str(args.order)], check=True, capture_output=True, text=True).stdout
+        ours_rounds.append(float([l for l in out.splitlines() if l.startswith("fmm_ms_median=")][-1].split("=")[1]))
+        for order in (2, 1):
+            sk[order] = skfmm.distance(phi, dx=1, order=order)  # warm-up
+            times = []
+            for _ in range(args.runs):
+                t = time.perf_counter()
+                sk[order] = skfmm.distance(phi, dx=1, order=order)
+                times.append((time.perf_counter() - t) * 1e3)
+            sk_rounds[order].append(float(np.median(times)))
+    print(out.rstrip().splitlines()[0])
+    print(f"rounds: {args.rounds} x {args.runs} solves per side; per-round medians (ms):")
+    print(f"  mcnav order {args.order}:      " + " ".join(f"{v:.1f}" for v in ours_rounds))
     for order in (2, 1):
-        skfmm.distance(phi, dx=1, order=order)  # warm-up
-        times = []
-        for _ in range(args.runs):
-            t = time.perf_counter()
-            d = skfmm.distance(phi, dx=1, order=order)
-            times.append((time.perf_counter() - t) * 1e3)
-        results[order] = (float(np.median(times)), d)
-        print(f"skfmm.distance order {order}: median {np.median(times):.2f} ms (min {min(times):.2f}, max {max(times):.2f}) over {args.runs} runs")
+        print(f"  skfmm.distance order {order}: " + " ".join(f"{v:.1f}" for v in sk_rounds[order]))
+    ours_ms = float(np.median(ours_rounds))
+    results = {o: (float(np.median(sk_rounds[o])), sk[o]) for o in (1, 2)}
+    print(f"median of rounds: mcnav {ours_ms:.2f} ms; skfmm order 2 {results[2][0]:.2f} ms, order 1 {results[1][0]:.2f} ms")
 
     ours = np.fromfile(field_p, dtype="<f4").reshape(h, w)
     sk = results[args.order][1]
@@ -82,6 +95,7 @@ def main():
           f"cells reached only by mcnav: {only_ours}")
     sk_ms = results[args.order][0]
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}, scikit-fmm {getattr(skfmm, '__version__', '?')}")
+    print(f"speedup vs skfmm order 1: {results[1][0] / ours_ms:.1f}x")
     print(f"speedup_vs_skfmm_order{args.order}={sk_ms / ours_ms:.1f}")
 
 

@@ -288,8 +288,8 @@ pub struct GoalConfig {
     pub success_distance_m: f32,
     /// Stop when the nearest mapped cell of the goal object is within `success_distance_m − stop_margin_m`.
     pub stop_margin_m: f32,
-    /// Detections (frames) of one candidate before ON/TN go for it (UniGoal `obj_min_detections` 3; we use 2
-    /// with 1 for a candidate seen closer than 2 m since our detections are already per-frame filtered).
+    /// Detections (frames) of one candidate before ON/TN go for it (UniGoal `obj_min_detections` 3; 2 here:
+    /// one-frame false positives are rejected, and a true object is seen in the next frame anyway).
     pub min_detections: u32,
     /// Detections of one object within this distance (m) of a candidate merge into it.
     pub merge_distance_m: f32,
@@ -359,6 +359,13 @@ impl AgentConfig {
     /// Parse JSON (missing keys take their defaults; unknown keys are errors), then validate.
     pub fn from_json(text: &str) -> Result<AgentConfig, String> {
         let c: AgentConfig = serde_json::from_str(text).map_err(|e| format!("agent config: {e}"))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// From a profile's `[agent]` table (same rules as [`AgentConfig::from_json`]).
+    pub fn from_toml_table(t: &toml::Table) -> Result<AgentConfig, String> {
+        let c: AgentConfig = toml::Value::Table(t.clone()).try_into().map_err(|e: toml::de::Error| format!("agent config: {}", e.message()))?;
         c.validate()?;
         Ok(c)
     }
@@ -486,6 +493,14 @@ mod tests {
         assert_eq!(partial.planner.fmm_order, 1);
         assert_eq!(partial.perception.kind, PerceptionKind::Nanodet);
         assert_eq!(partial.map, MapConfig::default());
+    }
+
+    #[test]
+    fn from_a_profile_table() {
+        let t: toml::Table = toml::from_str("seed = 3\n[perception]\nkind = \"nanodet\"\n[goal]\nsuccess_distance_m = 0.5\nstop_margin_m = 0.1\n").unwrap();
+        let c = AgentConfig::from_toml_table(&t).unwrap();
+        assert_eq!((c.seed, c.perception.kind, c.goal.success_distance_m), (3, PerceptionKind::Nanodet, 0.5));
+        assert!(AgentConfig::from_toml_table(&toml::from_str("[goal]\nstop_margin_m = 5.0\n").unwrap()).is_err());
     }
 
     #[test]

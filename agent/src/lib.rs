@@ -13,3 +13,5 @@ pub mod planning;
 pub mod policy;
 pub mod bench;
 pub mod vlm;
+pub mod memory;
+pub mod mcnav;

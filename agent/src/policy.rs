@@ -7,7 +7,7 @@
 //! Decision, in order:
 //! 1. the initial look-around (`initial_spin_steps` left turns);
 //! 2. a goal candidate — detections of the goal category merged per object — overrides exploration once it is
-//!    eligible: ON/TN by category (≥ `min_detections` frames, or one frame within 2 m); IIN by category and
+//!    eligible: ON/TN by category (≥ `min_detections` frames); IIN by category and
 //!    then keypoint verification against the goal image (`accept_inliers` anywhere; within
 //!    `verify_distance_m`, `reject_inliers` accepts at the stop distance and 3 close views below it reject).
 //!    The agent plans to the cells within the stop distance (`success_distance_m − stop_margin_m`) of the
@@ -76,6 +76,8 @@ struct Candidate {
     unreachable_steps: u32,
     facing_attempts: u32,
     seen_step: Option<u32>,
+    /// Revisited after exploration ended with every candidate rejected (IIN); not rejected by keypoints again.
+    revisit: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -257,6 +259,7 @@ impl McnavBase {
                     unreachable_steps: 0,
                     facing_attempts: 0,
                     seen_step: None,
+                    revisit: false,
                 });
                 self.candidates.len() - 1
             }
@@ -286,7 +289,7 @@ impl McnavBase {
             if status == Status::Pending && inl >= accept {
                 self.candidates[k].status = Status::Confirmed;
                 self.emit(json!({"event": "candidate_confirmed", "step": step, "candidate": cid, "inliers": inl}));
-            } else if status == Status::Pending && close >= 3 && inl < reject {
+            } else if status == Status::Pending && close >= 3 && inl < reject && !self.candidates[k].revisit {
                 self.reject(k, "keypoints_below_threshold", json!(inl));
             }
         }
@@ -299,13 +302,13 @@ impl McnavBase {
         self.emit(json!({"event": "candidate_rejected", "step": self.step, "candidate": id, "reason": reason, "detail": detail}));
     }
 
-    fn eligible(&self, c: &Candidate, agent: Vec2) -> bool {
+    fn eligible(&self, c: &Candidate) -> bool {
         match c.status {
             Status::Rejected => false,
             Status::Confirmed => true,
             Status::Pending => match self.task {
                 Some(TaskKind::Iin) => true, // go and verify
-                _ => c.detections >= self.cfg.goal.min_detections || self.nearest_cell_distance(c, agent) < 2.0,
+                _ => c.detections >= self.cfg.goal.min_detections,
             },
         }
     }
@@ -313,7 +316,7 @@ impl McnavBase {
     fn select_candidate(&self, agent: Vec2) -> Option<usize> {
         let mut best: Option<(u8, f32, usize)> = None;
         for (k, c) in self.candidates.iter().enumerate() {
-            if !self.eligible(c, agent) {
+            if !self.eligible(c) {
                 continue;
             }
             let rank = if c.status == Status::Confirmed { 0 } else { 1 };
@@ -342,6 +345,7 @@ impl McnavBase {
         let d_near = self.nearest_cell_distance(&self.candidates[k], agent);
         let is_iin = self.task == Some(TaskKind::Iin);
         let cid = self.candidates[k].id;
+        let final_fallback = final_fallback || self.candidates[k].revisit;
         if d_near <= stop_d {
             let c = &self.candidates[k];
             let kc = &self.cfg.goal.keypoints;
@@ -486,13 +490,24 @@ impl McnavBase {
                     None => {
                         self.ltg = None;
                         // Exploration is over: the best remaining candidate, else stop.
+                        // (For IIN, when every candidate was rejected, the best-matching one is revisited:
+                        // the keypoint check is the weakest link and the task is lost anyway otherwise.)
+                        let rank = |c: &Candidate| (c.status != Status::Rejected, c.best_inliers, c.detections);
                         let best = self
                             .candidates
                             .iter()
                             .enumerate()
-                            .filter(|(_, c)| c.status != Status::Rejected)
-                            .max_by(|a, b| (a.1.best_inliers, a.1.detections).cmp(&(b.1.best_inliers, b.1.detections)))
+                            .filter(|(_, c)| c.status != Status::Rejected || (self.task == Some(TaskKind::Iin) && !c.revisit))
+                            .max_by(|a, b| rank(a.1).cmp(&rank(b.1)))
                             .map(|(k, _)| k);
+                        if let Some(k) = best {
+                            if self.candidates[k].status == Status::Rejected {
+                                self.candidates[k].status = Status::Pending;
+                                self.candidates[k].revisit = true;
+                                let id = self.candidates[k].id;
+                                self.emit(json!({"event": "candidate_revisited", "step": self.step, "candidate": id}));
+                            }
+                        }
                         if let Some(k) = best {
                             if let Some(a) = self.pursue(k, pose, true) {
                                 return a;
@@ -743,3 +758,106 @@ pub fn angle_diff(a: f32, b: f32) -> f32 {
 
 #[cfg(test)]
 mod sim_tests;
+
+// ---------------------------------------------------------------------------------------------------------------
+// Hooks for the memory-aware agent (`crate::mcnav::Mcnav`, issue 7). Small, read-mostly accessors and a few
+// explicit overrides; the base policy's own behaviour is unchanged when nobody calls them.
+
+/// A goal candidate as the memory layer sees it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CandidateInfo {
+    pub id: u32,
+    pub centroid: Vec2,
+    /// `pending`, `confirmed` or `rejected`.
+    pub status: &'static str,
+    pub detections: u32,
+    pub best_inliers: usize,
+}
+
+impl McnavBase {
+    fn info_of(c: &Candidate) -> CandidateInfo {
+        let status = match c.status {
+            Status::Pending => "pending",
+            Status::Confirmed => "confirmed",
+            Status::Rejected => "rejected",
+        };
+        CandidateInfo { id: c.id, centroid: c.centroid, status, detections: c.detections, best_inliers: c.best_inliers }
+    }
+
+    /// Still in the initial look-around.
+    pub fn is_spinning(&self) -> bool {
+        self.spin_left > 0
+    }
+
+    /// All goal candidates.
+    pub fn candidate_infos(&self) -> Vec<CandidateInfo> {
+        self.candidates.iter().map(Self::info_of).collect()
+    }
+
+    /// The candidate the decision rule pursues from `agent` (None: the base is exploring).
+    pub fn pursued_candidate(&self, agent: Vec2) -> Option<CandidateInfo> {
+        self.select_candidate(agent).map(|k| Self::info_of(&self.candidates[k]))
+    }
+
+    /// Reject candidate `id` (e.g. a failed double check); false if unknown or already rejected.
+    pub fn reject_candidate(&mut self, id: u32, reason: &str, detail: Value) -> bool {
+        match self.candidates.iter().position(|c| c.id == id) {
+            Some(k) if self.candidates[k].status != Status::Rejected => {
+                self.reject(k, reason, detail);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Confirm candidate `id` as the goal instance (e.g. the VLM verified it after a re-validation scan).
+    pub fn confirm_candidate(&mut self, id: u32, reason: &str) -> bool {
+        match self.candidates.iter().position(|c| c.id == id) {
+            Some(k) => {
+                self.candidates[k].status = Status::Confirmed;
+                let step = self.step;
+                self.emit(json!({"event": "candidate_confirmed", "step": step, "candidate": id, "reason": reason}));
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Re-open the rejected candidates within `radius_m` of `p` for a fresh match (goal re-validation's rematch):
+    /// they become pending with their close-view and facing counters cleared. Returns their ids.
+    pub fn reopen_candidates_near(&mut self, p: Vec2, radius_m: f32) -> Vec<u32> {
+        let step = self.step;
+        let mut ids = Vec::new();
+        for c in self.candidates.iter_mut() {
+            if c.status == Status::Rejected && (c.centroid - p).length() <= radius_m {
+                c.status = Status::Pending;
+                c.close_views = 0;
+                c.facing_attempts = 0;
+                c.unreachable_steps = 0;
+                ids.push(c.id);
+            }
+        }
+        if !ids.is_empty() {
+            self.emit(json!({"event": "candidates_reopened", "step": step, "candidates": ids}));
+        }
+        ids
+    }
+
+    /// Run the decision rule again this step (after the memory layer changed a candidate).
+    pub fn redecide(&mut self, pose: &AgentPose) -> Action {
+        self.decide(pose)
+    }
+
+    /// One fast-marching step toward the cells within `radius_m` of `target` (episode-frame x, z). The plan's
+    /// `action` is None with a finite distance once inside that disk, None with an infinite one if unreachable.
+    pub fn plan_to_point(&mut self, pose: &AgentPose, target: Vec2, radius_m: f32) -> crate::planning::Plan {
+        let cells: Vec<u32> = self.cell_of_xz(target).into_iter().collect();
+        let r = radius_m / self.res();
+        self.planner.plan(&self.map, pose, &cells, r, self.cfg.turn_deg, &self.cfg.planner)
+    }
+
+    /// The map vocabulary the detector is asked for.
+    pub fn vocabulary(&self) -> &[String] {
+        &self.map.categories
+    }
+}

@@ -12,6 +12,7 @@ pub mod scene;
 pub mod sensor;
 pub mod simulator;
 pub mod task;
+pub mod video;
 
 /// Re-exports of the math and engine crates that appear in this crate's API.
 pub mod external {

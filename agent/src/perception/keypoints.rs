@@ -417,6 +417,7 @@ mod tests {
         assert!(fa.keypoints.len() > 100, "{} keypoints", fa.keypoints.len());
         let (_, same) = match_score(&fa, &fb, None, &cfg);
         let (_, diff) = match_score(&fa, &fc, None, &cfg);
+        eprintln!("keypoints {}/{}/{}; inliers: same scene {same}, different scene {diff}", fa.keypoints.len(), fb.keypoints.len(), fc.keypoints.len());
         assert!(same >= cfg.accept_inliers, "same scene: {same} inliers");
         assert!(diff < cfg.reject_inliers, "different scene: {diff} inliers");
     }

@@ -13,8 +13,8 @@
 //! lies half a cell outside them — a constant 0.5-cell offset).
 
 //! Implementation: the grid is copied into a buffer padded by two masked cells on every side, so the stencil
-//! never needs bounds checks; accepted values live in their own array (+∞ until accepted), so an upwind lookup
-//! is a plain load. The narrow band is a bucket queue ([`BucketQueue`]: O(1) push and pop, the "untidy"
+//! needs no bounds checks; each cell holds its accepted value (+∞ until accepted) beside its tentative value, so
+//! an upwind lookup is a plain load and the update is written without data-dependent branches. The narrow band is a bucket queue ([`BucketQueue`]: O(1) push and pop, the "untidy"
 //! priority queue of Yatziv et al., which makes FMM O(N)); stale entries are skipped on pop (lazy deletion).
 
 /// When to stop marching early.
@@ -31,7 +31,7 @@ const PAD: usize = 2;
 /// `DELTA` cells, popped bucket by bucket (any order inside a bucket). Every key pushed lies within
 /// `[current, current + span]`, so the ring covers it.
 struct BucketQueue {
-    ring: Vec<Vec<(f32, u32)>>,
+    ring: Vec<Vec<u32>>,
     /// Absolute bucket index of the current bucket.
     cur: u64,
     len: usize,
@@ -58,18 +58,22 @@ impl BucketQueue {
                 b.clear();
             }
         }
-        self.cur = (start.max(0.0) / DELTA) as u64;
+        self.cur = Self::bucket_of(start.max(0.0));
         self.len = 0;
     }
     #[inline]
+    fn bucket_of(key: f32) -> u64 {
+        (key * (1.0 / DELTA)) as u64
+    }
+    #[inline]
     fn push(&mut self, key: f32, item: u32) {
-        let b = ((key / DELTA) as u64).max(self.cur);
+        let b = Self::bucket_of(key).max(self.cur);
         let m = self.ring.len() - 1;
-        self.ring[(b as usize) & m].push((key, item));
+        self.ring[(b as usize) & m].push(item);
         self.len += 1;
     }
     #[inline]
-    fn pop(&mut self) -> Option<(f32, u32)> {
+    fn pop(&mut self) -> Option<u32> {
         if self.len == 0 {
             return None;
         }
@@ -89,11 +93,11 @@ impl BucketQueue {
 pub struct Fmm {
     width: usize,
     height: usize,
-    /// Padded buffers, `(width + 4) × (height + 4)`.
+    /// Padded width (`width + 4`).
     pw: usize,
-    trav: Vec<u8>,
-    tent: Vec<f32>,
-    known: Vec<f32>,
+    /// Per padded cell: `[accepted value (+∞ until accepted), tentative value]`. The tentative value is NaN on
+    /// masked cells and −1 once accepted, so one comparison (`new < tentative`) decides a push.
+    cells: Vec<[f32; 2]>,
     heap: BucketQueue,
     /// Unpadded output.
     field: Vec<f32>,
@@ -123,7 +127,7 @@ impl Fmm {
     }
 
     /// Solve on a `width × height` grid. `traversable[i] != 0` marks cells the front may enter; `sources` are
-    /// `(cell, value)` pairs that start accepted (a source on a masked cell is still used). `order` is 1 or 2.
+    /// `(cell, value ≥ 0)` pairs that start accepted (a source on a masked cell is still used). `order` is 1 or 2.
     pub fn solve(&mut self, width: usize, height: usize, traversable: &[u8], sources: &[(u32, f32)], order: u8, stop: Option<StopAt>) -> &[f32] {
         assert_eq!(traversable.len(), width * height, "traversable mask has the wrong size");
         self.width = width;
@@ -132,16 +136,16 @@ impl Fmm {
         let ph = height + 2 * PAD;
         self.pw = pw;
         let pn = pw * ph;
-        self.trav.clear();
-        self.trav.resize(pn, 0);
+        self.cells.clear();
+        self.cells.resize(pn, [f32::INFINITY, f32::NAN]);
         for y in 0..height {
             let d = (y + PAD) * pw + PAD;
-            self.trav[d..d + width].copy_from_slice(&traversable[y * width..(y + 1) * width]);
+            for (c, &t) in self.cells[d..d + width].iter_mut().zip(&traversable[y * width..(y + 1) * width]) {
+                if t != 0 {
+                    c[1] = f32::INFINITY;
+                }
+            }
         }
-        self.tent.clear();
-        self.tent.resize(pn, f32::INFINITY);
-        self.known.clear();
-        self.known.resize(pn, f32::INFINITY);
         self.accepted = 0;
         let second = order >= 2;
         // Keys never exceed (the largest source value, or the current pop) + 1 cell.
@@ -152,9 +156,8 @@ impl Fmm {
         for &(c, v) in sources {
             if (c as usize) < width * height {
                 let p = self.padded(c as usize);
-                if v < self.known[p] {
-                    self.known[p] = v;
-                    self.tent[p] = v;
+                if v < self.cells[p][0] {
+                    self.cells[p] = [v.max(0.0), -1.0];
                 }
                 src_p.push(p);
             }
@@ -164,15 +167,19 @@ impl Fmm {
         }
         let stop_p = stop.map(|s| (self.padded(s.cell as usize), s.extra));
         let mut stop_value = f32::INFINITY;
-        while let Some((t, i)) = self.heap.pop() {
+        while let Some(i) = self.heap.pop() {
             let i = i as usize;
-            if self.known[i] < f32::INFINITY || t > self.tent[i] {
-                continue; // stale entry
+            // The queue holds cells, not keys: a cell's value is its current tentative value (a cell is pushed
+            // again only when its value moves to an earlier bucket, so an entry in a later bucket whose cell was
+            // accepted meanwhile reads −1 and is skipped).
+            let t = self.cells[i][1];
+            if t < 0.0 {
+                continue;
             }
             if t > stop_value {
                 break;
             }
-            self.known[i] = t;
+            self.cells[i] = [t, -1.0];
             self.accepted += 1;
             if let Some((sp, extra)) = stop_p {
                 if sp == i {
@@ -185,7 +192,7 @@ impl Fmm {
         self.field.reserve(width * height);
         for y in 0..height {
             let d = (y + PAD) * pw + PAD;
-            self.field.extend_from_slice(&self.known[d..d + width]);
+            self.field.extend(self.cells[d..d + width].iter().map(|c| c[0]));
         }
         &self.field
     }
@@ -199,65 +206,56 @@ impl Fmm {
         self.update(i + pw, second);
     }
 
+    /// `(a, c)` of one axis' term `a·(T − c)²` (a = 0: no accepted upwind neighbour), written to compile
+    /// without branches.
     #[inline(always)]
     fn axis(&self, i: usize, step: usize, second: bool) -> (f32, f32) {
-        // (weight a, centre c) of the axis term a·(T − c)², or a = 0 when no upwind neighbour is accepted.
-        // SAFETY: `i` is an interior cell of the padded grid (the front never enters the 2-cell masked border),
-        // so `i ± 2·step` is in bounds.
-        debug_assert!(i >= 2 * step && i + 2 * step < self.known.len());
-        let k = |j: usize| unsafe { *self.known.get_unchecked(j) };
+        // SAFETY: `i` is a cell of the padded grid at least PAD cells from its edge or a masked border cell
+        // next to an accepted cell (PAD = 2 keeps `i ± 2·step` in bounds; border cells are never accepted, so
+        // their neighbours' updates never reach past the buffer).
+        debug_assert!(i >= 2 * step && i + 2 * step < self.cells.len());
+        let k = |j: usize| unsafe { self.cells.get_unchecked(j)[0] };
         let (a, b) = (k(i - step), k(i + step));
-        let (t1, far) = if a <= b { (a, i - 2 * step) } else { (b, i + 2 * step) };
-        if t1 == f32::INFINITY {
-            return (0.0, 0.0);
-        }
-        if second {
-            let t2 = k(far);
-            if t2 <= t1 {
-                return (2.25, (4.0 * t1 - t2) / 3.0);
-            }
-        }
-        (1.0, t1)
+        let left = a <= b;
+        let t1 = if left { a } else { b };
+        let present = t1 < f32::INFINITY;
+        let (w, c) = if second {
+            let t2 = k(if left { i - 2 * step } else { i + 2 * step });
+            if t2 <= t1 { (2.25, (4.0 * t1 - t2) * (1.0 / 3.0)) } else { (1.0, t1) }
+        } else {
+            (1.0, t1)
+        };
+        if present { (w, c) } else { (0.0, 0.0) }
     }
 
     #[inline(always)]
     fn update(&mut self, i: usize, second: bool) {
-        // SAFETY: `i` is a neighbour of an accepted (interior or source) cell, inside the padded grid.
-        debug_assert!(i < self.trav.len());
-        if unsafe { *self.trav.get_unchecked(i) == 0 || *self.known.get_unchecked(i) < f32::INFINITY } {
+        // SAFETY: see `axis`; `i` is a 4-neighbour of an accepted cell.
+        let tent = unsafe { self.cells.get_unchecked(i)[1] };
+        // Masked (NaN) and accepted (−1) cells never improve; skip them before the arithmetic.
+        if !(tent > 0.0) {
             return;
         }
         let (a1, c1) = self.axis(i, 1, second);
         let (a2, c2) = self.axis(i, self.pw, second);
-        // 1/√a: 1 for first order, 2/3 for second.
+        // With an absent axis (a = 0) the quadratic reduces to the 1-D update of the other.
         let inv = |a: f32| if a > 1.5 { 2.0 / 3.0 } else { 1.0 };
-        let t_new = if a1 == 0.0 && a2 == 0.0 {
-            return;
-        } else if a2 == 0.0 {
-            c1 + inv(a1)
-        } else if a1 == 0.0 {
-            c2 + inv(a2)
-        } else {
-            let (s1, s2) = (c1 + inv(a1), c2 + inv(a2));
-            let (one_d, other_c) = if s1 <= s2 { (s1, c2) } else { (s2, c1) };
-            if other_c >= one_d {
-                one_d
-            } else {
-                let qa = a1 + a2;
-                let qb = -2.0 * (a1 * c1 + a2 * c2);
-                let qc = a1 * c1 * c1 + a2 * c2 * c2 - 1.0;
-                let disc = qb * qb - 4.0 * qa * qc;
-                if disc < 0.0 {
-                    one_d
-                } else {
-                    let t = (-qb + disc.sqrt()) / (2.0 * qa);
-                    if t >= c1.max(c2) { t.min(one_d) } else { one_d }
-                }
+        let s1 = if a1 > 0.0 { c1 + inv(a1) } else { f32::INFINITY };
+        let s2 = if a2 > 0.0 { c2 + inv(a2) } else { f32::INFINITY };
+        let one_d = s1.min(s2);
+        let qa = a1 + a2;
+        let qb = -2.0 * (a1 * c1 + a2 * c2);
+        let qc = a1 * c1 * c1 + a2 * c2 * c2 - 1.0;
+        let disc = qb * qb - 4.0 * qa * qc;
+        let t2d = (-qb + disc.max(0.0).sqrt()) / (2.0 * qa);
+        let t_new = if disc >= 0.0 && t2d >= c1.max(c2) { t2d.min(one_d) } else { one_d };
+        if t_new < tent {
+            unsafe { self.cells.get_unchecked_mut(i)[1] = t_new };
+            // Already queued in this bucket (or one not yet reached that we now precede)? Only a move to an
+            // earlier bucket needs a new entry.
+            if BucketQueue::bucket_of(t_new) < BucketQueue::bucket_of(tent) {
+                self.heap.push(t_new, i as u32);
             }
-        };
-        if t_new < self.tent[i] {
-            self.tent[i] = t_new;
-            self.heap.push(t_new, i as u32);
         }
     }
 }

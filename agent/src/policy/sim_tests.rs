@@ -152,3 +152,167 @@ fn nanodet_loads_quickly_and_finds_objects_in_the_bundled_flat() {
 
 /// Views of the bundled flat (body position, yaw in degrees) facing its chairs, plant and bed.
 const FLAT_VIEWS: &[([f32; 3], f32)] = &[([2.7, 0.0, 3.8], 0.0), ([3.0, 0.0, 2.5], 60.0), ([6.3, 0.0, 2.8], -130.0), ([6.2, 0.0, 2.5], 0.0)];
+
+/// ObjectNav in the bundled flat for each goal category from two starts, oracle perception with its default
+/// noise: prints each episode's outcome; asserts most succeed (stop within 1 m of an instance of the category).
+#[test]
+fn objectnav_in_the_bundled_flat() {
+    let scene = sim::scene::load(flat_path()).unwrap();
+    let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
+    let mut driver = Some(sim);
+    let mut ok = 0;
+    let mut n = 0;
+    for start in [Vec3::new(2.5, 0.0, 3.5), Vec3::new(7.0, 0.0, 2.0)] {
+        for cat in ["chair", "sofa", "plant", "bed", "tv_monitor"] {
+            let mut d = EpisodeDriver::new(driver.take().unwrap(), start, 1.0, cat, true);
+            let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
+            let goal = GoalSpec { task: Some(TaskKind::On), category: cat.into(), seed: n, ..Default::default() };
+            let actions = d.run(&mut agent, &goal, 500).unwrap();
+            let end = d.sim.state.position;
+            let dist = d.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
+            let events = agent.drain_events();
+            let stop = events.iter().find(|e| e["event"] == "stop").map(|e| e["reason"].clone());
+            let success = actions.last() == Some(&Action::Stop) && dist < 1.0;
+            eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, stop {stop:?}, success {success}", actions.len());
+            ok += success as u64;
+            n += 1;
+            driver = Some(d.sim);
+        }
+    }
+    eprintln!("flat ObjectNav: {ok}/{n}");
+    assert!(ok * 10 >= n * 7, "{ok}/{n} succeeded");
+}
+
+/// Instance-image nav in the bundled flat: the goal is the bedroom chair (instance 9), shown by a render from
+/// 1.6 m in front of it; two other chairs stand in the living room, where the agent starts. Prints the keypoint
+/// inliers of every chair detection (the calibration data for `KeypointConfig`).
+#[test]
+fn iin_in_the_bundled_flat_prints_match_scores() {
+    let scene = sim::scene::load(flat_path()).unwrap();
+    let mut sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
+    // Goal camera: 1.6 m in +z of chair 9's centre, facing it (−Z).
+    sim.set_state(Vec3::new(6.22, 0.0, 0.73 + 1.6), 0.0);
+    let frame = sim.observe().unwrap().clone();
+    let image = sim::harness::RgbImage { width: frame.width, height: frame.height, rgb: frame.rgb.clone() };
+    let mut results = Vec::new();
+    let mut sim = Some(sim);
+    for (k, start) in [Vec3::new(2.5, 0.0, 3.5), Vec3::new(3.5, 0.0, 4.0)].into_iter().enumerate() {
+        let mut d = EpisodeDriver::new(sim.take().unwrap(), start, 1.0, "chair", true);
+        let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
+        let goal = GoalSpec { task: Some(TaskKind::Iin), category: "chair".into(), image: Some(image.clone()), image_hfov_deg: Some(79.0), seed: k as u64, ..Default::default() };
+        let actions = d.run(&mut agent, &goal, 500).unwrap();
+        let end = d.sim.state.position;
+        let goal_inst = d.sim.scene.semantics.instance(9).unwrap().aabb;
+        let dist = aabb_distance_2d(&goal_inst, end);
+        let events = agent.drain_events();
+        for e in events.iter().filter(|e| e["event"] == "goal_detection" || e["event"].as_str().unwrap_or("").starts_with("candidate")) {
+            eprintln!("  {e}");
+        }
+        let stop = events.iter().find(|e| e["event"] == "stop").cloned();
+        eprintln!("IIN from {start}: {} steps, {dist:.2} m from the goal chair; stop {stop:?}", actions.len());
+        results.push(dist < 1.0 && actions.last() == Some(&Action::Stop));
+        sim = Some(d.sim);
+    }
+    eprintln!("IIN flat: {results:?}");
+}
+
+fn home_path() -> std::path::PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/2BedroomApartment/2BedroomApartment.glb")).to_path_buf()
+}
+
+/// NanoDet on renders of a bundled Sweet Home 3D home (textured furniture from the catalogue): for each chair,
+/// bed, plant and sofa, the first view 1.8 or 2.6 m away that shows it (≥ 1.5 % of the pixels); at least one must be detected with its category and a box
+/// that overlaps its pixels (IoU > 0.5).
+#[test]
+fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
+    let path = home_path();
+    if !path.is_file() {
+        eprintln!("skipped: {} not present", path.display());
+        return;
+    }
+    let scene = sim::scene::load(&path).unwrap();
+    let targets: Vec<(u32, String, Vec3)> = scene
+        .semantics
+        .instances
+        .iter()
+        .filter(|i| ["chair", "bed", "plant", "sofa"].contains(&i.category.as_str()))
+        .map(|i| (i.id, i.category.clone(), i.aabb.center()))
+        .collect();
+    let sim = Simulator::new(scene, sim_config(640, 480)).unwrap();
+    let mut det = NanodetDetector::load(&Default::default()).unwrap();
+    let vocab: Vec<String> = AgentConfig::default().map.semantic_categories;
+    let mut driver = Some(sim);
+    let (mut views, mut found) = (0, Vec::new());
+    'targets: for (id, cat, c) in targets {
+        for k in 0..16 {
+            let th = (k % 8) as f32 * std::f32::consts::FRAC_PI_4;
+            let r = if k < 8 { 1.8 } else { 2.6 };
+            let p = Vec3::new(c.x + r * th.cos(), 0.0, c.z + r * th.sin());
+            let yaw = crate::planning::yaw_of(c.x - p.x, c.z - p.z);
+            let mut d = EpisodeDriver::new(driver.take().unwrap(), p, yaw, &cat, true);
+            d.render().unwrap();
+            let obs = d.observation();
+            let ids = obs.oracle.unwrap().instance_ids;
+            let px = ids.iter().filter(|&&v| v == id).count();
+            if (px as f32) > 0.015 * ids.len() as f32 {
+                views += 1;
+                let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+                for (i, _) in ids.iter().enumerate().filter(|(_, &v)| v == id) {
+                    let (x, y) = (i as u32 % obs.width, i as u32 / obs.width);
+                    (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+                }
+                for dd in det.detect(&obs, &vocab).unwrap() {
+                    let b = dd.bbox;
+                    let iw = (b[2].min(x1) as f32 - b[0].max(x0) as f32).max(0.0);
+                    let ih = (b[3].min(y1) as f32 - b[1].max(y0) as f32).max(0.0);
+                    let area = |a: [u32; 4]| ((a[2] - a[0]) * (a[3] - a[1])) as f32;
+                    let iou = iw * ih / (area(b) + area([x0, y0, x1, y1]) - iw * ih);
+                    if dd.category == cat && iou > 0.5 {
+                        found.push((cat.clone(), id, dd.score, iou));
+                    }
+                }
+                driver = Some(d.sim);
+                if views >= 12 {
+                    break 'targets;
+                }
+                continue 'targets;
+            }
+            driver = Some(d.sim);
+        }
+    }
+    eprintln!("nanodet on {}: {views} views, true detections (category, instance, score, IoU): {found:?}", path.display());
+    assert!(views >= 4, "too few usable views ({views})");
+    assert!(!found.is_empty(), "NanoDet found none of the chairs, beds, plants or sofas in {views} views");
+}
+
+/// ObjectNav with oracle perception in a bundled Sweet Home 3D home, from two starts: prints each episode and
+/// the success count (stop within 1 m of an instance of the category). Ignored by default (about a minute);
+/// run with `cargo test -p agent objectnav_in_a_sweet_home -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn objectnav_in_a_sweet_home_3d_home() {
+    let path = home_path();
+    let scene = sim::scene::load(&path).unwrap();
+    let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
+    let mut driver = Some(sim);
+    let (mut ok, mut n) = (0u32, 0u32);
+    for start in [Vec3::new(8.5, 0.0, 3.0), Vec3::new(1.5, 0.0, 6.0)] {
+        for cat in ["chair", "sofa", "plant", "bed", "tv_monitor", "toilet"] {
+            let mut d = EpisodeDriver::new(driver.take().unwrap(), start, 0.5, cat, true);
+            let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
+            let goal = GoalSpec { task: Some(TaskKind::On), category: cat.into(), seed: n as u64, ..Default::default() };
+            let actions = d.run(&mut agent, &goal, 500).unwrap();
+            let end = d.sim.state.position;
+            let dist = d.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
+            let events = agent.drain_events();
+            let stop = events.iter().find(|e| e["event"] == "stop").map(|e| (e["reason"].clone(), e["detail"]["candidate"].clone()));
+            let seen = events.iter().any(|e| e["event"] == "goal_seen");
+            let success = actions.last() == Some(&Action::Stop) && dist < 1.0;
+            eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, goal seen {seen}, stop {stop:?}, success {success}", actions.len());
+            ok += success as u32;
+            n += 1;
+            driver = Some(d.sim);
+        }
+    }
+    eprintln!("home ObjectNav: {ok}/{n}");
+}

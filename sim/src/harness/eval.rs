@@ -5,7 +5,8 @@
 //! depend on the thread count), `summary.json` and `summary.md`. Episodes run in parallel, grouped by scene so
 //! each worker loads a scene once per group. An agent that errors or panics fails that episode only.
 
-use super::runner::{run_episode, EpisodeRecord, EpisodeRun, Outcome, SceneWorld};
+use super::runner::{EpisodeRecord, EpisodeRun, Outcome, SceneWorld};
+use crate::video::VideoMode;
 use super::{Agent, TaskKind};
 use crate::render::Backend;
 use crate::simulator::SimConfig;
@@ -196,7 +197,9 @@ pub fn write_records_sorted(path: &Path, recs: &mut Vec<EpisodeRecord>) -> Resul
 pub fn write_summary(dir: &Path, cfg: &RunConfig, recs: &[EpisodeRecord]) -> Result<Summary, String> {
     let s = summarize(cfg, recs);
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
-    std::fs::write(dir.join("summary.md"), summary_markdown(&s)).map_err(|e| e.to_string())?;
+    // Links to the run's plots and episode videos, when it has any (issue 8).
+    let md = summary_markdown(&s) + &crate::video::links_markdown(dir, recs);
+    std::fs::write(dir.join("summary.md"), md).map_err(|e| e.to_string())?;
     Ok(s)
 }
 
@@ -237,6 +240,20 @@ pub fn evaluate(
     interrupt: &AtomicBool,
     on_progress: &(dyn Fn(&Progress) + Sync),
 ) -> Result<Summary, String> {
+    evaluate_with_video(opts, VideoMode::None, make_agent, interrupt, on_progress)
+}
+
+/// [`evaluate`], also writing `videos/<scene>_<episode>.mp4` for the episodes `video` selects (issue 8). Videos
+/// are outputs, not configuration: they do not enter `config.toml`, and a resumed run records only the episodes
+/// it runs.
+pub fn evaluate_with_video(
+    opts: &EvalOptions,
+    video: VideoMode,
+    make_agent: &(dyn Fn() -> Result<Box<dyn Agent>, String> + Sync),
+    interrupt: &AtomicBool,
+    on_progress: &(dyn Fn(&Progress) + Sync),
+) -> Result<Summary, String> {
+    let videos_dir = opts.out_dir.join("videos");
     let cfg = &opts.config;
     let ds = Dataset::load(Path::new(&cfg.episodes)).map_err(|e| e.to_string())?;
     check_task(&ds, cfg.profile.task, &cfg.episodes)?;
@@ -310,7 +327,7 @@ pub fn evaluate(
                             Some(w) => {
                                 let text = ep.goal_key().and_then(|k| ds.text_goals.get(&k));
                                 let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed, interrupt };
-                                match run_episode(w, agent.as_mut(), &run) {
+                                match crate::video::run_recorded(video, &videos_dir, w, agent.as_mut(), &run) {
                                     Some(r) => r,
                                     None => return,
                                 }

@@ -153,4 +153,9 @@ pub trait Agent: Send {
     fn drain_events(&mut self) -> Vec<serde_json::Value> {
         Vec::new()
     }
+    /// The agent's top-down map for episode videos (obstacles, explored area, frontiers, nodes, goal), drawn as
+    /// it likes; asked once a step only while a video is recorded. `None`: the video draws the harness map.
+    fn debug_map(&self) -> Option<RgbImage> {
+        None
+    }
 }

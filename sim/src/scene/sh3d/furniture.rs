@@ -50,7 +50,9 @@ pub fn load_model(archive: &Archive, name: &str, default_mtl: &str, warnings: &m
     let text = String::from_utf8_lossy(&bytes);
     let full = format!("mtllib {DEFAULTS_MTL}\n{text}");
     let missing = std::cell::RefCell::new(Vec::<String>::new());
-    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
+    // Polygons are triangulated here (ear clipping in their plane): tobj's fans break concave faces such as the
+    // Π-shaped front of a door frame, which would then close the doorway.
+    let opts = tobj::LoadOptions { triangulate: false, single_index: true, ignore_points: true, ignore_lines: true };
     let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         tobj::load_obj_buf(&mut BufReader::new(Cursor::new(full.as_bytes())), &opts, |p| {
             let p = p.to_string_lossy().to_string();
@@ -100,11 +102,14 @@ pub fn load_model(archive: &Archive, name: &str, default_mtl: &str, warnings: &m
             return Err(format!("{from}: group '{}': index {bad} out of range ({n} vertices)", model.name));
         }
         let uvs = if mesh.texcoords.len() / 2 == n { mesh.texcoords.chunks_exact(2).map(|c| [c[0], 1.0 - c[1]]).collect() } else { Vec::new() };
-        let mut indices = mesh.indices;
-        indices.truncate(indices.len() / 3 * 3);
+        let positions: Vec<Vec3> = mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        let indices = triangulate_faces(&positions, &mesh.indices, &mesh.face_arities);
+        if indices.is_empty() {
+            continue;
+        }
         parts.push(ModelPart {
             group: model.name,
-            positions: mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect(),
+            positions,
             uvs,
             indices,
             material: mesh.material_id.and_then(|i| mats.get(i)).map(|m| m.name.clone()),
@@ -114,6 +119,47 @@ pub fn load_model(archive: &Archive, name: &str, default_mtl: &str, warnings: &m
         return Err(format!("{from}: the model has no faces"));
     }
     Ok(Model { parts, materials })
+}
+
+/// Triangulate OBJ faces (`arities` empty = all triangles): each polygon is ear-clipped in the plane of its
+/// Newell normal, keeping its winding.
+pub fn triangulate_faces(positions: &[Vec3], indices: &[u32], arities: &[u32]) -> Vec<u32> {
+    if arities.is_empty() {
+        let mut v = indices.to_vec();
+        v.truncate(v.len() / 3 * 3);
+        return v;
+    }
+    let mut out = Vec::with_capacity(indices.len() * 2);
+    let mut at = 0usize;
+    for &n in arities {
+        let n = n as usize;
+        let Some(face) = indices.get(at..at + n) else { break };
+        at += n;
+        if n < 3 {
+            continue;
+        }
+        if n == 3 {
+            out.extend_from_slice(face);
+            continue;
+        }
+        let pts: Vec<Vec3> = face.iter().map(|&i| positions[i as usize]).collect();
+        let mut normal = Vec3::ZERO;
+        for k in 0..n {
+            let (a, b) = (pts[k], pts[(k + 1) % n]);
+            normal += Vec3::new((a.y - b.y) * (a.z + b.z), (a.z - b.z) * (a.x + b.x), (a.x - b.x) * (a.y + b.y));
+        }
+        let Some(nz) = normal.try_normalize() else {
+            // Degenerate (all collinear): nothing to draw.
+            continue;
+        };
+        let u = nz.any_orthonormal_vector();
+        let v = nz.cross(u);
+        let flat: Vec<glam::Vec2> = pts.iter().map(|p| glam::Vec2::new(p.dot(u), p.dot(v))).collect();
+        for t in super::geometry::triangulate(&flat) {
+            out.extend(t.map(|k| face[k]));
+        }
+    }
+    out
 }
 
 /// A door or window sash (`<sash>`): hinge position as fractions of width and depth, opening angles (plan radians).
@@ -141,7 +187,7 @@ pub struct Placement {
     /// Row-major 3×3 `modelRotation`.
     pub model_rotation: Option<[f32; 9]>,
     /// Sashes to open (doors): parts named `sweethome3d_opening_on_hinge_N…` turn about sash N's hinge to its end
-    /// angle; parts `…_on_rail_1…` slide over rail 2.
+    /// angle; parts `…_on_rail_1…` slide over rail 2. Empty: the model is placed as modelled.
     pub open_sashes: Vec<Sash>,
 }
 
@@ -222,6 +268,33 @@ pub fn place(model: &Model, p: &Placement) -> Vec<PlacedPart> {
             }
         }
     }
+    // Sash angles follow Java2D's Arc2D in the plan (y down): angle θ points along (cos θ, −sin θ), which is a
+    // rotation about +Y by θ in the world. A sash turns its parts from their modelled direction (closed for most
+    // doors; `openDoor.obj` is modelled half open) to `endAngle`; the modelled direction is that of the part
+    // point farthest from the hinge.
+    let hinge_pivot = |s: &Sash| Vec3::new(-0.5 * size.x + s.x_axis * size.x, 0.0, -0.5 * size.z + s.y_axis * size.z);
+    let mut hinge_turn: HashMap<usize, f32> = HashMap::new();
+    if !p.open_sashes.is_empty() {
+        let mut far: HashMap<usize, (f32, Vec3)> = HashMap::new();
+        for part in &model.parts {
+            if let Some(("hinge", n)) = opening_of(&part.group) {
+                let Some(s) = p.open_sashes.get(n.wrapping_sub(1)) else { continue };
+                let pivot = hinge_pivot(s);
+                for &v in &part.positions {
+                    let d = local(v) - pivot;
+                    let r = d.x * d.x + d.z * d.z;
+                    let e = far.entry(n).or_insert((-1.0, Vec3::X));
+                    if r > e.0 {
+                        *e = (r, d);
+                    }
+                }
+            }
+        }
+        for (n, (_, d)) in far {
+            let now = (-d.z).atan2(d.x);
+            hinge_turn.insert(n, p.open_sashes[n - 1].end_angle - now);
+        }
+    }
     let rail_shift = match (rail_x.get(&1), rail_x.get(&2)) {
         (Some(a), Some(b)) => 0.5 * (b.0 + b.1) - 0.5 * (a.0 + a.1),
         _ => 0.0,
@@ -234,11 +307,9 @@ pub fn place(model: &Model, p: &Placement) -> Vec<PlacedPart> {
         let mut motion: Option<(Vec3, Mat3, Vec3)> = None; // (pivot, rotation, shift)
         if !p.open_sashes.is_empty() {
             match opening_of(&part.group) {
-                Some(("hinge", n)) if n >= 1 && n <= p.open_sashes.len() => {
-                    let s = p.open_sashes[n - 1];
-                    let pivot = Vec3::new(-0.5 * size.x + s.x_axis * size.x, 0.0, -0.5 * size.z + s.y_axis * size.z);
-                    // A plan rotation by α (y down) is a rotation about +Y by −α.
-                    motion = Some((pivot, Mat3::from_rotation_y(-(s.end_angle - s.start_angle)), Vec3::ZERO));
+                Some(("hinge", n)) if hinge_turn.contains_key(&n) => {
+                    let pivot = hinge_pivot(&p.open_sashes[n - 1]);
+                    motion = Some((pivot, Mat3::from_rotation_y(hinge_turn[&n]), Vec3::ZERO));
                 }
                 Some(("rail", 1)) => motion = Some((Vec3::ZERO, Mat3::IDENTITY, Vec3::new(rail_shift, 0.0, 0.0))),
                 _ => {}
@@ -415,6 +486,53 @@ mod tests {
         for v in &n {
             assert!((v.abs().max_element() - 1.0).abs() < 1e-5, "axis-aligned normal {v}");
         }
+    }
+
+    #[test]
+    fn concave_faces_are_ear_clipped() {
+        // The Π-shaped front of a door frame, as door.obj has it: a fan from its first corner would cover the doorway.
+        let p = [(-0.46, -1.02), (-0.41, -1.02), (-0.41, 1.02), (0.41, 1.02), (0.41, -1.02), (0.46, -1.02), (0.46, 1.06), (-0.46, 1.06)];
+        let pos: Vec<Vec3> = p.iter().map(|&(x, y)| Vec3::new(x, y, 0.02)).collect();
+        let idx: Vec<u32> = (0..8).collect();
+        let tris = triangulate_faces(&pos, &idx, &[8]);
+        let mut area = 0.0;
+        for t in tris.chunks_exact(3) {
+            let [a, b, c] = [0, 1, 2].map(|k| pos[t[k] as usize]);
+            let n = (b - a).cross(c - a);
+            assert!(n.z > 0.0, "winding kept");
+            area += 0.5 * n.length();
+            let centre = (a + b + c) / 3.0;
+            assert!(!(centre.x.abs() < 0.4 && centre.y < 1.0), "no triangle inside the doorway: {centre}");
+        }
+        assert!((area - (0.92 * 2.08 - 0.82 * 2.04)).abs() < 1e-4, "{area}");
+    }
+
+    #[test]
+    fn doors_open_to_their_sash_end_angle() {
+        // A 1 m wide, 0.1 m deep door: frame posts at both ends, a leaf across the width hinged on the left.
+        let part = |group: &str, lo: Vec3, hi: Vec3| {
+            let m = crate::scene::shapes::box_mesh(lo, hi, 0, 0);
+            ModelPart { group: group.into(), positions: m.positions.iter().map(|p| Vec3::from(*p)).collect(), uvs: Vec::new(), indices: m.indices, material: None }
+        };
+        let model = Model {
+            parts: vec![
+                part("frame", Vec3::new(-0.5, 0.0, -0.05), Vec3::new(-0.45, 2.0, 0.05)),
+                part("frame2", Vec3::new(0.45, 0.0, -0.05), Vec3::new(0.5, 2.0, 0.05)),
+                part("sweethome3d_opening_on_hinge_1_door", Vec3::new(-0.45, 0.0, -0.02), Vec3::new(0.45, 2.0, 0.02)),
+            ],
+            materials: HashMap::new(),
+        };
+        let mut p = placement();
+        (p.x, p.y, p.elevation, p.width, p.depth, p.height) = (0.0, 0.0, 0.0, 1.0, 0.1, 2.0);
+        // Sweet Home 3D's door: sash angles 0 → −π/2, which Java2D's Arc2D draws towards +y in the plan (the front).
+        p.open_sashes = vec![Sash { x_axis: 0.05, y_axis: 0.5, start_angle: 0.0, end_angle: -std::f32::consts::FRAC_PI_2 }];
+        let parts = place(&model, &p);
+        let (lo, hi) = bounds(&parts[2..]);
+        assert!(hi.x < -0.35 && lo.x > -0.5, "the leaf turned about the left hinge: x {} .. {}", lo.x, hi.x);
+        assert!(hi.z > 0.8 && lo.z > -0.1, "and stands towards the front (+z): z {} .. {}", lo.z, hi.z);
+        // Frames stay.
+        let (lo, _) = bounds(&parts[..1]);
+        assert!((lo.x + 0.5).abs() < 1e-5);
     }
 
     #[test]

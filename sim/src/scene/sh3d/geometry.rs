@@ -593,13 +593,19 @@ mod tests {
         let mut door = MeshSink::new(0);
         build_wall(&shapes[0], &[Opening { s0: 1.0, s1: 2.0, h0: 0.0, h1: 2.0 }], &look, &mut door);
         let meshes = door.finish();
-        // Nothing may lie inside the hole (x in (1, 2), y < 2).
+        // Nothing may lie inside the hole (x in (1, 2), 0 < y < 2) but the threshold at the floor.
+        let mut threshold = 0;
         for m in &meshes {
             for t in m.indices.chunks_exact(3) {
                 let c = t.iter().map(|&i| Vec3::from(m.positions[i as usize])).sum::<Vec3>() / 3.0;
+                if c.x > 1.001 && c.x < 1.999 && c.y.abs() < 1e-6 {
+                    threshold += 1;
+                    continue;
+                }
                 assert!(!(c.x > 1.001 && c.x < 1.999 && c.y < 1.999), "triangle centre {c} inside the door");
             }
         }
+        assert_eq!(threshold, 2, "a threshold quad joins the floors on both sides");
         // Lintel underside faces down at 2 m.
         assert!(meshes.iter().any(|m| m.normals.iter().zip(&m.positions).any(|(n, p)| n[1] < -0.9 && (p[1] - 2.0).abs() < 1e-5)));
     }

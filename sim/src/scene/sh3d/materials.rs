@@ -120,6 +120,7 @@ mod tests {
         assert_eq!(color_name([0.0, 0.0, 0.0]), "black");
         assert_eq!(color_name([1.0, 1.0, 1.0]), "white");
         assert_eq!(color_name([0.0, 0.216, 0.42]), "dark blue");
+        assert_eq!(color_name([0.0, 0.0, 1.0]), "blue");
         assert_eq!(color_name([0.55, 0.027, 0.0]), "dark red");
         assert_eq!(material_word("Wooden chair").as_deref(), Some("wood"));
         assert_eq!(material_word("Glass door cabinet").as_deref(), Some("glass"));

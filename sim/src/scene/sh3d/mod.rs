@@ -261,6 +261,13 @@ const DEFAULT_FLOOR: [f32; 3] = [0.75, 0.75, 0.75];
 const DEFAULT_CEILING: [f32; 3] = [0.98, 0.98, 0.98];
 const DEFAULT_PIECE: [f32; 3] = [0.8, 0.8, 0.8];
 
+/// An angle in (−π, π].
+fn wrap_angle(a: f32) -> f32 {
+    let t = std::f32::consts::TAU;
+    let w = a - t * (a / t).round();
+    if w <= -std::f32::consts::PI { w + t } else { w }
+}
+
 fn is_true(el: &Element, key: &str) -> bool {
     el.attr(key).is_some_and(|v| v.eq_ignore_ascii_case("true"))
 }
@@ -616,7 +623,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
                 name: c.attr("name").unwrap_or("observer").to_string(),
                 position: [cx.req(c, "x")? / 100.0, level_y + cx.req(c, "z")? / 100.0, cx.req(c, "y")? / 100.0],
                 // Sweet Home 3D looks along (−sin yaw·cos pitch, −sin pitch, cos yaw·cos pitch).
-                yaw_rad: std::f32::consts::PI - yaw,
+                yaw_rad: wrap_angle(std::f32::consts::PI - yaw),
                 pitch_rad: -pitch,
                 hfov_deg: cx.num(c, "fieldOfView")?.unwrap_or(std::f32::consts::FRAC_PI_3).to_degrees(),
             },

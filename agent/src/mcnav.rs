@@ -1,0 +1,935 @@
+//! [`Mcnav`]: the full MCNav agent (paper §4, Algorithm 1) as a [`sim::harness::Agent`]: the base navigation
+//! system ([`McnavBase`]) + the dynamic cognitive map + memory-aware exploration + blacklist + double check, each
+//! switchable ([`McnavConfig`]: `cmap`, `gr`, `mgr`, `bl`, `dc`; thresholds `tau_rev`, `tau_ree`, `tau_t`) so the
+//! ablation rows of Tables 2 and 3 can be rerun.
+//!
+//! Per step:
+//! 1. the first step extracts G = {c, a_int, a_ext} and C_LLM with the VLM (ON: co-occurring objects; IIN:
+//!    attributes and key landmarks of the goal image; TN: attributes and objects named in the text), and
+//!    C_cog = C_base ∪ C_LLM becomes the extra detector vocabulary;
+//! 2. the base system perceives, maps and decides (its detector is wrapped so the memory layer sees every
+//!    detection of the step, C_cog included, while the base sees its own vocabulary);
+//! 3. the cognitive map fuses the step's detections (`cmap`);
+//! 4. double check before committing to a goal (`dc`): IIN when the base confirms a candidate by keypoints, TN
+//!    when the base starts pursuing a candidate (category match): the VLM's double_check on the current view,
+//!    pass iff `is_match` and confidence ≥ `tau_t`; ON when the base is about to stop at a candidate: map
+//!    consistency (a confirmed node of the goal category within `dc_region_m` of the candidate). A failed check
+//!    rejects the candidate and the base decides again;
+//! 5. a base candidate being pursued has priority (the goal is matched). Otherwise an active temporary goal is
+//!    driven (go to the node, 360° scan, rematch); otherwise, at a decision point (every
+//!    `decision_interval_steps`, when a temporary goal ends, or when the base has no frontier left), Algorithm 1:
+//!    goal re-validation over the goal-category nodes (ℓ_rev > `tau_rev`), else missed-goal re-exploration over
+//!    C_LLM nodes (ℓ_ree > `tau_ree`), else the base's frontier.
+//!
+//! **Rematch after a re-validation scan.** The base candidates near the node are re-opened for the base's own
+//! matching (keypoints for IIN, category for ON/TN); with `dc` on and IIN/TN the VLM double check of the node's
+//! best view from the scan may also confirm the nearest base candidate. If no base candidate near the node ends up
+//! pursued, the node failed verification on arrival → permanent blacklist (`bl`); likewise when a re-opened
+//! candidate is rejected again.
+//!
+//! Events (besides the base's): `memory_init`, `node_confirmed`, `decision` (strategy, per-node s_spa/s_int/s_ext/
+//! ℓ_rev and ℓ_ree), `temp_goal` (started / arrived / abandoned / done / handed_over), `blacklist` (from, to,
+//! reason), `double_check` (kind, candidate, passed, confidence), `vlm_error`. [`failure_reason`] derives the
+//! failure reason of an episode from its record.
+
+use crate::config::AgentConfig;
+use crate::memory::{s_spa, select, Blacklist, CognitiveMap, MemoryConfig, Scored, SelectParams, Strategy};
+use crate::perception::{build_detector, Detection, Detector};
+use crate::policy::McnavBase;
+use crate::vlm::{
+    norm_name, AttributeExtractionRequest, CallContext, CooccurringObjectsRequest, DescriptionObjectsRequest, DoubleCheckRequest, Goal, KeyLandmarksRequest,
+    OracleScene, ReexplorationRequest, RevalidationRequest, Vlm, VlmError, VlmExt, VlmImage,
+};
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use sim::body::Action;
+use sim::harness::{Agent, AgentError, GoalSpec, Observation, TaskKind};
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// The full agent's configuration: the base system's, the cognitive map's, the module switches and thresholds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct McnavConfig {
+    pub base: AgentConfig,
+    pub memory: MemoryConfig,
+    /// Dynamic cognitive map (Table 2 "CMap"). Off: no memory; `gr`, `mgr`, `bl` and the ON map-consistency check
+    /// have nothing to work on.
+    pub cmap: bool,
+    /// Goal re-validation ("GR").
+    pub gr: bool,
+    /// Missed-goal re-exploration ("MGR").
+    pub mgr: bool,
+    /// Blacklist ("BL").
+    pub bl: bool,
+    /// Double check ("DC").
+    pub dc: bool,
+    /// τ_rev: re-validation threshold on ℓ_rev (paper: 0.7).
+    pub tau_rev: f64,
+    /// τ_ree: re-exploration threshold on ℓ_ree (paper: 0.5).
+    pub tau_ree: f64,
+    /// τ_t: double-check confidence threshold (paper: 0.7).
+    pub tau_t: f64,
+    /// C_base: categories always kept in the cognitive map (the paper: chair, plant, sofa, bed, toilet, tv, table, …).
+    pub c_base: Vec<String>,
+    /// The names C_LLM may be chosen from (what the detector can find; the project categories).
+    pub c_llm_vocabulary: Vec<String>,
+    /// At most this many C_LLM objects.
+    pub c_llm_max: usize,
+    /// r of N_j for s_spa (m).
+    pub spatial_radius_m: f32,
+    /// Steps between decision points while the base explores (the paper's long-term goal interval: 20).
+    pub decision_interval_steps: u32,
+    /// A temporary goal is reached within this distance (m) of the node's centre.
+    pub arrive_radius_m: f32,
+    /// Left turns of the 360° scan; 0 = 360 / turn angle.
+    pub scan_turns: u32,
+    /// A temporary goal not reached in this many steps is abandoned.
+    pub temp_goal_timeout_steps: u32,
+    /// Failed re-validations in a row before a temporary blacklisting (paper: 3).
+    pub bl_fail_limit: u32,
+    /// "Significant new evidence" lifting a temporary blacklisting: a new top view better by this much.
+    pub bl_lift_margin: f32,
+    /// ON double check: half-size (m) of the map region around the candidate searched for goal-category nodes.
+    pub dc_region_m: f32,
+    /// Base candidates within this distance (m) of a node belong to it (rematch, hand-over).
+    pub rematch_radius_m: f32,
+    /// A node whose temporary goal was abandoned (unreachable, timeout) is not chosen again for this many steps.
+    pub cooldown_steps: u32,
+}
+
+impl Default for McnavConfig {
+    fn default() -> Self {
+        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        McnavConfig {
+            base: AgentConfig::default(),
+            memory: MemoryConfig::default(),
+            cmap: true,
+            gr: true,
+            mgr: true,
+            bl: true,
+            dc: true,
+            tau_rev: 0.7,
+            tau_ree: 0.5,
+            tau_t: 0.7,
+            c_base: s(&["chair", "sofa", "plant", "bed", "toilet", "tv_monitor", "table", "sink", "nightstand", "lamp", "bathtub", "cabinet", "desk", "refrigerator"]),
+            c_llm_vocabulary: s(&[
+                "bathtub", "bed", "bench", "cabinet", "chair", "curtain", "desk", "dishwasher", "fireplace", "lamp", "laptop", "mirror", "nightstand", "oven", "piano",
+                "picture", "plant", "refrigerator", "rug", "shelf", "shower", "sink", "sofa", "stove", "table", "toilet", "tv_monitor", "washing_machine",
+            ]),
+            c_llm_max: 5,
+            spatial_radius_m: 1.5,
+            decision_interval_steps: 20,
+            arrive_radius_m: 1.0,
+            scan_turns: 0,
+            temp_goal_timeout_steps: 150,
+            bl_fail_limit: 3,
+            bl_lift_margin: 0.05,
+            dc_region_m: 1.0,
+            rematch_radius_m: 1.5,
+            cooldown_steps: 100,
+        }
+    }
+}
+
+impl McnavConfig {
+    /// The base system alone (Table 2 row a).
+    pub fn base_only() -> Self {
+        McnavConfig { cmap: false, gr: false, mgr: false, bl: false, dc: false, ..Default::default() }
+    }
+
+    /// Table 2's rows a–f (CMap, GR, MGR, BL, DC) on top of `self`.
+    pub fn ablation_row(&self, row: char) -> Option<Self> {
+        let (cmap, gr, mgr, bl, dc) = match row {
+            'a' => (false, false, false, false, false),
+            'b' => (true, true, false, true, false),
+            'c' => (true, true, true, true, false),
+            'd' => (true, true, true, false, false),
+            'e' => (true, false, false, false, true),
+            'f' => (true, true, true, true, true),
+            _ => return None,
+        };
+        Some(McnavConfig { cmap, gr, mgr, bl, dc, ..self.clone() })
+    }
+
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let c: McnavConfig = serde_json::from_str(text).map_err(|e| format!("mcnav config: {e}"))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.base.validate()?;
+        self.memory.validate()?;
+        for (n, v) in [("tau_rev", self.tau_rev), ("tau_ree", self.tau_ree), ("tau_t", self.tau_t)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{n} = {v} must be in [0, 1]"));
+            }
+        }
+        if self.decision_interval_steps == 0 || self.bl_fail_limit == 0 {
+            return Err("decision_interval_steps and bl_fail_limit must be ≥ 1".into());
+        }
+        for (n, v) in [("spatial_radius_m", self.spatial_radius_m), ("arrive_radius_m", self.arrive_radius_m), ("dc_region_m", self.dc_region_m), ("rematch_radius_m", self.rematch_radius_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{n} = {v} must be > 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the wrapped detector shares with the memory layer.
+#[derive(Default)]
+struct Shared {
+    extra_vocabulary: Vec<String>,
+    last: Vec<Detection>,
+}
+
+/// Runs the real detector on the base vocabulary ∪ C_cog, records everything, hands the base its own vocabulary.
+struct RecordingDetector {
+    inner: Box<dyn Detector>,
+    shared: Arc<Mutex<Shared>>,
+    name: String,
+}
+
+impl Detector for RecordingDetector {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn reset(&mut self, seed: u64) {
+        self.inner.reset(seed);
+    }
+    fn detect(&mut self, obs: &Observation, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
+        let mut sh = self.shared.lock().unwrap();
+        let mut full: Vec<String> = vocabulary.to_vec();
+        for c in &sh.extra_vocabulary {
+            if !full.iter().any(|v| norm_name(v) == norm_name(c)) {
+                full.push(c.clone());
+            }
+        }
+        let dets = self.inner.detect(obs, &full)?;
+        let base: BTreeSet<String> = vocabulary.iter().map(|v| norm_name(v)).collect();
+        let mine: Vec<Detection> = dets.iter().filter(|d| base.contains(&norm_name(&d.category))).cloned().collect();
+        sh.last = dets;
+        Ok(mine)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum TempKind {
+    Revalidation,
+    Reexploration,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Phase {
+    Going,
+    Scanning { left: u32, since: u32 },
+}
+
+#[derive(Clone, Copy, Debug)]
+struct TempGoal {
+    kind: TempKind,
+    node: u32,
+    target: Vec2,
+    /// ℓ_rev or ℓ_ree that chose it.
+    #[allow(dead_code)]
+    score: f64,
+    started: u32,
+    phase: Phase,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct RevScore {
+    version: u32,
+    s_int: f64,
+    s_ext: f64,
+}
+
+pub struct Mcnav {
+    cfg: McnavConfig,
+    base: McnavBase,
+    shared: Arc<Mutex<Shared>>,
+    vlm: Arc<dyn Vlm>,
+    cogmap: CognitiveMap,
+    blacklist: Blacklist,
+    events: Vec<Value>,
+    // episode
+    task: Option<TaskKind>,
+    goal_spec: GoalSpec,
+    goal: Goal,
+    c_llm: Vec<String>,
+    scene: Option<OracleScene>,
+    initialised: bool,
+    temp: Option<TempGoal>,
+    last_decision: u32,
+    rev_cache: BTreeMap<u32, RevScore>,
+    ree_cache: BTreeMap<u32, (u32, f64)>,
+    reexplored: BTreeSet<u32>,
+    cooldown: BTreeMap<u32, u32>,
+    /// Base candidate → the node whose re-validation re-opened or confirmed it.
+    handed: BTreeMap<u32, u32>,
+    dc_done: BTreeSet<u32>,
+    last_pursued: Option<u32>,
+    step: u32,
+    /// Per-step wall time (ms) of the memory layer (cognitive-map update + double check + strategy selection,
+    /// VLM calls included).
+    pub memory_ms: Vec<f64>,
+}
+
+impl Mcnav {
+    /// Build from a validated config and a VLM backend; loads the detector.
+    pub fn new(cfg: McnavConfig, vlm: Arc<dyn Vlm>) -> Result<Mcnav, AgentError> {
+        cfg.validate().map_err(AgentError)?;
+        let det = build_detector(&cfg.base.perception)?;
+        Ok(Self::with_detector(cfg, vlm, det))
+    }
+
+    pub fn with_detector(cfg: McnavConfig, vlm: Arc<dyn Vlm>, detector: Box<dyn Detector>) -> Mcnav {
+        let shared = Arc::new(Mutex::new(Shared::default()));
+        let name = format!("{}+memory", detector.name());
+        let wrapped = RecordingDetector { inner: detector, shared: shared.clone(), name };
+        let base = McnavBase::with_detector(cfg.base.clone(), Box::new(wrapped));
+        Mcnav {
+            cogmap: CognitiveMap::new(&cfg.memory),
+            blacklist: Blacklist::new(cfg.bl_fail_limit, cfg.bl_lift_margin),
+            base,
+            shared,
+            vlm,
+            events: Vec::new(),
+            task: None,
+            goal_spec: GoalSpec::default(),
+            goal: Goal::default(),
+            c_llm: Vec::new(),
+            scene: None,
+            initialised: false,
+            temp: None,
+            last_decision: 0,
+            rev_cache: BTreeMap::new(),
+            ree_cache: BTreeMap::new(),
+            reexplored: BTreeSet::new(),
+            cooldown: BTreeMap::new(),
+            handed: BTreeMap::new(),
+            dc_done: BTreeSet::new(),
+            last_pursued: None,
+            step: 0,
+            memory_ms: Vec::new(),
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &McnavConfig {
+        &self.cfg
+    }
+    pub fn base(&self) -> &McnavBase {
+        &self.base
+    }
+    pub fn cognitive_map(&self) -> &CognitiveMap {
+        &self.cogmap
+    }
+    pub fn blacklist(&self) -> &Blacklist {
+        &self.blacklist
+    }
+    pub fn goal(&self) -> &Goal {
+        &self.goal
+    }
+    pub fn c_llm(&self) -> &[String] {
+        &self.c_llm
+    }
+
+    fn emit(&mut self, v: Value) {
+        self.events.push(v);
+    }
+
+    fn ctx(&self) -> CallContext<'_> {
+        CallContext { oracle: self.scene.as_ref(), anchor: None, seed: self.goal_spec.seed }
+    }
+
+    fn vlm_error(&mut self, prompt: &str, e: &Option<VlmError>) {
+        if let Some(e) = e {
+            let step = self.step;
+            self.emit(json!({"event": "vlm_error", "step": step, "prompt": prompt, "code": e.code(), "error": e.to_string()}));
+        }
+    }
+
+    /// G and C_LLM (first step: the oracle scene arrives with the first observation).
+    fn init_goal(&mut self, obs: &Observation) {
+        self.scene = obs.oracle.map(|o| OracleScene::from_view(&o));
+        let c = self.goal_spec.category.clone();
+        let vocab = Some(self.cfg.c_llm_vocabulary.clone());
+        let goal_img = self.goal_spec.image.clone().map(VlmImage::new);
+        let text = self.goal_spec.text.clone();
+        self.goal = Goal::category(&c);
+        let need_vlm = self.cfg.cmap || self.cfg.dc;
+        if need_vlm && matches!(self.task, Some(TaskKind::Iin) | Some(TaskKind::Tn)) {
+            let req = AttributeExtractionRequest { target: c.clone(), image: if self.task == Some(TaskKind::Iin) { goal_img.clone() } else { None }, text: text.clone() };
+            if req.image.is_some() || req.text.is_some() {
+                let a = self.vlm.ask_or_fallback(&req, &self.ctx());
+                self.vlm_error("attribute_extraction", &a.error);
+                let some = |s: String| (!s.trim().is_empty()).then_some(s);
+                self.goal.intrinsic = some(a.answer.intrinsic);
+                self.goal.extrinsic = some(a.answer.extrinsic);
+            }
+        }
+        self.c_llm.clear();
+        if self.cfg.cmap {
+            let ans = match (self.task, &goal_img, &text) {
+                (Some(TaskKind::Iin), Some(img), _) => {
+                    let a = self.vlm.ask_or_fallback(&KeyLandmarksRequest { image: img.clone(), target: Some(c.clone()), vocabulary: vocab.clone() }, &self.ctx());
+                    self.vlm_error("key_landmarks", &a.error);
+                    Some(a.answer)
+                }
+                (Some(TaskKind::Tn), _, Some(t)) => {
+                    let a = self.vlm.ask_or_fallback(&DescriptionObjectsRequest { category: c.clone(), text: t.clone(), vocabulary: vocab.clone() }, &self.ctx());
+                    self.vlm_error("description_objects", &a.error);
+                    Some(a.answer)
+                }
+                _ => {
+                    let a = self.vlm.ask_or_fallback(&CooccurringObjectsRequest { category: c.clone(), max_objects: self.cfg.c_llm_max, vocabulary: vocab.clone() }, &self.ctx());
+                    self.vlm_error("cooccurring_objects", &a.error);
+                    Some(a.answer)
+                }
+            };
+            if let Some(a) = ans {
+                self.c_llm = a.objects.into_iter().filter(|o| norm_name(o) != norm_name(&c)).take(self.cfg.c_llm_max.max(1)).collect();
+            }
+        }
+        let mut c_cog: Vec<String> = self.cfg.c_base.clone();
+        for x in self.c_llm.iter().chain(std::iter::once(&c)) {
+            if !c_cog.iter().any(|y| norm_name(y) == norm_name(x)) {
+                c_cog.push(x.clone());
+            }
+        }
+        self.cogmap.reset(&c_cog);
+        self.shared.lock().unwrap().extra_vocabulary = if self.cfg.cmap { c_cog.clone() } else { Vec::new() };
+        let step = self.step;
+        self.emit(json!({"event": "memory_init", "step": step, "goal": self.goal, "c_llm": self.c_llm, "c_cog": c_cog,
+            "switches": {"cmap": self.cfg.cmap, "gr": self.cfg.gr, "mgr": self.cfg.mgr, "bl": self.cfg.bl, "dc": self.cfg.dc},
+            "tau_rev": self.cfg.tau_rev, "tau_ree": self.cfg.tau_ree, "tau_t": self.cfg.tau_t}));
+    }
+
+    fn scan_turns(&self) -> u32 {
+        if self.cfg.scan_turns > 0 {
+            self.cfg.scan_turns
+        } else {
+            (360.0 / self.cfg.base.turn_deg).round().max(1.0) as u32
+        }
+    }
+
+    fn bl_change(&mut self, ch: Option<crate::memory::BlChange>) {
+        if let Some(ch) = ch {
+            let step = self.step;
+            self.emit(json!({"event": "blacklist", "step": step, "node": ch.node, "from": ch.from, "to": ch.to, "reason": ch.reason}));
+        }
+    }
+
+    /// VLM double check of `image` against G.
+    fn vlm_double_check(&mut self, image: VlmImage, anchor: Option<Vec3>, what: Value) -> bool {
+        let req = DoubleCheckRequest { goal: self.goal.clone(), observation: image };
+        let mut ctx = self.ctx();
+        ctx.anchor = anchor;
+        let a = self.vlm.ask_or_fallback(&req, &ctx);
+        self.vlm_error("double_check", &a.error);
+        let conf = a.answer.confidence.unwrap_or(0.0);
+        let passed = a.answer.is_match && conf >= self.cfg.tau_t;
+        let step = self.step;
+        self.emit(json!({"event": "double_check", "step": step, "kind": "vlm", "target": what, "is_match": a.answer.is_match, "confidence": conf, "passed": passed}));
+        passed
+    }
+
+    /// ON map consistency: a confirmed goal-category node in the region around `p`.
+    fn map_consistent(&mut self, candidate: u32, p: Vec2) -> bool {
+        let h = Vec2::splat(self.cfg.dc_region_m);
+        let c = norm_name(&self.goal.category);
+        let nodes: Vec<u32> = self.cogmap.in_region(p - h, p + h).filter(|n| norm_name(&n.category) == c).map(|n| n.id).collect();
+        let passed = !nodes.is_empty();
+        let step = self.step;
+        self.emit(json!({"event": "double_check", "step": step, "kind": "map_consistency", "target": {"candidate": candidate}, "nodes": nodes, "passed": passed}));
+        passed
+    }
+
+    /// The double checks on the base's own goal decisions; returns the (possibly re-decided) action.
+    fn double_check_base(&mut self, obs: &Observation, base_events: &[Value], mut action: Action) -> Action {
+        if !self.cfg.dc {
+            return action;
+        }
+        let pose = obs.pose;
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        let task = self.task;
+        let mut rejected = false;
+        match task {
+            Some(TaskKind::Iin) => {
+                for e in base_events.iter().filter(|e| e["event"] == "candidate_confirmed" && e.get("reason").is_none()) {
+                    let Some(id) = e["candidate"].as_u64().map(|x| x as u32) else { continue };
+                    if !self.dc_done.insert(id) {
+                        continue;
+                    }
+                    let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid);
+                    let anchor = centroid.map(|c| Vec3::new(c.x, 0.5, c.y));
+                    if !self.vlm_double_check(VlmImage::from_observation(obs), anchor, json!({"candidate": id})) {
+                        self.base.reject_candidate(id, "double_check_failed", json!({"tau_t": self.cfg.tau_t}));
+                        rejected = true;
+                    }
+                }
+            }
+            Some(TaskKind::Tn) => {
+                if let Some(c) = self.base.pursued_candidate(agent) {
+                    if c.status != "rejected" && self.dc_done.insert(c.id) {
+                        let anchor = Some(Vec3::new(c.centroid.x, 0.5, c.centroid.y));
+                        if !self.vlm_double_check(VlmImage::from_observation(obs), anchor, json!({"candidate": c.id})) {
+                            self.base.reject_candidate(c.id, "double_check_failed", json!({"tau_t": self.cfg.tau_t}));
+                            rejected = true;
+                        }
+                    }
+                }
+            }
+            _ => {
+                if self.cfg.cmap && action == Action::Stop {
+                    let stop = base_events.iter().rev().find(|e| e["event"] == "stop");
+                    let cand = stop.filter(|e| e["reason"] == "goal_reached" || e["reason"] == "best_candidate_after_exploration").and_then(|e| e["detail"]["candidate"].as_u64());
+                    if let Some(id) = cand.map(|x| x as u32) {
+                        let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid).unwrap_or(agent);
+                        if !self.map_consistent(id, centroid) {
+                            self.base.reject_candidate(id, "double_check_failed", json!({"kind": "map_consistency"}));
+                            rejected = true;
+                        }
+                    }
+                }
+            }
+        }
+        if rejected {
+            let step = self.step;
+            if action == Action::Stop {
+                self.emit(json!({"event": "stop_overridden", "step": step, "reason": "double_check_failed"}));
+            }
+            action = self.base.redecide(&pose);
+            let more = self.base.drain_events();
+            self.events.extend(more);
+        }
+        action
+    }
+
+    fn goal_nodes(&self) -> Vec<u32> {
+        let step = self.step;
+        self.cogmap
+            .by_category(&self.goal.category)
+            .map(|n| n.id)
+            .filter(|id| !(self.cfg.bl && self.blacklist.blocked(*id)))
+            .filter(|id| self.cooldown.get(id).is_none_or(|&t| step >= t))
+            .filter(|id| !self.cogmap.node(*id).is_some_and(|n| n.views.is_empty()))
+            .collect()
+    }
+
+    fn related_nodes(&self) -> Vec<u32> {
+        let llm: BTreeSet<String> = self.c_llm.iter().map(|c| norm_name(c)).collect();
+        let goal = norm_name(&self.goal.category);
+        let step = self.step;
+        self.cogmap
+            .nodes()
+            .filter(|n| llm.contains(&norm_name(&n.category)) && norm_name(&n.category) != goal && !n.views.is_empty())
+            .map(|n| n.id)
+            .filter(|id| !self.reexplored.contains(id))
+            .filter(|id| !(self.cfg.bl && self.blacklist.blocked(*id)))
+            .filter(|id| self.cooldown.get(id).is_none_or(|&t| step >= t))
+            .collect()
+    }
+
+    /// ℓ_rev for every candidate goal node (VLM asked again only when a node's top view changed).
+    fn score_revalidation(&mut self, detail: &mut Vec<Value>) -> Vec<Scored> {
+        let mut out = Vec::new();
+        for id in self.goal_nodes() {
+            let node = self.cogmap.node(id).unwrap();
+            let (version, top_q, anchor, view) = (node.top_view_version, node.top_quality(), node.anchor(), node.views[0].image.clone());
+            let spa = s_spa(&self.cogmap.neighbour_categories(id, self.cfg.spatial_radius_m), &self.c_llm);
+            let fresh = self.rev_cache.get(&id).is_none_or(|c| c.version != version);
+            if fresh {
+                let req = RevalidationRequest { goal: self.goal.clone(), views: vec![view] };
+                let mut ctx = self.ctx();
+                ctx.anchor = Some(anchor);
+                let a = self.vlm.ask_or_fallback(&req, &ctx);
+                self.vlm_error("revalidation", &a.error);
+                self.rev_cache.insert(id, RevScore { version, s_int: a.answer.s_int, s_ext: a.answer.s_ext });
+            }
+            let r = self.rev_cache[&id];
+            let l = crate::memory::l_rev(r.s_int, r.s_ext, spa);
+            if fresh && self.cfg.bl {
+                let ch = self.blacklist.record_revalidation(id, l > self.cfg.tau_rev, top_q);
+                self.bl_change(ch);
+            }
+            detail.push(json!({"node": id, "s_spa": spa, "s_int": r.s_int, "s_ext": r.s_ext, "l_rev": l, "fresh": fresh}));
+            if !(self.cfg.bl && self.blacklist.blocked(id)) {
+                out.push(Scored { node: id, score: l });
+            }
+        }
+        out
+    }
+
+    fn score_reexploration(&mut self, detail: &mut Vec<Value>) -> Vec<Scored> {
+        let mut out = Vec::new();
+        for id in self.related_nodes() {
+            let node = self.cogmap.node(id).unwrap();
+            let version = node.views_version;
+            let fresh = self.ree_cache.get(&id).is_none_or(|c| c.0 != version);
+            if fresh {
+                let req = ReexplorationRequest { goal: self.goal.clone(), anchor_category: node.category.clone(), views: node.views.iter().map(|v| v.image.clone()).collect() };
+                let mut ctx = self.ctx();
+                ctx.anchor = Some(node.anchor());
+                let a = self.vlm.ask_or_fallback(&req, &ctx);
+                self.vlm_error("reexploration", &a.error);
+                self.ree_cache.insert(id, (version, a.answer.likelihood));
+            }
+            let l = self.ree_cache[&id].1;
+            detail.push(json!({"node": id, "category": self.cogmap.node(id).unwrap().category, "l_ree": l, "fresh": fresh}));
+            out.push(Scored { node: id, score: l });
+        }
+        out
+    }
+
+    /// A decision point: Algorithm 1's strategy choice. Starts a temporary goal when one is chosen.
+    fn decision_point(&mut self, why: &str) -> Strategy {
+        self.last_decision = self.step;
+        let params = SelectParams { gr: self.cfg.gr, mgr: self.cfg.mgr, tau_rev: self.cfg.tau_rev, tau_ree: self.cfg.tau_ree };
+        let mut rev_detail = Vec::new();
+        let mut ree_detail = Vec::new();
+        let me = std::cell::RefCell::new(&mut *self);
+        let (strategy, _, _) = select(params, || me.borrow_mut().score_revalidation(&mut rev_detail), || me.borrow_mut().score_reexploration(&mut ree_detail));
+        let step = self.step;
+        if !(rev_detail.is_empty() && ree_detail.is_empty() && strategy == Strategy::Default) {
+            self.emit(json!({"event": "decision", "step": step, "why": why, "strategy": strategy.name(), "choice": strategy, "revalidation": rev_detail, "reexploration": ree_detail}));
+        }
+        if let Some(node) = strategy.node() {
+            let target = self.cogmap.node(node).map(|n| n.center).unwrap_or_default();
+            let (kind, score) = match strategy {
+                Strategy::Revalidation { l_rev, .. } => (TempKind::Revalidation, l_rev),
+                Strategy::Reexploration { l_ree, .. } => (TempKind::Reexploration, l_ree),
+                Strategy::Default => unreachable!(),
+            };
+            self.temp = Some(TempGoal { kind, node, target, score, started: step, phase: Phase::Going });
+            self.emit(json!({"event": "temp_goal", "step": step, "phase": "started", "kind": kind, "node": node, "x": target.x, "z": target.y, "score": score}));
+        }
+        strategy
+    }
+
+    fn end_temp(&mut self, phase: &str, extra: Value) {
+        if let Some(t) = self.temp.take() {
+            let step = self.step;
+            self.emit(json!({"event": "temp_goal", "step": step, "phase": phase, "kind": t.kind, "node": t.node, "detail": extra}));
+        }
+    }
+
+    /// Rematch at the end of a re-validation scan.
+    fn rematch(&mut self, obs: &Observation, t: TempGoal) -> bool {
+        let center = self.cogmap.node(t.node).map(|n| n.center).unwrap_or(t.target);
+        let reopened = self.base.reopen_candidates_near(center, self.cfg.rematch_radius_m);
+        let near: Vec<(u32, f32)> = self
+            .base
+            .candidate_infos()
+            .iter()
+            .filter(|c| c.status != "rejected" && (c.centroid - center).length() <= self.cfg.rematch_radius_m)
+            .map(|c| (c.id, (c.centroid - center).length()))
+            .collect();
+        for &(id, _) in &near {
+            self.handed.insert(id, t.node);
+        }
+        let mut confirmed = false;
+        if self.cfg.dc && matches!(self.task, Some(TaskKind::Iin) | Some(TaskKind::Tn)) {
+            if let Some(&(id, _)) = near.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
+                let view = self.cogmap.node(t.node).and_then(|n| n.views.iter().find(|v| match t.phase {
+                    Phase::Scanning { since, .. } => v.step >= since,
+                    Phase::Going => true,
+                }).map(|v| v.image.clone()));
+                let img = view.unwrap_or_else(|| VlmImage::from_observation(obs));
+                self.dc_done.insert(id);
+                if self.vlm_double_check(img, self.cogmap.node(t.node).map(|n| n.anchor()), json!({"node": t.node, "candidate": id})) {
+                    self.base.confirm_candidate(id, "revalidation_double_check");
+                    confirmed = true;
+                } else {
+                    self.base.reject_candidate(id, "double_check_failed", json!({"node": t.node}));
+                }
+            }
+        }
+        let agent = Vec2::new(obs.pose.position.x, obs.pose.position.z);
+        let pursued = self.base.pursued_candidate(agent).filter(|c| (c.centroid - center).length() <= self.cfg.rematch_radius_m);
+        let ok = confirmed || pursued.is_some();
+        let step = self.step;
+        self.emit(json!({"event": "rematch", "step": step, "node": t.node, "reopened": reopened, "candidates": near.iter().map(|c| c.0).collect::<Vec<_>>(), "matched": ok}));
+        ok
+    }
+
+    /// Drive the active temporary goal; None when it ended this step (or there is none).
+    fn drive_temp(&mut self, obs: &Observation) -> Option<Action> {
+        let mut t = self.temp?;
+        let pose = obs.pose;
+        match t.phase {
+            Phase::Going => {
+                if self.step >= t.started + self.cfg.temp_goal_timeout_steps {
+                    self.cooldown.insert(t.node, self.step + self.cfg.cooldown_steps);
+                    self.end_temp("abandoned", json!({"reason": "timeout"}));
+                    return None;
+                }
+                let plan = self.base.plan_to_point(&pose, t.target, self.cfg.arrive_radius_m);
+                match plan.action {
+                    Some(a) => Some(a),
+                    None if plan.distance_m.is_finite() => {
+                        t.phase = Phase::Scanning { left: self.scan_turns(), since: self.step };
+                        self.temp = Some(t);
+                        let step = self.step;
+                        self.emit(json!({"event": "temp_goal", "step": step, "phase": "arrived", "kind": t.kind, "node": t.node}));
+                        self.drive_temp(obs)
+                    }
+                    None => {
+                        self.cooldown.insert(t.node, self.step + self.cfg.cooldown_steps);
+                        self.end_temp("abandoned", json!({"reason": "unreachable"}));
+                        None
+                    }
+                }
+            }
+            Phase::Scanning { left, since } => {
+                if left > 0 {
+                    t.phase = Phase::Scanning { left: left - 1, since };
+                    self.temp = Some(t);
+                    return Some(Action::TurnLeft);
+                }
+                match t.kind {
+                    TempKind::Reexploration => {
+                        self.reexplored.insert(t.node);
+                        self.end_temp("done", json!({}));
+                    }
+                    TempKind::Revalidation => {
+                        let ok = self.rematch(obs, t);
+                        if !ok && self.cfg.bl {
+                            let ch = self.blacklist.arrival_failed(t.node);
+                            self.bl_change(ch);
+                        }
+                        if !ok && !self.cfg.bl {
+                            // Without the blacklist nothing stops the same node from being chosen again.
+                            self.rev_cache.remove(&t.node);
+                        }
+                        self.end_temp("done", json!({"matched": ok}));
+                    }
+                }
+                None
+            }
+        }
+    }
+
+    fn memory_step(&mut self, obs: &Observation, base_action: Action, base_events: &[Value]) -> Action {
+        let pose = obs.pose;
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        let mut action = self.double_check_base(obs, base_events, base_action);
+        // Re-opened candidates rejected again: their node failed verification on arrival.
+        let rejected: Vec<u32> = self.events.iter().filter(|e| e["event"] == "candidate_rejected" && e["step"] == self.step).filter_map(|e| e["candidate"].as_u64().map(|x| x as u32)).collect();
+        for id in rejected {
+            if let Some(node) = self.handed.remove(&id) {
+                if self.cfg.bl {
+                    let ch = self.blacklist.arrival_failed(node);
+                    self.bl_change(ch);
+                }
+            }
+        }
+        if !self.cfg.cmap || !(self.cfg.gr || self.cfg.mgr) {
+            return action;
+        }
+        // A matched goal has priority.
+        let pursued = self.base.pursued_candidate(agent);
+        if pursued.is_some() && action != Action::Stop {
+            if self.temp.is_some() {
+                let id = pursued.as_ref().map(|c| c.id);
+                if let (Some(t), Some(id)) = (self.temp, id) {
+                    if t.kind == TempKind::Revalidation {
+                        self.handed.insert(id, t.node);
+                    }
+                }
+                self.end_temp("handed_over", json!({"candidate": id}));
+            }
+            self.last_pursued = id_of(&pursued);
+            return action;
+        }
+        if action == Action::Stop && self.base_stop_reason(base_events).is_some_and(|r| r != "exploration_done") {
+            return action; // committed to a matched goal
+        }
+        let exhausted = action == Action::Stop;
+        let mut why = None;
+        if self.temp.is_some() {
+            if let Some(a) = self.drive_temp(obs) {
+                return a;
+            }
+            why = Some("temp_goal_ended");
+        }
+        if self.base.is_spinning() {
+            return action;
+        }
+        if why.is_none() && exhausted {
+            why = Some("exploration_exhausted");
+        }
+        if why.is_none() && self.step >= self.last_decision + self.cfg.decision_interval_steps {
+            why = Some("interval");
+        }
+        if let Some(w) = why {
+            if self.decision_point(w) != Strategy::Default {
+                if let Some(a) = self.drive_temp(obs) {
+                    if exhausted {
+                        let step = self.step;
+                        self.emit(json!({"event": "stop_overridden", "step": step, "reason": "memory_goal"}));
+                    }
+                    return a;
+                }
+            }
+            if why == Some("temp_goal_ended") && !exhausted {
+                // The base's action this step was computed before the temporary goal ended; it is still valid.
+                action = self.base.redecide(&pose);
+                let more = self.base.drain_events();
+                self.events.extend(more);
+            }
+        }
+        action
+    }
+
+    fn base_stop_reason<'a>(&self, base_events: &'a [Value]) -> Option<&'a str> {
+        base_events.iter().rev().find(|e| e["event"] == "stop").and_then(|e| e["reason"].as_str())
+    }
+}
+
+fn id_of(c: &Option<crate::policy::CandidateInfo>) -> Option<u32> {
+    c.as_ref().map(|c| c.id)
+}
+
+impl Agent for Mcnav {
+    fn name(&self) -> &str {
+        "mcnav"
+    }
+
+    fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
+        self.base.reset(goal)?;
+        self.events.clear();
+        self.events.extend(self.base.drain_events());
+        self.task = goal.task;
+        self.goal_spec = goal.clone();
+        self.goal = Goal::category(&goal.category);
+        self.c_llm.clear();
+        self.scene = None;
+        self.initialised = false;
+        self.temp = None;
+        self.last_decision = 0;
+        self.rev_cache.clear();
+        self.ree_cache.clear();
+        self.reexplored.clear();
+        self.cooldown.clear();
+        self.handed.clear();
+        self.dc_done.clear();
+        self.last_pursued = None;
+        self.blacklist = Blacklist::new(self.cfg.bl_fail_limit, self.cfg.bl_lift_margin);
+        self.cogmap.reset(&self.cfg.c_base);
+        self.shared.lock().unwrap().extra_vocabulary.clear();
+        self.step = 0;
+        self.memory_ms.clear();
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+        self.step = obs.step;
+        if !self.initialised {
+            self.initialised = true;
+            self.init_goal(obs);
+        }
+        self.shared.lock().unwrap().last.clear();
+        let base_action = self.base.act(obs)?;
+        let base_events = self.base.drain_events();
+        self.events.extend(base_events.iter().cloned());
+        let t0 = Instant::now();
+        let dets = std::mem::take(&mut self.shared.lock().unwrap().last);
+        if self.cfg.cmap && !dets.is_empty() {
+            let mut make = || VlmImage::from_observation(obs);
+            let rep = self.cogmap.update(&dets, obs.depth, obs.sensor, &obs.pose, obs.step, &mut make);
+            for id in &rep.confirmed {
+                let n = self.cogmap.node(*id).unwrap();
+                let ev = json!({"event": "node_confirmed", "step": obs.step, "node": id, "category": n.category, "x": n.center.x, "z": n.center.y});
+                self.events.push(ev);
+            }
+            if self.cfg.bl {
+                for id in rep.new_top_view {
+                    let q = self.cogmap.node(id).map_or(0.0, |n| n.top_quality());
+                    let ch = self.blacklist.new_evidence(id, q);
+                    self.bl_change(ch);
+                }
+            }
+        }
+        let action = self.memory_step(obs, base_action, &base_events);
+        self.memory_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        Ok(action)
+    }
+
+    fn drain_events(&mut self) -> Vec<Value> {
+        std::mem::take(&mut self.events)
+    }
+}
+
+/// The failure reason of an episode from its events (None on success). `goal_ids` (the episode's goal instances,
+/// known to the evaluator) make "saw the goal" and "wrong instance" exact; without them they fall back on the
+/// agent's own view.
+///
+/// Reasons: `never_saw_goal`, `matched_wrong_instance`, `stopped_near_goal_outside_radius`,
+/// `rejected_by_double_check`, `saw_but_failed_to_match`, `timed_out_while_revalidating`,
+/// `timed_out_while_reexploring`, `exploration_exhausted`, `timed_out_exploring`, `stopped_otherwise`.
+pub fn failure_reason(events: &[Value], success: bool, goal_ids: Option<&[u32]>) -> Option<&'static str> {
+    if success {
+        return None;
+    }
+    let is_goal = |v: &Value| match (goal_ids, v.as_u64()) {
+        (Some(g), Some(id)) => g.contains(&(id as u32)),
+        (Some(_), None) => false,
+        (None, _) => true,
+    };
+    // Candidate → detections of the goal instance / of others.
+    let mut cand_goal: BTreeMap<u64, (u32, u32)> = BTreeMap::new();
+    let mut saw_goal = false;
+    for e in events.iter().filter(|e| e["event"] == "goal_detection") {
+        let g = is_goal(&e["source_instance"]);
+        saw_goal |= g;
+        if let Some(c) = e["candidate"].as_u64() {
+            let x = cand_goal.entry(c).or_default();
+            if g {
+                x.0 += 1;
+            } else {
+                x.1 += 1;
+            }
+        }
+    }
+    let goal_cand = |c: u64| cand_goal.get(&c).is_some_and(|x| x.0 > x.1);
+    let stop = events.iter().rev().find(|e| e["event"] == "stop");
+    let overridden_after = |s: &Value| events.iter().any(|e| e["event"] == "stop_overridden" && e["step"].as_u64() >= s["step"].as_u64());
+    let stop = stop.filter(|s| !overridden_after(s));
+    if !saw_goal {
+        return Some("never_saw_goal");
+    }
+    if let Some(s) = stop {
+        let reason = s["reason"].as_str().unwrap_or("");
+        if let Some(c) = s["detail"]["candidate"].as_u64() {
+            return Some(if goal_cand(c) { "stopped_near_goal_outside_radius" } else { "matched_wrong_instance" });
+        }
+        if reason == "exploration_done" {
+            return Some("exploration_exhausted");
+        }
+    }
+    let rejected_goal: Vec<&Value> = events.iter().filter(|e| e["event"] == "candidate_rejected" && e["candidate"].as_u64().is_some_and(goal_cand)).collect();
+    if stop.is_none() {
+        // Timed out: what was the agent doing at the end?
+        let last_temp = events.iter().rev().find(|e| e["event"] == "temp_goal");
+        if let Some(t) = last_temp.filter(|t| t["phase"] == "started" || t["phase"] == "arrived") {
+            return Some(if t["kind"] == "revalidation" { "timed_out_while_revalidating" } else { "timed_out_while_reexploring" });
+        }
+    }
+    if rejected_goal.iter().any(|e| e["reason"] == "double_check_failed") {
+        return Some("rejected_by_double_check");
+    }
+    if !rejected_goal.is_empty() {
+        return Some("saw_but_failed_to_match");
+    }
+    Some(if stop.is_none() { "timed_out_exploring" } else { "stopped_otherwise" })
+}
+
+#[cfg(test)]
+mod tests;
