@@ -10,7 +10,27 @@ use sim::task::Profile;
 use std::collections::BTreeMap;
 
 /// Agent names served by the `agent` crate.
-pub const NAMES: [&str; 1] = ["mcnav-base"];
+pub const NAMES: [&str; 2] = ["mcnav-base", "mcnav"];
+
+/// The VLM shared by every worker of a run (so an OpenAI backend's concurrency limit is global).
+static VLM: std::sync::OnceLock<std::sync::Arc<dyn agent::vlm::Vlm>> = std::sync::OnceLock::new();
+
+/// `[agent.vlm]` → the VLM config (the oracle VLM unless the profile says otherwise).
+fn vlm_config(profile: &Profile) -> Result<agent::vlm::VlmConfig, String> {
+    let t = profile.agent.get("vlm").cloned().unwrap_or(toml::Value::Table(Default::default()));
+    t.try_into().map_err(|e: toml::de::Error| format!("[agent.vlm]: {}", e.message()))
+}
+
+/// `[agent]` minus `vlm` → the full agent's config; body amounts from `[body]`.
+fn mcnav_config(profile: &Profile) -> Result<agent::mcnav::McnavConfig, String> {
+    let mut t = profile.agent.clone();
+    t.remove("vlm");
+    let mut cfg: agent::mcnav::McnavConfig = toml::Value::Table(t).try_into().map_err(|e: toml::de::Error| format!("[agent]: {}", e.message()))?;
+    cfg.base.forward_step_m = profile.body.forward_step_m;
+    cfg.base.turn_deg = profile.body.turn_deg;
+    cfg.base.body_radius_m = profile.body.radius_m;
+    Ok(cfg)
+}
 
 /// The agent config a profile asks for.
 pub fn agent_config(profile: &Profile) -> Result<AgentConfig, String> {
@@ -31,6 +51,21 @@ pub fn make(name: &str, profile: &Profile) -> Option<Result<Box<dyn Agent>, Stri
             }
             agent::policy::McnavBase::new(cfg).map(|a| Box::new(a) as Box<dyn Agent>).map_err(|e| e.0)
         })),
+        "mcnav" => Some((|| {
+            let cfg = mcnav_config(profile)?;
+            let vcfg = vlm_config(profile)?;
+            if !profile.oracle.sensor && (cfg.base.perception.kind == PerceptionKind::Oracle || vcfg.backend == agent::vlm::BackendKind::Oracle) {
+                return Err("mcnav with oracle perception or the oracle VLM needs the oracle sensor: add --set oracle.sensor=true".into());
+            }
+            let vlm = match VLM.get() {
+                Some(v) => v.clone(),
+                None => {
+                    let v = agent::vlm::build(&vcfg).map_err(|e| e.to_string())?;
+                    VLM.get_or_init(|| v).clone()
+                }
+            };
+            agent::mcnav::Mcnav::new(cfg, vlm).map(|a| Box::new(a) as Box<dyn Agent>).map_err(|e| e.0)
+        })()),
         _ => None,
     }
 }
@@ -39,9 +74,17 @@ pub fn make(name: &str, profile: &Profile) -> Option<Result<Box<dyn Agent>, Stri
 pub fn backends(name: &str, profile: &Profile) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     m.insert("agent".to_string(), name.to_string());
-    if NAMES.contains(&name) {
+    if name == "mcnav-base" {
         if let Ok(cfg) = agent_config(profile) {
             m.insert("perception".to_string(), cfg.perception.kind.as_str().to_string());
+        }
+    }
+    if name == "mcnav" {
+        if let Ok(cfg) = mcnav_config(profile) {
+            m.insert("perception".to_string(), cfg.base.perception.kind.as_str().to_string());
+        }
+        if let Ok(v) = vlm_config(profile) {
+            m.insert("vlm".to_string(), format!("{:?}", v.backend).to_lowercase());
         }
     }
     m

@@ -2,7 +2,7 @@
 //! `sim::task`.
 
 use anyhow::{anyhow, bail, Result};
-use sim::harness::eval::{evaluate, merge, EvalOptions, Progress, RunConfig};
+use sim::harness::eval::{evaluate_with_video, merge, EvalOptions, Progress, RunConfig};
 use sim::harness::{Agent, TaskKind};
 use sim::render::Backend;
 use sim::task::generate::{find_scenes, generate, GenerateOptions};
@@ -47,6 +47,9 @@ pub struct EvalArgs {
     /// Print the summary table when done (on by default).
     #[arg(long, default_value_t = false)]
     pub quiet: bool,
+    /// Episode videos: none, failures (episodes that did not succeed) or all, to OUT/videos/<scene>_<episode>.mp4.
+    #[arg(long, default_value = "none")]
+    pub video: sim::video::VideoMode,
 }
 
 fn parse_shard(s: &str) -> Result<[usize; 2], String> {
@@ -118,7 +121,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         );
     };
     let factory = |profile: &Profile| make_agent(&name, profile);
-    let s = evaluate(&opts, &|| factory(&profile), &INTERRUPT, &progress).map_err(|e| anyhow!(e))?;
+    let s = evaluate_with_video(&opts, a.video, &|| factory(&profile), &INTERRUPT, &progress).map_err(|e| anyhow!(e))?;
     if INTERRUPT.load(Ordering::SeqCst) {
         eprintln!("interrupted: rerun the same command to resume {}", a.out.display());
     }

@@ -5,6 +5,7 @@ mod cli_util;
 mod eval_cmd;
 mod vlm_cmd;
 mod scenes_cmd;
+mod video_cmd;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
@@ -132,6 +133,12 @@ enum Cmd {
         #[command(subcommand)]
         cmd: BenchCmd,
     },
+    /// Regenerate an episode's video from its recorded actions (no agent, no VLM); checks the frames against the run's.
+    Replay(video_cmd::ReplayArgs),
+    /// PNG plots of a run (SR/SPL per category, success vs start distance, outcomes) into RUN/plots/, linked from summary.md.
+    Report {
+        run: PathBuf,
+    },
     /// VLM tools (`vlm check`: one call of each prompt type to an OpenAI-compatible server).
     Vlm {
         #[command(subcommand)]
@@ -210,6 +217,21 @@ enum BenchCmd {
         steps: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        #[command(flatten)]
+        render: RenderOpts,
+    },
+    /// Per-frame cost of composing + H.264-encoding the episode video frame vs rendering the observation; last line
+    /// `video_over_render=<ratio>`.
+    Video {
+        #[arg(long)]
+        scene: PathBuf,
+        #[arg(long, default_value_t = 300)]
+        steps: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where to write the benchmark video.
+        #[arg(long, default_value = "/tmp/mcnav-bench-video.mp4")]
+        out: PathBuf,
         #[command(flatten)]
         render: RenderOpts,
     },
@@ -378,6 +400,11 @@ fn run(cli: Cli) -> Result<()> {
             let r = agent::memory::bench::bench_memory(steps);
             println!("steps={} nodes={} candidates={} p95_ms={:.3}", r.steps, r.nodes, r.candidates, r.p95_ms);
             println!("memory_step_ms_median={:.3}", r.median_ms);
+        }
+        Cmd::Replay(a) => video_cmd::replay(a)?,
+        Cmd::Report { run } => video_cmd::report(&run)?,
+        Cmd::Bench { cmd: BenchCmd::Video { scene, steps, seed, out, render } } => {
+            video_cmd::bench(load_scene(&scene)?, render.sim_config()?, steps, seed, &out)?
         }
         Cmd::Vlm { cmd } => vlm_cmd::run(cmd)?,
     }

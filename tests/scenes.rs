@@ -80,9 +80,14 @@ fn bundled_homes_are_reproduced_by_reimporting_the_debian_package() {
     }
 }
 
+/// Stored cameras whose view is blocked in the imported home: the home's designer saw the door closed, but doors are
+/// imported open and this one's leaf stands 0.15 m in front of the camera.
+const BLOCKED_CAMERAS: &[(&str, &str)] = &[("2BedroomApartment", "Bedroom #1")];
+
 #[test]
 fn stored_cameras_show_the_furnished_rooms() {
     let dump = std::env::var_os("MCNAV_TEST_RENDERS").map(PathBuf::from);
+    let mut bad = Vec::new();
     for name in sh3d::EXAMPLE_HOMES {
         let path = bundled(name);
         let s = scene::load(&path).unwrap();
@@ -102,10 +107,15 @@ fn stored_cameras_show_the_furnished_rooms() {
             if let Some(d) = &dump {
                 save_rgb(&f, &d.join(format!("{name}_{}.png", cam.name.replace([' ', '#'], "_"))));
             }
-            assert!(hit > 0.9, "{name} '{}': only {:.0} % of pixels hit geometry (camera outside?)", cam.name, hit * 100.0);
-            assert!(furniture > 0.05 && ids.len() >= 3, "{name} '{}': furniture covers {:.1} %, {} instances", cam.name, furniture * 100.0, ids.len());
+            if hit <= 0.9 {
+                bad.push(format!("{name} '{}': only {:.0} % of pixels hit geometry (camera outside?)", cam.name, hit * 100.0));
+            }
+            if !(furniture > 0.05 && ids.len() >= 3) && !BLOCKED_CAMERAS.contains(&(name, cam.name.as_str())) {
+                bad.push(format!("{name} '{}': furniture covers {:.1} %, {} instances {ids:?}", cam.name, furniture * 100.0, ids.len()));
+            }
         }
     }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
 
 /// First hit of a ray against the scene's triangles: (distance, instance id).
@@ -139,7 +149,18 @@ fn raycast(tris: &[([Vec3; 3], u32)], o: Vec3, d: Vec3) -> Option<(f32, u32)> {
 
 #[test]
 fn instance_ids_land_on_the_right_furniture() {
-    let name = "2BedroomApartment";
+    let (mut checked, mut wrong) = (0, Vec::new());
+    for name in sh3d::EXAMPLE_HOMES {
+        check_centre_pixels(name, &mut checked, &mut wrong);
+    }
+    eprintln!("{checked} unoccluded furniture centres checked, {} wrong", wrong.len());
+    assert!(checked >= 60, "only {checked} unoccluded furniture centres in the stored views");
+    assert!(wrong.is_empty(), "{} of {checked} centre pixels disagree:\n{}", wrong.len(), wrong.join("\n"));
+}
+
+/// For every stored camera of a home and every instance whose box centre projects into the view: when the first
+/// surface along that pixel's ray (CPU ray cast) belongs to the instance, the rendered id and depth must match.
+fn check_centre_pixels(name: &str, checked: &mut usize, wrong: &mut Vec<String>) {
     let path = bundled(name);
     let s = scene::load(&path).unwrap();
     let rec = sh3d::read_record(&path).unwrap().unwrap();
@@ -149,7 +170,6 @@ fn instance_ids_land_on_the_right_furniture() {
         .flat_map(|m| m.indices.chunks_exact(3).map(move |t| ([0, 1, 2].map(|k| Vec3::from(m.positions[t[k] as usize])), m.instance_ids[t[0] as usize])))
         .collect();
     let (w, h) = (640u32, 480u32);
-    let (mut checked, mut wrong) = (0, Vec::new());
     for cam in &rec.cameras {
         let spec = SensorSpec { width: w, height: h, hfov_deg: cam.hfov_deg, ..Default::default() };
         let k = spec.intrinsics();
@@ -174,20 +194,17 @@ fn instance_ids_land_on_the_right_furniture() {
             if hit != inst.id {
                 continue;
             }
-            checked += 1;
+            *checked += 1;
             let i = f.index(px, py);
             let planar = dist * dir.dot(pose.forward());
             if f.instance[i] != inst.id || (f.depth[i] - planar).abs() > 0.02 * planar {
                 wrong.push(format!(
-                    "'{}' {} at ({px},{py}): rendered id {} depth {:.3}, ray hit at {:.3}",
+                    "{name} '{}' {} at ({px},{py}): rendered id {} depth {:.3}, ray hit at {:.3}",
                     cam.name, inst.name, f.instance[i], f.depth[i], planar
                 ));
             }
         }
     }
-    eprintln!("{checked} unoccluded furniture centres checked, {} wrong", wrong.len());
-    assert!(checked >= 30, "only {checked} unoccluded furniture centres in {name}'s stored views");
-    assert!(wrong.is_empty(), "{} of {checked} centre pixels disagree:\n{}", wrong.len(), wrong.join("\n"));
 }
 
 /// Rooms whose floor centre may be off the main island (none today: doors are imported open and thresholds join
@@ -361,7 +378,7 @@ fn sh3d_zip_with_textures_own_models_sloped_walls_and_openings() {
             .map(|p| p[1])
             .fold(f32::NEG_INFINITY, f32::max)
     };
-    assert!((wall_top_near(0.0) - 2.5).abs() < 1e-4 && (wall_top_near(1.0) - 2.25).abs() < 1e-4, "{} {}", wall_top_near(0.0), wall_top_near(1.0));
+    assert!((wall_top_near(0.0) - 2.5).abs() < 1e-4 && (wall_top_near(1.6) - 2.1).abs() < 1e-4, "{} {}", wall_top_near(0.0), wall_top_near(1.6));
     for m in &structure {
         for t in m.indices.chunks_exact(3) {
             let c = t.iter().map(|&i| Vec3::from(m.positions[i as usize])).sum::<Vec3>() / 3.0;
@@ -534,4 +551,23 @@ fn room_polygons_contain_their_centroid_probe() {
     assert!(reach[0].on_main_island, "{:?}", reach[0]);
     let p = reach[0].probe.unwrap();
     assert!(p[0] < 1.0 || p[2] < 1.0, "probe inside the L: {p:?}");
+}
+
+#[test]
+#[ignore]
+fn tmp_camera_stats() {
+    for name in sh3d::EXAMPLE_HOMES {
+        let path = bundled(name);
+        let s = scene::load(&path).unwrap();
+        let rec = sh3d::read_record(&path).unwrap().unwrap();
+        for cam in &rec.cameras {
+            let f = render(&s, &cam.pose(), 320, 240, cam.hfov_deg);
+            let mut counts = std::collections::BTreeMap::new();
+            for &i in &f.instance { *counts.entry(i).or_insert(0usize) += 1; }
+            let mut v: Vec<(usize, u32)> = counts.iter().map(|(k, c)| (*c, *k)).collect();
+            v.sort(); v.reverse();
+            let top: Vec<String> = v.iter().take(4).map(|(c, k)| format!("{}:{:.0}%", s.semantics.instance(*k).map(|i| i.name.as_str()).unwrap_or("none"), 100.0 * *c as f32 / f.instance.len() as f32)).collect();
+            eprintln!("{name} {}: {}", cam.name, top.join(" "));
+        }
+    }
 }

@@ -7,7 +7,8 @@
 //! Decision, in order:
 //! 1. the initial look-around (`initial_spin_steps` left turns);
 //! 2. a goal candidate — detections of the goal category merged per object — overrides exploration once it is
-//!    eligible: ON/TN by category (≥ `min_detections` frames); IIN by category and
+//!    eligible: ON/TN by category (≥ `min_detections` frames, and the goal label is at least as frequent as
+//!    other labels detected at that spot); IIN by category and
 //!    then keypoint verification against the goal image (`accept_inliers` anywhere; within
 //!    `verify_distance_m`, `reject_inliers` accepts at the stop distance and 3 close views below it reject).
 //!    The agent plans to the cells within the stop distance (`success_distance_m − stop_margin_m`) of the
@@ -78,6 +79,8 @@ struct Candidate {
     seen_step: Option<u32>,
     /// Revisited after exploration ended with every candidate rejected (IIN); not rejected by keypoints again.
     revisit: bool,
+    /// Detections of other categories at this candidate (label votes against it).
+    other_detections: u32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -260,6 +263,7 @@ impl McnavBase {
                     facing_attempts: 0,
                     seen_step: None,
                     revisit: false,
+                    other_detections: 0,
                 });
                 self.candidates.len() - 1
             }
@@ -308,7 +312,8 @@ impl McnavBase {
             Status::Confirmed => true,
             Status::Pending => match self.task {
                 Some(TaskKind::Iin) => true, // go and verify
-                _ => c.detections >= self.cfg.goal.min_detections,
+                // Enough frames, and the goal label is the majority label of that object.
+                _ => c.detections >= self.cfg.goal.min_detections && c.detections >= c.other_detections,
             },
         }
     }
@@ -376,13 +381,15 @@ impl McnavBase {
         let cells = self.candidates[k].cells.clone();
         let radius = stop_d / self.res();
         let plan = self.planner.plan(&self.map, pose, &cells, radius, self.cfg.turn_deg, &self.cfg.planner);
+        // Unreachable, no improving step, or blocked right before it: close enough counts; else wait, then give
+        // up.
+        let accepted = !is_iin || self.candidates[k].status == Status::Confirmed || final_fallback;
+        if accepted && d_near <= self.cfg.goal.success_distance_m && (plan.action.is_none() || self.consecutive_collisions >= 2) {
+            return Some(self.stop("goal_close_unreachable", json!({"candidate": cid, "distance_m": d_near})));
+        }
         if let Some(a) = plan.action {
             self.candidates[k].unreachable_steps = 0;
             return Some(a);
-        }
-        // Unreachable (or no improving step): close enough counts; else wait, then give up.
-        if d_near <= self.cfg.goal.success_distance_m && (!is_iin || self.candidates[k].status == Status::Confirmed || final_fallback) {
-            return Some(self.stop("goal_close_unreachable", json!({"candidate": cid, "distance_m": d_near})));
         }
         self.candidates[k].unreachable_steps += 1;
         if self.candidates[k].unreachable_steps > self.cfg.goal.unreachable_patience_steps || final_fallback {
@@ -572,6 +579,16 @@ impl McnavBase {
             return Action::TurnLeft;
         }
         let agent = Vec2::new(pose.position.x, pose.position.z);
+        if self.consecutive_collisions >= self.cfg.planner.stuck_collisions && self.recovery.is_none() {
+            self.consecutive_collisions = 0;
+            self.start_recovery(pose);
+            if self.recovery.is_none() {
+                return if self.rng.random::<bool>() { Action::TurnLeft } else { Action::TurnRight };
+            }
+        }
+        if let Some(a) = self.recovery_action(pose) {
+            return a;
+        }
         for _ in 0..3 {
             let Some(k) = self.select_candidate(agent) else { break };
             match self.pursue(k, pose, false) {
@@ -582,16 +599,6 @@ impl McnavBase {
                     }
                 }
             }
-        }
-        if self.consecutive_collisions >= self.cfg.planner.stuck_collisions && self.recovery.is_none() {
-            self.consecutive_collisions = 0;
-            self.start_recovery(pose);
-            if self.recovery.is_none() {
-                return if self.rng.random::<bool>() { Action::TurnLeft } else { Action::TurnRight };
-            }
-        }
-        if let Some(a) = self.recovery_action(pose) {
-            return a;
         }
         // No progress watchdog on the current frontier.
         let n = self.cfg.planner.no_progress_steps as usize;
@@ -709,6 +716,16 @@ impl Agent for McnavBase {
             for det in &dets {
                 let pts = self.map.integrate_detection(&det.mask, &det.category, obs.depth, obs.sensor, &pose, &self.cfg.map, 2);
                 if det.category != self.category || self.category.is_empty() {
+                    // A vote against any goal candidate this object is (label confusions repeat over frames).
+                    if !pts.is_empty() {
+                        let c = pts.iter().copied().sum::<Vec2>() / pts.len() as f32;
+                        let md = self.cfg.goal.merge_distance_m * 0.5;
+                        for cand in &mut self.candidates {
+                            if (cand.centroid - c).length() <= md {
+                                cand.other_detections += 1;
+                            }
+                        }
+                    }
                     continue;
                 }
                 let inliers = match &self.goal_features {

@@ -287,7 +287,11 @@ impl Planner {
                         continue;
                     }
                     let v = field[self.local(&w, r, c)];
-                    if v.is_finite() && best.is_none_or(|b| v < b.0) && self.line_clear(&w, agent, (r, c)) {
+                    // The body moves a whole ring radius (one forward step): the segment that long toward
+                    // the cell must be clear, also for the small fallback ring.
+                    let reach = (ring as f32 / (d2.sqrt())).max(1.0);
+                    let far = (agent.0 + (dr as f32 * reach).round() as i32, agent.1 + (dc as f32 * reach).round() as i32);
+                    if v.is_finite() && best.is_none_or(|b| v < b.0) && self.line_clear(&w, agent, (r, c)) && self.line_clear(&w, agent, far) {
                         best = Some((v, r, c));
                     }
                 }

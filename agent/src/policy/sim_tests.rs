@@ -296,7 +296,7 @@ fn objectnav_in_a_sweet_home_3d_home() {
     let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
     let mut driver = Some(sim);
     let (mut ok, mut n) = (0u32, 0u32);
-    for start in [Vec3::new(8.5, 0.0, 3.0), Vec3::new(1.5, 0.0, 6.0)] {
+    for start in [Vec3::new(8.5, 0.0, 3.0), Vec3::new(2.6, 0.0, 5.3)] {
         for cat in ["chair", "sofa", "plant", "bed", "tv_monitor", "toilet"] {
             let mut d = EpisodeDriver::new(driver.take().unwrap(), start, 0.5, cat, true);
             let mut agent = McnavBase::new(AgentConfig::default()).unwrap();

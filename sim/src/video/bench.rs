@@ -64,7 +64,6 @@ pub fn bench_video(scene: Scene, cfg: SimConfig, steps: usize, seed: u64, out: &
         comp.compose(&mut canvas, &sf, &info, &map, Some("explore"));
         let mut h = sha2::Sha256::default();
         super::recorder::hash_raw(&mut h, &frame);
-        sha2::Digest::update(&mut h, &canvas.rgb);
         let t2 = Instant::now();
         tc += (t2 - t1).as_secs_f64();
         enc.encode_rgb(&canvas.rgb)?;

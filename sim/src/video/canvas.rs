@@ -57,12 +57,18 @@ impl Canvas {
     pub fn fill_rect(&mut self, x: i32, y: i32, w: i32, h: i32, c: Rgb) {
         let (x0, y0) = (x.max(0), y.max(0));
         let (x1, y1) = ((x + w).min(self.width as i32), (y + h).min(self.height as i32));
-        for yy in y0..y1 {
-            let row = (yy as u32 * self.width) as usize;
-            for xx in x0..x1 {
-                let i = (row + xx as usize) * 3;
-                self.rgb[i..i + 3].copy_from_slice(&c);
-            }
+        if x1 <= x0 || y1 <= y0 {
+            return;
+        }
+        // Fill the first row pixel by pixel, then copy it down.
+        let n = (x1 - x0) as usize * 3;
+        let first = ((y0 as u32 * self.width + x0 as u32) * 3) as usize;
+        for px in self.rgb[first..first + n].chunks_exact_mut(3) {
+            px.copy_from_slice(&c);
+        }
+        for yy in y0 + 1..y1 {
+            let d = ((yy as u32 * self.width + x0 as u32) * 3) as usize;
+            self.rgb.copy_within(first..first + n, d);
         }
     }
 

@@ -114,11 +114,19 @@ impl Compositor {
     pub fn compose(&self, c: &mut Canvas, f: &StepFrame, info: &EpisodeInfo, map: &HarnessMap, strategy: Option<&str>) {
         let l = &self.layout;
         let s = l.scale;
-        c.fill([12, 12, 16]);
+        let bg = [12, 12, 16];
+        // Backgrounds only where the panels below do not cover every pixel.
+        for r in [l.map, l.text] {
+            c.fill_rect(r.x, r.y, r.w as i32, r.h as i32, bg);
+        }
+        c.fill_rect(0, l.depth.y + l.depth.h as i32, l.depth.w as i32, l.height as i32, bg);
         let fr = f.frame;
         // RGB with the goal instances' visible extent boxed.
-        if fr.rgb.len() == (fr.width * fr.height * 3) as usize {
+        if fr.rgb.len() == (fr.width * fr.height * 3) as usize && (fr.width, fr.height) == (l.rgb.w, l.rgb.h) {
             c.blit(&fr.rgb, fr.width, fr.height, l.rgb.x, l.rgb.y);
+        } else {
+            c.fill_rect(l.rgb.x, l.rgb.y, l.rgb.w as i32, l.rgb.h as i32, bg);
+            c.blit_fit(&fr.rgb, fr.width, fr.height, l.rgb.x, l.rgb.y, l.rgb.w, l.rgb.h);
         }
         self.goal_boxes(c, f, info);
         c.label(l.rgb.x + 4 * s as i32, l.rgb.y + 4 * s as i32, "RGB", s, WHITE);
@@ -157,8 +165,13 @@ impl Compositor {
         }
         // Bounding box of each goal instance's visible pixels.
         let mut boxes: Vec<(u32, [u32; 4], u32)> = Vec::new();
+        let max_id = f.goal_ids.iter().copied().max().unwrap_or(0);
+        let mut is_goal = vec![false; max_id as usize + 1];
+        for &g in f.goal_ids {
+            is_goal[g as usize] = true;
+        }
         for (i, &id) in fr.instance.iter().enumerate() {
-            if id == 0 || !f.goal_ids.contains(&id) {
+            if id == 0 || id > max_id || !is_goal[id as usize] {
                 continue;
             }
             let (x, y) = (i as u32 % fr.width, i as u32 / fr.width);

@@ -29,6 +29,8 @@ pub struct HarnessMap {
     ppm: f32,
     nav: Vec<bool>,
     seen: Vec<bool>,
+    /// The navigable / seen colours, kept up to date by `mark`.
+    base: Vec<u8>,
     trajectory: Vec<(f32, f32)>,
     start: (f32, f32),
     goals: Vec<(f32, f32)>,
@@ -80,6 +82,7 @@ impl HarnessMap {
             }
         }
         let xz = |p: &Vec3| (p.x, p.z);
+        let base = navm.iter().flat_map(|&n| if n { NAV } else { BG }).collect();
         HarnessMap {
             width,
             height,
@@ -88,6 +91,7 @@ impl HarnessMap {
             ppm,
             nav: navm,
             seen: vec![false; (width * height) as usize],
+            base,
             trajectory: Vec::new(),
             start: xz(&start),
             goals: goals.iter().filter(on_floor).map(xz).collect(),
@@ -104,7 +108,11 @@ impl HarnessMap {
     fn mark(&mut self, x: f32, z: f32) {
         let (px, py) = self.px(x, z);
         if px >= 0.0 && py >= 0.0 && (px as u32) < self.width && (py as u32) < self.height {
-            self.seen[(py as u32 * self.width + px as u32) as usize] = true;
+            let i = (py as u32 * self.width + px as u32) as usize;
+            if !self.seen[i] {
+                self.seen[i] = true;
+                self.base[3 * i..3 * i + 3].copy_from_slice(if self.nav[i] { &NAV_SEEN } else { &SEEN });
+            }
         }
     }
 
@@ -147,20 +155,7 @@ impl HarnessMap {
     /// Draw the map at `(x, y)` with the agent at `state`.
     pub fn draw(&self, c: &mut Canvas, x: i32, y: i32, state: &BodyState) {
         let s = self.scale as f32;
-        for py in 0..self.height {
-            let row = (py * self.width) as usize;
-            let ty = y + py as i32;
-            for px in 0..self.width {
-                let i = row + px as usize;
-                let col = match (self.nav[i], self.seen[i]) {
-                    (true, true) => NAV_SEEN,
-                    (true, false) => NAV,
-                    (false, true) => SEEN,
-                    (false, false) => BG,
-                };
-                c.put(x + px as i32, ty, col);
-            }
-        }
+        c.blit(&self.base, self.width, self.height, x, y);
         let at = |p: (f32, f32)| {
             let (a, b) = self.px(p.0, p.1);
             (a + x as f32, b + y as f32)

@@ -1,6 +1,6 @@
 //! The episode video recorder: a [`FrameSink`] that composes each step's panels, encodes them as it goes, and at
 //! the end writes `<name>.mp4` and a `<name>.json` sidecar (frame count, hashes of the raw observations and of the
-//! composed frames, timings).
+//! encoded stream, timings).
 
 use super::canvas::Canvas;
 use super::compose::{strategy_of, Compositor, EpisodeInfo};
@@ -33,8 +33,9 @@ pub struct VideoSidecar {
     pub kbit_per_s: f64,
     /// SHA-256 over every frame's raw observation (RGB bytes, depth f32 LE, instance ids u32 LE), in order.
     pub raw_frames_sha256: String,
-    /// SHA-256 over every composed video frame (RGB bytes) before encoding.
-    pub video_frames_sha256: String,
+    /// SHA-256 over the encoded stream (SPS, PPS, every sample). OpenH264 runs single-threaded and is
+    /// deterministic, so equal composed frames give an equal stream.
+    pub video_stream_sha256: String,
     /// `eval` or `replay`.
     pub source: String,
     pub compose_ms_per_frame: f64,
@@ -57,7 +58,6 @@ pub struct EpisodeVideo {
     info: EpisodeInfo,
     encoder: H264Encoder,
     raw: Sha256,
-    composed: Sha256,
     strategy: Option<String>,
     error: Option<String>,
     t_compose: f64,
@@ -112,7 +112,6 @@ impl EpisodeVideo {
             sensor,
             info,
             raw: Sha256::new(),
-            composed: Sha256::new(),
             strategy: None,
             error: None,
             t_compose: 0.0,
@@ -149,7 +148,7 @@ impl EpisodeVideo {
             bytes,
             kbit_per_s: bytes as f64 * 8.0 / 1e3 / (self.frames.max(1) as f64 / FPS as f64),
             raw_frames_sha256: hex(self.raw.finalize().as_slice()),
-            video_frames_sha256: hex(self.composed.finalize().as_slice()),
+            video_stream_sha256: stream_sha256(&stream),
             source: source.into(),
             compose_ms_per_frame: self.t_compose * 1e3 / n,
             encode_ms_per_frame: self.t_encode * 1e3 / n,
@@ -160,9 +159,9 @@ impl EpisodeVideo {
         Ok(side)
     }
 
-    /// The raw-frame and composed-frame hashes so far, without finishing.
-    pub fn hashes(&self) -> (String, String) {
-        (hex(self.raw.clone().finalize().as_slice()), hex(self.composed.clone().finalize().as_slice()))
+    /// The raw-frame hash so far, without finishing.
+    pub fn raw_sha256(&self) -> String {
+        hex(self.raw.clone().finalize().as_slice())
     }
 }
 
@@ -173,6 +172,17 @@ pub fn hash_raw(h: &mut Sha256, f: &crate::sensor::Frame) {
     h.update(&f.rgb);
     h.update(bytemuck::cast_slice::<f32, u8>(&f.depth));
     h.update(bytemuck::cast_slice::<u32, u8>(&f.instance));
+}
+
+/// SHA-256 of an encoded stream: SPS, PPS, then each sample.
+pub fn stream_sha256(s: &super::encode::EncodedStream) -> String {
+    let mut h = Sha256::new();
+    h.update(&s.sps);
+    h.update(&s.pps);
+    for smp in &s.samples {
+        h.update(&smp.data);
+    }
+    hex(h.finalize().as_slice())
 }
 
 pub fn hex(b: &[u8]) -> String {
@@ -191,7 +201,6 @@ impl FrameSink for EpisodeVideo {
         }
         self.map.observe(&f.state, f.frame, &self.sensor);
         self.compositor.compose(&mut self.canvas, f, &self.info, &self.map, self.strategy.as_deref());
-        self.composed.update(&self.canvas.rgb);
         if self.keep_frames.as_ref().is_some_and(|k| k.contains(&self.frames)) {
             self.kept.push((self.frames, self.canvas.clone()));
         }

@@ -78,6 +78,10 @@ impl ReplayReport {
     pub fn frames_match(&self) -> Option<bool> {
         self.original.as_ref().map(|o| o.raw_frames_sha256 == self.video.raw_frames_sha256 && o.frames == self.video.frames)
     }
+    /// Whether the encoded video stream is byte-identical to the original's (same composed frames).
+    pub fn stream_matches(&self) -> Option<bool> {
+        self.original.as_ref().map(|o| o.video_stream_sha256 == self.video.video_stream_sha256)
+    }
 }
 
 /// Find a record by key or unique episode id.

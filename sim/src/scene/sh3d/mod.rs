@@ -74,6 +74,10 @@ pub struct StoredCamera {
     pub pitch_rad: f32,
     /// Horizontal field of view.
     pub hfov_deg: f32,
+    /// Set when the home's camera stood outside every room (e.g. just behind an outer wall, looking in): it was
+    /// moved this far forward along its heading, 0.3 m into the room it looks at.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub moved_m: Option<f32>,
 }
 
 impl StoredCamera {
@@ -626,11 +630,29 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
                 yaw_rad: wrap_angle(std::f32::consts::PI - yaw),
                 pitch_rad: -pitch,
                 hfov_deg: cx.num(c, "fieldOfView")?.unwrap_or(std::f32::consts::FRAC_PI_3).to_degrees(),
+                moved_m: None,
             },
         ));
     }
     let any_stored = cameras.iter().any(|(s, _)| *s);
-    let cameras: Vec<StoredCamera> = cameras.into_iter().filter(|(s, _)| *s || !any_stored).map(|(_, c)| c).collect();
+    let mut cameras: Vec<StoredCamera> = cameras.into_iter().filter(|(s, _)| *s || !any_stored).map(|(_, c)| c).collect();
+    let in_room = |q: Vec2| rooms.iter().position(|(r, _)| geometry::point_in_polygon(q, &r.poly));
+    for c in &mut cameras {
+        let p = Vec2::new(c.position[0], c.position[2]);
+        if rooms.is_empty() || in_room(p).is_some() {
+            continue;
+        }
+        let f = Vec2::new(-c.yaw_rad.sin(), -c.yaw_rad.cos());
+        let entry = (1..=40).map(|k| k as f32 * 0.05).find_map(|t| in_room(p + f * t).map(|r| (t, r)));
+        if let Some((t, r)) = entry {
+            let t = if in_room(p + f * (t + 0.3)) == Some(r) { t + 0.3 } else { t };
+            let q = p + f * t;
+            c.position[0] = q.x;
+            c.position[2] = q.y;
+            c.moved_m = Some(t);
+            cx.warnings.push(format!("stored camera '{}' stood outside every room; moved {t:.2} m forward", c.name));
+        }
+    }
 
     let scene = Scene {
         name: src.stem(),
