@@ -55,6 +55,11 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         Some(false) => println!("frames: DIFFER from the original run's ({} vs {})", v.raw_frames_sha256, r.original.as_ref().map(|o| o.raw_frames_sha256.as_str()).unwrap_or("")),
         None => println!("frames: the run wrote no video of this episode to compare with (raw_frames_sha256 {})", v.raw_frames_sha256),
     }
+    match r.stream_matches() {
+        Some(true) => println!("video: encoded stream identical to the original's (video_stream_sha256 {})", v.video_stream_sha256),
+        Some(false) => println!("video: encoded stream differs from the original's (the agent's map or strategy panels are not replayed)"),
+        None => {}
+    }
     if r.record_check.is_err() || r.frames_match() == Some(false) {
         bail!("the replay does not reproduce the run");
     }

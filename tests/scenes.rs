@@ -80,9 +80,9 @@ fn bundled_homes_are_reproduced_by_reimporting_the_debian_package() {
     }
 }
 
-/// Stored cameras whose view is blocked in the imported home: the home's designer saw the door closed, but doors are
-/// imported open and this one's leaf stands 0.15 m in front of the camera.
-const BLOCKED_CAMERAS: &[(&str, &str)] = &[("2BedroomApartment", "Bedroom #1")];
+/// Stored cameras whose view is blocked in the imported home, as their `blocked_by` says: the home's designer saw
+/// these doors closed (or half open), but doors are imported open and the leaf stands right in front of the camera.
+const BLOCKED_CAMERAS: &[(&str, &str)] = &[("2BedroomApartment", "Bedroom #1"), ("2BedroomApartment", "Kitchen")];
 
 #[test]
 fn stored_cameras_show_the_furnished_rooms() {
@@ -110,8 +110,24 @@ fn stored_cameras_show_the_furnished_rooms() {
             if hit <= 0.9 {
                 bad.push(format!("{name} '{}': only {:.0} % of pixels hit geometry (camera outside?)", cam.name, hit * 100.0));
             }
-            if !(furniture > 0.05 && ids.len() >= 3) && !BLOCKED_CAMERAS.contains(&(name, cam.name.as_str())) {
-                bad.push(format!("{name} '{}': furniture covers {:.1} %, {} instances {ids:?}", cam.name, furniture * 100.0, ids.len()));
+            let listed = BLOCKED_CAMERAS.contains(&(name, cam.name.as_str()));
+            if listed != cam.blocked_by.is_some() {
+                bad.push(format!("{name} '{}': blocked_by {:?} but listed as blocked: {listed}", cam.name, cam.blocked_by));
+            }
+            // The largest single instance in view (a door leaf in the blocked views).
+            let mut per: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
+            for &i in f.instance.iter().filter(|&&i| i != 0) {
+                *per.entry(i).or_default() += 1;
+            }
+            let largest = per.values().copied().max().unwrap_or(0) as f32 / n;
+            if !(listed || (furniture > 0.05 && ids.len() >= 3 && largest < 0.5)) {
+                bad.push(format!(
+                    "{name} '{}': furniture covers {:.1} %, {} instances, the largest {:.0} %",
+                    cam.name,
+                    furniture * 100.0,
+                    ids.len(),
+                    largest * 100.0
+                ));
             }
         }
     }
@@ -553,21 +569,3 @@ fn room_polygons_contain_their_centroid_probe() {
     assert!(p[0] < 1.0 || p[2] < 1.0, "probe inside the L: {p:?}");
 }
 
-#[test]
-#[ignore]
-fn tmp_camera_stats() {
-    for name in sh3d::EXAMPLE_HOMES {
-        let path = bundled(name);
-        let s = scene::load(&path).unwrap();
-        let rec = sh3d::read_record(&path).unwrap().unwrap();
-        for cam in &rec.cameras {
-            let f = render(&s, &cam.pose(), 320, 240, cam.hfov_deg);
-            let mut counts = std::collections::BTreeMap::new();
-            for &i in &f.instance { *counts.entry(i).or_insert(0usize) += 1; }
-            let mut v: Vec<(usize, u32)> = counts.iter().map(|(k, c)| (*c, *k)).collect();
-            v.sort(); v.reverse();
-            let top: Vec<String> = v.iter().take(4).map(|(c, k)| format!("{}:{:.0}%", s.semantics.instance(*k).map(|i| i.name.as_str()).unwrap_or("none"), 100.0 * *c as f32 / f.instance.len() as f32)).collect();
-            eprintln!("{name} {}: {}", cam.name, top.join(" "));
-        }
-    }
-}

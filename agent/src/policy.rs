@@ -761,6 +761,65 @@ impl Agent for McnavBase {
     fn drain_events(&mut self) -> Vec<Value> {
         std::mem::take(&mut self.events)
     }
+
+    fn debug_map(&self) -> Option<sim::harness::RgbImage> {
+        Some(self.map_image())
+    }
+}
+
+impl McnavBase {
+    /// The map around the explored area, north (−z) up: unknown grey, free white, obstacles black, collision
+    /// cells brown, frontier cells blue, trajectory green, the agent red, goal-candidate cells orange (rejected:
+    /// purple), the long-term goal magenta.
+    pub fn map_image(&self) -> sim::harness::RgbImage {
+        let b = if self.map.explored_box.is_empty() { crate::mapping::CellBox { r0: 350, c0: 350, r1: 370, c1: 370 } } else { self.map.explored_box }.expand(10, self.map.size);
+        let (h, w) = (b.rows(), b.cols());
+        let mut rgb = vec![0u8; w * h * 3];
+        let mut put = |r: i32, c: i32, col: [u8; 3]| {
+            if b.contains(r, c) {
+                let k = ((r - b.r0) as usize * w + (c - b.c0) as usize) * 3;
+                rgb[k..k + 3].copy_from_slice(&col);
+            }
+        };
+        for r in b.r0..=b.r1 {
+            for c in b.c0..=b.c1 {
+                let i = self.map.index(r, c);
+                let col = if self.map.current[i] != 0 {
+                    [220, 30, 30]
+                } else if self.map.visited[i] != 0 {
+                    [40, 170, 60]
+                } else if self.planner.collision[i] != 0 {
+                    [140, 90, 40]
+                } else if self.map.obstacle[i] != 0 {
+                    [20, 20, 20]
+                } else if self.frontiers.flag[i] != 0 {
+                    [40, 90, 230]
+                } else if self.map.explored[i] != 0 {
+                    [245, 245, 245]
+                } else {
+                    [150, 150, 150]
+                };
+                put(r, c, col);
+            }
+        }
+        let s = self.map.size as i32;
+        for cand in &self.candidates {
+            let col = if cand.status == Status::Rejected { [130, 60, 160] } else { [250, 150, 20] };
+            for &i in &cand.cells {
+                put(i as i32 / s, i as i32 % s, col);
+            }
+        }
+        if let Some(g) = self.ltg {
+            let (r, c) = (g.cell as i32 / s, g.cell as i32 % s);
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    put(r + dr, c + dc, [230, 30, 200]);
+                }
+            }
+        }
+        // Rows are +z downward already (row = z), so −z (the start's forward) is up.
+        sim::harness::RgbImage { width: w as u32, height: h as u32, rgb }
+    }
 }
 
 /// Whether a config's perception needs the oracle sensor (for the harness to check before running).

@@ -128,7 +128,7 @@ fn glb_bytes(scene: &Scene) -> Result<Vec<u8>, String> {
     let mut views: Vec<Value> = Vec::new();
     let mut accessors: Vec<Value> = Vec::new();
     let mut push_view = |bin: &mut Vec<u8>, data: &[u8], target: Option<u32>| -> usize {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         let mut v = json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": data.len() });
@@ -240,7 +240,7 @@ fn glb_bytes(scene: &Scene) -> Result<Vec<u8>, String> {
         }
     }
     flush(current.take(), &mut nodes, &mut meshes, &mut structure);
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut doc = json!({

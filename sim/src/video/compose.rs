@@ -153,8 +153,9 @@ impl Compositor {
             }
         }
         // Separators.
-        c.fill_rect(m.x, 0, 1, l.height as i32, [60, 60, 70]);
+        c.fill_rect(m.x, 0, 1, l.rgb.h as i32, [60, 60, 70]);
         c.fill_rect(0, l.rgb.h as i32, l.width as i32, 1, [60, 60, 70]);
+        c.fill_rect(l.text.x, l.text.y, 1, l.text.h as i32, [60, 60, 70]);
         self.text_strip(c, f, info, strategy);
     }
 

@@ -162,7 +162,7 @@ impl HarnessMap {
         };
         for vp in &self.view_points {
             let (a, b) = at(*vp);
-            c.disc(a, b, 1.0 * s, VIEW);
+            c.fill_rect(a as i32, b as i32, self.scale as i32, self.scale as i32, VIEW);
         }
         for g in &self.goals {
             let (a, b) = at(*g);
@@ -181,14 +181,17 @@ impl HarnessMap {
         let yaw = state.yaw_rad;
         let (fx, fy) = (-yaw.sin(), -yaw.cos());
         let (rx, ry) = (-fy, fx);
-        let len = 9.0 * s;
-        let tip = (ax + fx * len, ay + fy * len);
-        let l = (ax - fx * len * 0.5 + rx * len * 0.55, ay - fy * len * 0.5 + ry * len * 0.55);
-        let r = (ax - fx * len * 0.5 - rx * len * 0.55, ay - fy * len * 0.5 - ry * len * 0.55);
-        c.triangle([tip, l, r], AGENT);
-        c.line(tip.0, tip.1, l.0, l.1, 1, [0, 0, 0]);
-        c.line(tip.0, tip.1, r.0, r.1, 1, [0, 0, 0]);
-        c.line(l.0, l.1, r.0, r.1, 1, [0, 0, 0]);
+        // A dart: long nose, swept-back wings and a notch, so the heading reads at a glance.
+        let len = 11.0 * s;
+        let tip = (ax + fx * len * 0.7, ay + fy * len * 0.7);
+        let back = |w: f32| (ax - fx * len * 0.45 + rx * len * w, ay - fy * len * 0.45 + ry * len * w);
+        let (l, r) = (back(0.42), back(-0.42));
+        let notch = (ax - fx * len * 0.15, ay - fy * len * 0.15);
+        c.triangle([tip, l, notch], AGENT);
+        c.triangle([tip, notch, r], AGENT);
+        for (p, q) in [(tip, l), (l, notch), (notch, r), (r, tip)] {
+            c.line(p.0, p.1, q.0, q.1, 1, [0, 0, 0]);
+        }
         // Scale bar: 1 m.
         let bar = self.ppm;
         let (bx, by) = (x as f32 + 6.0 * s, y as f32 + self.height as f32 - 8.0 * s);

@@ -246,8 +246,7 @@ pub fn place(model: &Model, p: &Placement) -> Vec<PlacedPart> {
     let outer = yaw * tilt * mirror;
     // Height of the tilted box, for the vertical placement (Sweet Home 3D's heightInPlan).
     let h_in_plan = if p.pitch != 0.0 || p.roll != 0.0 {
-        let a = (tilt * Vec3::new(size.x, 0.0, 0.0)).y.abs() + (tilt * Vec3::new(0.0, size.y, 0.0)).y.abs() + (tilt * Vec3::new(0.0, 0.0, size.z)).y.abs();
-        a
+        (tilt * Vec3::new(size.x, 0.0, 0.0)).y.abs() + (tilt * Vec3::new(0.0, size.y, 0.0)).y.abs() + (tilt * Vec3::new(0.0, 0.0, size.z)).y.abs()
     } else {
         size.y
     };

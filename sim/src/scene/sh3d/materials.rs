@@ -63,8 +63,11 @@ struct Sh3dData {
     materials: BTreeMap<String, String>,
 }
 
-fn data() -> &'static (Vec<(String, [f32; 3])>, BTreeMap<String, String>) {
-    static D: OnceLock<(Vec<(String, [f32; 3])>, BTreeMap<String, String>)> = OnceLock::new();
+/// Palette (name, L*a*b*) and material words.
+type Data = (Vec<(String, [f32; 3])>, BTreeMap<String, String>);
+
+fn data() -> &'static Data {
+    static D: OnceLock<Data> = OnceLock::new();
     D.get_or_init(|| {
         let d: Sh3dData = toml::from_str(include_str!("../../../data/sh3d.toml")).expect("bundled sh3d.toml is valid");
         let colors = d

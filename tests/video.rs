@@ -1,0 +1,125 @@
+//! Episode videos end to end (issue 8): `mcnav eval --video`, the MP4 structure (boxes, one frame per step plus
+//! the final pose, 30 fps), decoding the first frame, replay determinism (raw frames hash to the run's), the
+//! `failures` selection, and `mcnav report`'s plots and summary links.
+
+use sim::harness::eval::read_records;
+use sim::harness::TaskKind;
+use sim::render::Backend;
+use sim::task::generate::{generate, GenerateOptions, SceneEntry};
+use sim::video::compose::Layout;
+use sim::video::encode::{decode_frames, probe, psnr};
+use sim::video::recorder::VideoSidecar;
+use sim::video::video_file_name;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// Four ObjectNav episodes on the bundled synthetic flat, generated once per test binary.
+fn dataset() -> &'static PathBuf {
+    static DS: OnceLock<PathBuf> = OnceLock::new();
+    DS.get_or_init(|| {
+        let out = std::env::temp_dir().join(format!("mcnav-video-test-{}", std::process::id())).join("on/val");
+        let scenes = [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
+        let opts = GenerateOptions { task: TaskKind::On, per_scene: 4, seed: 11, ..Default::default() };
+        let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
+        ds.save(&out).unwrap();
+        out
+    })
+}
+
+fn mcnav(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_mcnav")).args(args).current_dir(ROOT).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap()
+}
+
+fn eval(out: &Path, agent: &str, extra: &[&str]) {
+    let ds = dataset().to_str().unwrap();
+    let mut args = vec!["eval", "--profile", "mcnav-on", "--episodes", ds, "--scenes", "scenes", "--agent", agent, "--out", out.to_str().unwrap(), "--quiet", "--set", "sensor.width=160", "--set", "sensor.height=120"];
+    args.extend_from_slice(extra);
+    let o = mcnav(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn eval_videos_parse_decode_and_replay_to_the_same_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    eval(&run, "shortest-path", &["--video", "all", "--limit", "2"]);
+    let recs = read_records(&run.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.len(), 2);
+    let layout = Layout::new(160, 120);
+    let summary = std::fs::read_to_string(run.join("summary.md")).unwrap();
+    for rec in &recs {
+        let mp4 = run.join("videos").join(video_file_name(&rec.key));
+        assert!(summary.contains(&format!("(videos/{})", video_file_name(&rec.key))), "summary.md links {}:\n{summary}", mp4.display());
+        // Box structure, one frame per step plus the final pose, 30 fps.
+        let p = probe(&mp4).unwrap();
+        assert_eq!(p.boxes[0].1, "ftyp", "{:?}", p.boxes);
+        assert!(p.boxes.iter().any(|(d, n)| *d == 0 && n == "mdat"));
+        for path in [&["moov", "mvhd"][..], &["moov", "trak", "tkhd"], &["moov", "trak", "mdia", "mdhd"], &["moov", "trak", "mdia", "hdlr"], &["moov", "trak", "mdia", "minf", "stbl", "stsd", "avc1", "avcC"], &["moov", "trak", "mdia", "minf", "stbl", "stts"], &["moov", "trak", "mdia", "minf", "stbl", "stsz"], &["moov", "trak", "mdia", "minf", "stbl", "stss"]] {
+            assert!(p.has_path(path), "{path:?} in {:?}", p.boxes);
+        }
+        assert_eq!(p.tracks, 1);
+        assert_eq!(p.sample_count, rec.num_steps + 1, "{}: frames = steps + 1", rec.key);
+        assert_eq!(p.sample_deltas.len() as u32, rec.num_steps + 1);
+        assert_eq!(p.fps(), Some(30.0));
+        assert_eq!((p.width, p.height), (layout.width, layout.height));
+        assert!(p.sync_samples >= 1 && p.sps.first().map(|b| b & 0x1f) == Some(7));
+        let side = VideoSidecar::read(&mp4.with_extension("json")).unwrap();
+        assert_eq!((side.frames, side.fps, side.source.as_str()), (rec.num_steps + 1, 30, "eval"));
+
+        // Replay: no agent, the recorded actions; writes frame 0 as PNG.
+        let re = tmp.path().join(format!("replay-{}.mp4", rec.episode_id));
+        let still = tmp.path().join(format!("frame0-{}.png", rec.episode_id));
+        let last = tmp.path().join(format!("last-{}.png", rec.episode_id));
+        let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", re.to_str().unwrap(), "--still", &format!("0:{}", still.display()), "--still", &format!("last:{}", last.display())]);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+        assert!(stdout.contains("frames: identical to the original run's"), "{stdout}");
+        assert!(stdout.contains("record: replayed actions and measures equal the run's"), "{stdout}");
+        let rside = VideoSidecar::read(&re.with_extension("json")).unwrap();
+        assert_eq!(rside.raw_frames_sha256, side.raw_frames_sha256, "replayed raw frames hash as the run's");
+        assert_eq!(rside.video_stream_sha256, side.video_stream_sha256, "and so does the encoded stream");
+        assert_eq!(rside.frames, side.frames);
+
+        // The first frame decodes and matches the composed frame the replay saved.
+        let dec = decode_frames(&mp4, 1).unwrap();
+        assert_eq!(dec.len(), 1);
+        let png = image::open(&still).unwrap().to_rgb8();
+        assert_eq!((dec[0].width, dec[0].height), png.dimensions());
+        let q = psnr(&dec[0].rgb, png.as_raw());
+        // 4:2:0 chroma and QP 26 on 8-pixel text at this small test size cost some dB; another frame of the same
+        // episode (same layout, text, map) scores clearly lower.
+        let other = psnr(&dec[0].rgb, image::open(&last).unwrap().to_rgb8().as_raw());
+        eprintln!("{}: decoded frame 0 vs composed frame 0: {q:.1} dB, vs the last frame: {other:.1} dB", rec.key);
+        assert!(q > 25.0 && q > other + 3.0, "{}: decoded first frame vs composed: PSNR {q:.1} dB (vs last frame {other:.1} dB)", rec.key);
+    }
+}
+
+#[test]
+fn failures_mode_records_only_failures_and_report_writes_plots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    // Too few steps for most episodes: the follower times out on the long ones and succeeds on the short ones.
+    eval(&run, "shortest-path", &["--video", "failures", "--set", "max_episode_steps=14"]);
+    let recs = read_records(&run.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.len(), 4);
+    let mut failed = 0;
+    for r in &recs {
+        let has = run.join("videos").join(video_file_name(&r.key)).is_file();
+        assert_eq!(has, r.success == 0.0, "{}: video only for failures ({:?})", r.key, r.outcome);
+        failed += has as usize;
+    }
+    assert!(failed >= 1, "some episode failed: {:?}", recs.iter().map(|r| (r.num_steps, r.outcome)).collect::<Vec<_>>());
+
+    let o = mcnav(&["report", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(run.join("summary.md")).unwrap();
+    for (f, _) in sim::video::PLOTS {
+        let img = image::open(run.join("plots").join(f)).unwrap();
+        assert!(img.width() > 300 && img.height() > 100, "{f}");
+        assert!(md.contains(&format!("(plots/{f})")), "summary.md links {f}");
+    }
+    assert!(md.contains("## Videos"));
+}
