@@ -48,6 +48,11 @@ fn eval_videos_parse_decode_and_replay_to_the_same_frames() {
     eval(&run, "shortest-path", &["--video", "all", "--limit", "2"]);
     let recs = read_records(&run.join("episodes.jsonl")).unwrap();
     assert_eq!(recs.len(), 2);
+    // Recording changes nothing in the records.
+    let plain = tmp.path().join("plain");
+    eval(&plain, "shortest-path", &["--limit", "2"]);
+    assert_eq!(std::fs::read(run.join("episodes.jsonl")).unwrap(), std::fs::read(plain.join("episodes.jsonl")).unwrap());
+    assert!(!plain.join("videos").exists());
     let layout = Layout::new(160, 120);
     let summary = std::fs::read_to_string(run.join("summary.md")).unwrap();
     for rec in &recs {

@@ -48,8 +48,8 @@ impl Canvas {
     pub fn blend(&mut self, x: i32, y: i32, c: Rgb, a: f32) {
         if x >= 0 && y >= 0 && (x as u32) < self.width && (y as u32) < self.height {
             let i = ((y as u32 * self.width + x as u32) * 3) as usize;
-            for k in 0..3 {
-                self.rgb[i + k] = (self.rgb[i + k] as f32 * (1.0 - a) + c[k] as f32 * a).round() as u8;
+            for (d, &s) in self.rgb[i..i + 3].iter_mut().zip(&c) {
+                *d = (*d as f32 * (1.0 - a) + s as f32 * a).round() as u8;
             }
         }
     }
@@ -153,6 +153,7 @@ impl Canvas {
     }
 
     /// Scale an RGB image (nearest neighbour) to fit inside `(x, y, w, h)`, keeping its aspect, centred.
+    #[allow(clippy::too_many_arguments)]
     pub fn blit_fit(&mut self, src: &[u8], sw: u32, sh: u32, x: i32, y: i32, w: u32, h: u32) {
         if sw == 0 || sh == 0 || src.len() < (sw * sh * 3) as usize {
             return;
@@ -245,7 +246,7 @@ pub fn wrap(text: &str, max_chars: usize) -> Vec<String> {
 pub fn turbo(t: f32) -> Rgb {
     let t = t.clamp(0.0, 1.0);
     let r = 0.135_721_38 + t * (4.615_392_6 + t * (-42.660_323 + t * (132.131_08 + t * (-152.942_4 + t * 59.286_38))));
-    let g = 0.091_402_61 + t * (2.194_188_4 + t * (4.842_966_6 + t * (-14.185_033 + t * (4.277_298_7 + t * 2.829_566))));
+    let g = 0.091_402_61 + t * (2.194_188_4 + t * (4.842_966_6 + t * (-14.185_033 + t * (4.277_299 + t * 2.829_566))));
     let b = 0.106_673_3 + t * (12.641_946 + t * (-60.582_047 + t * (110.362_77 + t * (-89.903_11 + t * 27.348_25))));
     [(r.clamp(0.0, 1.0) * 255.0).round() as u8, (g.clamp(0.0, 1.0) * 255.0).round() as u8, (b.clamp(0.0, 1.0) * 255.0).round() as u8]
 }

@@ -186,6 +186,7 @@ impl Compositor {
         }
         let s = self.layout.scale as i32;
         let min_px = (fr.width * fr.height / 4000).max(4);
+        let mut placed: Vec<(i32, i32, i32, i32)> = Vec::new();
         for (id, b, n) in boxes {
             if n < min_px {
                 continue;
@@ -195,7 +196,13 @@ impl Compositor {
             c.rect(x - s, y - s, w + 2 * s, h + 2 * s, 2 * s, GOAL_BOX);
             let name = info.categories.get(&id).map(String::as_str).unwrap_or("goal");
             let text = format!("goal: {name} #{id}");
-            let ty = if y - s - 10 * s >= 0 { y - s - 10 * s } else { y + s + 2 };
+            let tw = text_width(&text, s as u32) as i32;
+            let mut ty = if y - s - 10 * s >= 0 { y - s - 10 * s } else { y + s + 2 };
+            // Labels of neighbouring boxes stack instead of overlapping.
+            while placed.iter().any(|&(px, py, pw, ph)| x < px + pw && px < x + tw && ty < py + ph && py < ty + 10 * s) {
+                ty += 10 * s;
+            }
+            placed.push((x, ty, tw, 10 * s));
             c.label(x, ty, &text, s as u32, GOAL_BOX);
         }
     }
@@ -251,6 +258,10 @@ impl Compositor {
         ];
         if let Some(st) = strategy {
             lines.push((format!("strategy: {st}"), [120, 200, 255]));
+        }
+        let names: Vec<&str> = f.events.iter().filter_map(|e| e.get("event").and_then(|v| v.as_str())).collect();
+        if !names.is_empty() {
+            lines.push((format!("events: {}", names.join(", ")), [120, 200, 255]));
         }
         lines.push((format!("collisions {}{}  path {:.2} m", f.collisions, if f.collided { " (bump)" } else { "" }, f.path_length), GREY));
         for g in wrap(&format!("goal ({}): {}", info.task, info.goal), max_chars) {

@@ -42,7 +42,7 @@ impl H264Encoder {
     /// default QP (26, with adaptive quantisation), so text stays legible and no frame is skipped (bit-rate
     /// modes need frame skipping to hold a rate).
     pub fn new(width: u32, height: u32) -> Result<H264Encoder, String> {
-        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 {
+        if width == 0 || height == 0 || width & 1 != 0 || height & 1 != 0 {
             return Err(format!("video size {width}x{height} must be even and non-zero"));
         }
         let cfg = EncoderConfig::new()

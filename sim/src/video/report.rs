@@ -31,8 +31,11 @@ fn outcome_colour(o: Outcome) -> Rgb {
     }
 }
 
-/// Horizontal bars: rows of (label, [(value in 0..=max, colour, value text)]).
-fn hbars(title: &str, rows: &[(String, Vec<(f64, Rgb, String)>)], max: f64, axis: &dyn Fn(f64) -> String, ticks: &[f64], legend: &[(Rgb, &str)]) -> Canvas {
+/// One row of a bar chart: its label and its bars (value in 0..=max, colour, value text).
+type BarRow = (String, Vec<(f64, Rgb, String)>);
+
+/// Horizontal bars.
+fn hbars(title: &str, rows: &[BarRow], max: f64, axis: &dyn Fn(f64) -> String, ticks: &[f64], legend: &[(Rgb, &str)]) -> Canvas {
     let bar_h = 20i32;
     let label_w = rows.iter().map(|(l, _)| text_width(l, TS)).max().unwrap_or(0) as i32;
     let (left, plot_w, top) = (label_w + 30, 640i32, 70i32);
@@ -91,12 +94,13 @@ pub fn plot_outcomes(recs: &[EpisodeRecord]) -> Canvas {
     for r in recs {
         *by.entry(r.outcome).or_default() += 1;
     }
-    let max = by.values().copied().max().unwrap_or(1).max(1) as f64;
-    let step = nice_step(max / 4.0);
+    let most = by.values().copied().max().unwrap_or(1).max(1) as f64;
+    let step = nice_step(most / 4.0);
+    let max = (most / step).ceil() * step;
     let ticks: Vec<f64> = (0..).map(|k| k as f64 * step).take_while(|t| *t <= max + 1e-9).collect();
     let total = recs.len().max(1) as f64;
     let rows: Vec<_> = by.iter().map(|(o, n)| (outcome_name(*o), vec![(*n as f64, outcome_colour(*o), format!("{n} ({:.0}%)", 100.0 * *n as f64 / total))])).collect();
-    hbars(&format!("Episode outcomes ({} episodes)", recs.len()), &rows, max, &|t| format!("{t:.0}"), &ticks, &[])
+    hbars(&format!("Episode outcomes / failure reasons ({} episodes)", recs.len()), &rows, max, &|t| format!("{t:.0}"), &ticks, &[])
 }
 
 fn nice_step(x: f64) -> f64 {
@@ -133,7 +137,7 @@ pub fn plot_success_vs_distance(recs: &[EpisodeRecord]) -> Canvas {
     }
     let xl = "geodesic distance from start to goal (m)";
     c.text(left + pw / 2 - text_width(xl, TS) as i32 / 2, top + ph + 30, xl, TS, INK);
-    c.text(left - 80, top - 28, "success rate", TS, INK);
+    c.text(20, top - 24, "success rate", 1, INK);
     for b in 0..nbins {
         let (lo, hi) = (b as f64 * bin, (b + 1) as f64 * bin);
         let inb: Vec<_> = pts.iter().filter(|p| p.0 >= lo && p.0 < hi).collect();
