@@ -86,7 +86,7 @@ pub fn bench(scene: sim::scene::Scene, cfg: sim::simulator::SimConfig, steps: us
     println!("renderer: {}", b.renderer);
     println!("observation: {}x{}  video frame: {}x{}  frames: {}", b.obs_size.0, b.obs_size.1, b.video_size.0, b.video_size.1, b.frames);
     println!("render_readback_ms_per_frame: {:.3}", b.render_ms);
-    println!("compose_ms_per_frame: {:.3}  (map update, panels, text, frame hashes)", b.compose_ms);
+    println!("compose_ms_per_frame: {:.3}  (map update, panels, text, raw frame SHA-256)", b.compose_ms);
     println!("encode_ms_per_frame: {:.3}  (RGB->YUV + H.264)", b.encode_ms);
     println!("mux_ms_total: {:.2}  file: {} ({:.0} KiB)", b.mux_ms, out.display(), b.bytes as f64 / 1024.0);
     println!("video_over_render={:.3}", (b.compose_ms + b.encode_ms) / b.render_ms);

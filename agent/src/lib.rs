@@ -1,9 +1,9 @@
 //! `agent`: the MCNav zero-shot navigation policy (perception, semantic occupancy map and frontiers,
 //! fast-marching planner, cognitive map, memory-aware strategies, VLM layer).
 //!
-//! It sees the world only through `sim`'s observations. Nothing is implemented here yet: the base navigation
-//! system, the VLM layer and the memory modules are issues 5, 6 and 7, and they plug into the harness's
-//! `Agent` trait from issue 4.
+//! It sees the world only through `sim`'s observations ([`sim::harness::Observation`]); ground truth reaches it
+//! only through the harness's oracle view when a profile enables it. `policy::McnavBase` is the base navigation
+//! system (`mcnav-base`), `mcnav::Mcnav` the full agent with memory and the VLM (`mcnav`).
 
 pub mod config;
 pub mod driver;
