@@ -51,9 +51,9 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         Err(e) => println!("record: DIFFERS from the run's: {e}"),
     }
     match r.frames_match() {
-        Some(true) => println!("frames: identical to the original run's (raw_frames_sha256 {})", v.raw_frames_sha256),
-        Some(false) => println!("frames: DIFFER from the original run's ({} vs {})", v.raw_frames_sha256, r.original.as_ref().map(|o| o.raw_frames_sha256.as_str()).unwrap_or("")),
-        None => println!("frames: the run wrote no video of this episode to compare with (raw_frames_sha256 {})", v.raw_frames_sha256),
+        Some(true) => println!("frames: identical to the original run's (raw_frames_xxh3 {})", v.raw_frames_xxh3),
+        Some(false) => println!("frames: DIFFER from the original run's ({} vs {})", v.raw_frames_xxh3, r.original.as_ref().map(|o| o.raw_frames_xxh3.as_str()).unwrap_or("")),
+        None => println!("frames: the run wrote no video of this episode to compare with (raw_frames_xxh3 {})", v.raw_frames_xxh3),
     }
     match r.stream_matches() {
         Some(true) => println!("video: encoded stream identical to the original's (video_stream_sha256 {})", v.video_stream_sha256),
@@ -86,7 +86,7 @@ pub fn bench(scene: sim::scene::Scene, cfg: sim::simulator::SimConfig, steps: us
     println!("renderer: {}", b.renderer);
     println!("observation: {}x{}  video frame: {}x{}  frames: {}", b.obs_size.0, b.obs_size.1, b.video_size.0, b.video_size.1, b.frames);
     println!("render_readback_ms_per_frame: {:.3}", b.render_ms);
-    println!("compose_ms_per_frame: {:.3}  (map update, panels, text, raw frame SHA-256)", b.compose_ms);
+    println!("compose_ms_per_frame: {:.3}  (map update, panels, text, raw frame hash)", b.compose_ms);
     println!("encode_ms_per_frame: {:.3}  (RGB->YUV + H.264)", b.encode_ms);
     println!("mux_ms_total: {:.2}  file: {} ({:.0} KiB)", b.mux_ms, out.display(), b.bytes as f64 / 1024.0);
     println!("video_over_render={:.3}", (b.compose_ms + b.encode_ms) / b.render_ms);

@@ -84,7 +84,7 @@ fn eval_videos_parse_decode_and_replay_to_the_same_frames() {
         assert!(stdout.contains("frames: identical to the original run's"), "{stdout}");
         assert!(stdout.contains("record: replayed actions and measures equal the run's"), "{stdout}");
         let rside = VideoSidecar::read(&re.with_extension("json")).unwrap();
-        assert_eq!(rside.raw_frames_sha256, side.raw_frames_sha256, "replayed raw frames hash as the run's");
+        assert_eq!(rside.raw_frames_xxh3, side.raw_frames_xxh3, "replayed raw frames hash as the run's");
         assert_eq!(rside.video_stream_sha256, side.video_stream_sha256, "and so does the encoded stream");
         assert_eq!(rside.frames, side.frames);
 

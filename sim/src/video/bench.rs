@@ -62,7 +62,7 @@ pub fn bench_video(scene: Scene, cfg: SimConfig, steps: usize, seed: u64, out: &
         let sf = StepFrame { step: k as u32, frame: &frame, state: sim.state, action: Some(a), distance_to_goal: 3.0, collided: false, collisions: 0, path_length: 0.0, goal_ids: &goal_ids, events: &[], agent_map: None, outcome: None };
         map.observe(&sim.state, &frame, &sensor);
         comp.compose(&mut canvas, &sf, &info, &map, Some("explore"));
-        let mut h = sha2::Sha256::default();
+        let mut h = xxhash_rust::xxh3::Xxh3::new();
         super::recorder::hash_raw(&mut h, &frame);
         let t2 = Instant::now();
         tc += (t2 - t1).as_secs_f64();

@@ -2,7 +2,7 @@
 //! `mp4` crate): Annex-B NAL units from the encoder become length-prefixed (AVCC) samples, with SPS and PPS moved
 //! into the `avcC` box.
 
-use openh264::encoder::{Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode, UsageType};
+use openh264::encoder::{Complexity, Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode, UsageType};
 use openh264::formats::{RgbSliceU8, YUVBuffer};
 use openh264::{OpenH264API, Timestamp};
 use std::path::Path;
@@ -52,6 +52,9 @@ impl H264Encoder {
             // Every step must be a frame: no rate-control frame skipping.
             .skip_frames(false)
             .intra_frame_period(IntraFramePeriod::from_num_frames(2 * FPS))
+            .complexity(Complexity::Low)
+            .background_detection(false)
+            .scene_change_detect(false)
             // One thread: episodes already run in parallel, and the stream is the same on every machine.
             .num_threads(1);
         let enc = Encoder::with_api_config(OpenH264API::from_source(), cfg).map_err(|e| format!("openh264: {e}"))?;

@@ -13,6 +13,7 @@ use crate::task::episode::{quat, v3};
 use crate::task::{Episode, Profile, TextGoal};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+use xxhash_rust::xxh3::Xxh3;
 use std::path::Path;
 use std::time::Instant;
 
@@ -31,8 +32,9 @@ pub struct VideoSidecar {
     pub bytes: u64,
     /// Mean bit rate of the file at 30 fps.
     pub kbit_per_s: f64,
-    /// SHA-256 over every frame's raw observation (RGB bytes, depth f32 LE, instance ids u32 LE), in order.
-    pub raw_frames_sha256: String,
+    /// XXH3-128 over every frame's raw observation (size, RGB bytes, depth f32 LE, instance ids u32 LE), in
+    /// order (a fast non-cryptographic hash: SHA-256 of 3.3 MB a frame cost 2 ms, this ≈0.2 ms).
+    pub raw_frames_xxh3: String,
     /// SHA-256 over the encoded stream (SPS, PPS, every sample). OpenH264 runs single-threaded and is
     /// deterministic, so equal composed frames give an equal stream.
     pub video_stream_sha256: String,
@@ -57,7 +59,7 @@ pub struct EpisodeVideo {
     sensor: SensorSpec,
     info: EpisodeInfo,
     encoder: H264Encoder,
-    raw: Sha256,
+    raw: Xxh3,
     strategy: Option<String>,
     error: Option<String>,
     t_compose: f64,
@@ -111,7 +113,7 @@ impl EpisodeVideo {
             map,
             sensor,
             info,
-            raw: Sha256::new(),
+            raw: Xxh3::new(),
             strategy: None,
             error: None,
             t_compose: 0.0,
@@ -147,7 +149,7 @@ impl EpisodeVideo {
             height: stream.height,
             bytes,
             kbit_per_s: bytes as f64 * 8.0 / 1e3 / (self.frames.max(1) as f64 / FPS as f64),
-            raw_frames_sha256: hex(self.raw.finalize().as_slice()),
+            raw_frames_xxh3: format!("{:032x}", self.raw.digest128()),
             video_stream_sha256: stream_sha256(&stream),
             source: source.into(),
             compose_ms_per_frame: self.t_compose * 1e3 / n,
@@ -160,15 +162,15 @@ impl EpisodeVideo {
     }
 
     /// The raw-frame hash so far, without finishing.
-    pub fn raw_sha256(&self) -> String {
-        hex(self.raw.clone().finalize().as_slice())
+    pub fn raw_hash(&self) -> String {
+        format!("{:032x}", self.raw.digest128())
     }
 }
 
-/// Hash of one raw observation (RGB, depth f32 LE, instance u32 LE), as the sidecar chains them.
-pub fn hash_raw(h: &mut Sha256, f: &crate::sensor::Frame) {
-    h.update(f.width.to_le_bytes());
-    h.update(f.height.to_le_bytes());
+/// Hash one raw observation (size, RGB, depth f32 LE, instance u32 LE), as the sidecar chains them.
+pub fn hash_raw(h: &mut Xxh3, f: &crate::sensor::Frame) {
+    h.update(&f.width.to_le_bytes());
+    h.update(&f.height.to_le_bytes());
     h.update(&f.rgb);
     h.update(bytemuck::cast_slice::<f32, u8>(&f.depth));
     h.update(bytemuck::cast_slice::<u32, u8>(&f.instance));

@@ -76,7 +76,7 @@ pub struct ReplayReport {
 impl ReplayReport {
     /// Whether the raw frames hash as the original run's (`None`: the run wrote no video to compare with).
     pub fn frames_match(&self) -> Option<bool> {
-        self.original.as_ref().map(|o| o.raw_frames_sha256 == self.video.raw_frames_sha256 && o.frames == self.video.frames)
+        self.original.as_ref().map(|o| o.raw_frames_xxh3 == self.video.raw_frames_xxh3 && o.frames == self.video.frames)
     }
     /// Whether the encoded video stream is byte-identical to the original's (same composed frames).
     pub fn stream_matches(&self) -> Option<bool> {
