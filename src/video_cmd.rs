@@ -57,7 +57,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     }
     match r.stream_matches() {
         Some(true) => println!("video: encoded stream identical to the original's (video_stream_sha256 {})", v.video_stream_sha256),
-        Some(false) => println!("video: encoded stream differs from the original's (the agent's map or strategy panels are not replayed)"),
+        Some(false) => println!("video: encoded stream differs from the original's (the panels differ: the agent's map and strategy are not replayed, or the video code changed)"),
         None => {}
     }
     if r.record_check.is_err() || r.frames_match() == Some(false) {

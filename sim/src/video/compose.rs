@@ -80,6 +80,8 @@ pub struct EpisodeInfo {
 }
 
 const GOAL_BOX: Rgb = [60, 235, 90];
+/// Far end of the depth colour map (metres), whatever the sensor's range.
+pub const DEPTH_DISPLAY_MAX_M: f32 = 10.0;
 const WHITE: Rgb = [235, 235, 235];
 const GREY: Rgb = [150, 150, 160];
 
@@ -213,7 +215,8 @@ impl Compositor {
         if fr.depth.len() != (fr.width * fr.height) as usize || fr.width == 0 {
             return;
         }
-        let (lo, hi) = info.depth_range;
+        // Colours span the sensor's range, capped at 10 m: indoors, a 30 m range would leave every wall blue.
+        let (lo, hi) = (info.depth_range.0, info.depth_range.1.min(DEPTH_DISPLAY_MAX_M).max(info.depth_range.0 + 0.5));
         let span = (hi - lo).max(1e-3);
         for ty in 0..r.h {
             let sy = ((ty as f32 + 0.5) * fr.height as f32 / r.h as f32) as u32;
@@ -240,7 +243,7 @@ impl Compositor {
             if iw > 0 && (iw as i32) < text_w / 2 {
                 let ix = r.x + r.w as i32 - pad - iw as i32;
                 c.blit_fit(&img.rgb, img.width, img.height, ix, r.y + pad + line_h, iw, ih);
-                c.text(ix, r.y + pad, "goal image", s, GREY);
+                c.text(ix, r.y + pad, "goal image", 1, GREY);
                 text_w -= iw as i32 + pad;
             }
         }
