@@ -289,7 +289,7 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
 /// the success count (stop within 1 m of an instance of the category). Ignored by default (about a minute);
 /// run with `cargo test -p agent objectnav_in_a_sweet_home -- --ignored --nocapture`.
 #[test]
-#[ignore]
+#[ignore = "slow (about a minute): a 12-episode ObjectNav run in a Sweet Home 3D home; run with --ignored"]
 fn objectnav_in_a_sweet_home_3d_home() {
     let path = home_path();
     let scene = sim::scene::load(&path).unwrap();

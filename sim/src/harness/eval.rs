@@ -5,7 +5,7 @@
 //! depend on the thread count), `summary.json` and `summary.md`. Episodes run in parallel, grouped by scene so
 //! each worker loads a scene once per group. An agent that errors or panics fails that episode only.
 
-use super::runner::{EpisodeRecord, EpisodeRun, Outcome, SceneWorld};
+use super::runner::{EpisodeRecord, EpisodeRun, SceneWorld};
 use crate::video::VideoMode;
 use super::{Agent, TaskKind};
 use crate::render::Backend;
@@ -367,29 +367,7 @@ pub fn evaluate_with_video(
 }
 
 fn failed_record(ep: &Episode, profile: &Profile, agent: &str, seed: u64, why: &str) -> EpisodeRecord {
-    EpisodeRecord {
-        key: ep.key(),
-        episode_id: ep.episode_id.clone(),
-        scene_id: ep.scene_id.clone(),
-        task: profile.task,
-        object_category: ep.object_category.clone(),
-        goal_object_id: ep.goal_object_id.clone(),
-        agent: agent.into(),
-        seed,
-        outcome: Outcome::HarnessError,
-        success: 0.0,
-        spl: 0.0,
-        soft_spl: 0.0,
-        distance_to_goal: None,
-        start_distance: None,
-        path_length: 0.0,
-        num_steps: 0,
-        collisions: 0,
-        stop_called: false,
-        actions: String::new(),
-        error: Some(why.into()),
-        events: vec![],
-    }
+    EpisodeRecord { error: Some(why.into()), ..EpisodeRecord::unstarted(ep, profile.task, agent, seed) }
 }
 
 fn check_task(ds: &Dataset, task: TaskKind, path: &str) -> Result<(), String> {

@@ -69,6 +69,35 @@ pub struct EpisodeRecord {
     pub events: Vec<serde_json::Value>,
 }
 
+impl EpisodeRecord {
+    /// A record for an episode that has not run yet: no steps, zero measures, outcome `HarnessError` until set.
+    pub fn unstarted(ep: &Episode, task: TaskKind, agent: &str, seed: u64) -> EpisodeRecord {
+        EpisodeRecord {
+            key: ep.key(),
+            episode_id: ep.episode_id.clone(),
+            scene_id: ep.scene_id.clone(),
+            task,
+            object_category: ep.object_category.clone(),
+            goal_object_id: ep.goal_object_id.clone(),
+            agent: agent.to_string(),
+            seed,
+            outcome: Outcome::HarnessError,
+            success: 0.0,
+            spl: 0.0,
+            soft_spl: 0.0,
+            distance_to_goal: None,
+            start_distance: None,
+            path_length: 0.0,
+            num_steps: 0,
+            collisions: 0,
+            stop_called: false,
+            actions: String::new(),
+            error: None,
+            events: Vec::new(),
+        }
+    }
+}
+
 /// A loaded scene ready to run episodes: simulator, privileged follower navmesh and the oracle instance table.
 pub struct SceneWorld {
     pub sim: Simulator,
@@ -292,29 +321,7 @@ pub fn run_episode(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeR
 pub fn run_episode_with(world: &mut SceneWorld, agent: &mut dyn Agent, run: &EpisodeRun, mut sink: Option<&mut dyn FrameSink>) -> Option<EpisodeRecord> {
     let ep = run.episode;
     let profile = run.profile;
-    let mut rec = EpisodeRecord {
-        key: ep.key(),
-        episode_id: ep.episode_id.clone(),
-        scene_id: ep.scene_id.clone(),
-        task: profile.task,
-        object_category: ep.object_category.clone(),
-        goal_object_id: ep.goal_object_id.clone(),
-        agent: agent.name().to_string(),
-        seed: run.seed,
-        outcome: Outcome::HarnessError,
-        success: 0.0,
-        spl: 0.0,
-        soft_spl: 0.0,
-        distance_to_goal: None,
-        start_distance: None,
-        path_length: 0.0,
-        num_steps: 0,
-        collisions: 0,
-        stop_called: false,
-        actions: String::new(),
-        error: None,
-        events: Vec::new(),
-    };
+    let mut rec = EpisodeRecord::unstarted(ep, profile.task, agent.name(), run.seed);
 
     // Reset: place the body, measure d₀ live (habitat-lab's SPL does not read info.geodesic_distance).
     world.sim.set_state(ep.start_position(), ep.start_yaw());
