@@ -12,8 +12,31 @@ use std::collections::BTreeMap;
 /// Agent names served by the `agent` crate.
 pub const NAMES: [&str; 2] = ["mcnav-base", "mcnav"];
 
-/// The VLM shared by every worker of a run (so an OpenAI backend's concurrency limit is global).
-static VLM: std::sync::OnceLock<std::sync::Arc<dyn agent::vlm::Vlm>> = std::sync::OnceLock::new();
+/// VLMs built in this process, by their config: every worker of a run (and every run of `mcnav ablate` with the
+/// same `[agent.vlm]`) shares one, so an OpenAI backend's concurrency limit and response cache are global.
+static VLMS: std::sync::Mutex<Vec<(String, std::sync::Arc<dyn agent::vlm::Vlm>)>> = std::sync::Mutex::new(Vec::new());
+
+fn shared_vlm(cfg: &agent::vlm::VlmConfig) -> Result<std::sync::Arc<dyn agent::vlm::Vlm>, String> {
+    let key = format!("{cfg:?}");
+    let mut v = VLMS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, vlm)) = v.iter().find(|(k, _)| *k == key) {
+        return Ok(vlm.clone());
+    }
+    let vlm = agent::vlm::build(cfg).map_err(|e| e.to_string())?;
+    v.push((key, vlm.clone()));
+    Ok(vlm)
+}
+
+/// Statistics of the VLM a profile's `mcnav` agent uses, if it has been built in this process (calls made by
+/// this process only: a resumed run counts the episodes it ran).
+pub fn vlm_stats(name: &str, profile: &Profile) -> Option<agent::vlm::stats::StatsSnapshot> {
+    if name != "mcnav" {
+        return None;
+    }
+    let key = format!("{:?}", vlm_config(profile).ok()?);
+    let v = VLMS.lock().unwrap_or_else(|e| e.into_inner());
+    v.iter().find(|(k, _)| *k == key).map(|(_, vlm)| vlm.stats())
+}
 
 /// `[agent.vlm]` → the VLM config (the oracle VLM unless the profile says otherwise).
 fn vlm_config(profile: &Profile) -> Result<agent::vlm::VlmConfig, String> {
@@ -57,13 +80,7 @@ pub fn make(name: &str, profile: &Profile) -> Option<Result<Box<dyn Agent>, Stri
             if !profile.oracle.sensor && (cfg.base.perception.kind == PerceptionKind::Oracle || vcfg.backend == agent::vlm::BackendKind::Oracle) {
                 return Err("mcnav with oracle perception or the oracle VLM needs the oracle sensor: add --set oracle.sensor=true".into());
             }
-            let vlm = match VLM.get() {
-                Some(v) => v.clone(),
-                None => {
-                    let v = agent::vlm::build(&vcfg).map_err(|e| e.to_string())?;
-                    VLM.get_or_init(|| v).clone()
-                }
-            };
+            let vlm = shared_vlm(&vcfg)?;
             agent::mcnav::Mcnav::new(cfg, vlm).map(|a| Box::new(a) as Box<dyn Agent>).map_err(|e| e.0)
         })()),
         _ => None,

@@ -50,6 +50,12 @@ pub struct EvalArgs {
     /// Episode videos: none, failures (episodes that did not succeed) or all, to OUT/videos/<scene>_<episode>.mp4.
     #[arg(long, default_value = "none")]
     pub video: sim::video::VideoMode,
+    /// habitat-sim scene-dataset config for every scene (e.g. HM3D's
+    /// `hm3d_annotated_basis.scene_dataset_config.json`); an episode's `scene_dataset_config` overrides it.
+    #[arg(long)]
+    pub scene_dataset: Option<PathBuf>,
+    #[command(flatten)]
+    pub vlm: crate::vlm_cmd::VlmOpts,
 }
 
 fn parse_shard(s: &str) -> Result<[usize; 2], String> {
@@ -75,6 +81,10 @@ pub fn make_agent(name: &str, profile: &Profile) -> Result<Box<dyn Agent>, Strin
 
 pub fn eval(a: EvalArgs) -> Result<()> {
     let mut overrides = a.overrides.clone();
+    if !a.vlm.is_empty() && a.agent != "mcnav" {
+        bail!("the --vlm… flags configure the full agent's VLM: they need --agent mcnav (got '{}')", a.agent);
+    }
+    overrides.extend(a.vlm.overrides());
     if a.agent == "shortest-path" {
         // The follower is privileged: it reads the oracle sensor, and the saved config says so.
         overrides.push("oracle.sensor=true".into());
@@ -91,13 +101,38 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         agent: a.agent.clone(),
         episodes: a.episodes.display().to_string(),
         scenes: a.scenes.display().to_string(),
+        scene_dataset: a.scene_dataset.as_ref().map(|p| p.display().to_string()),
         seed: a.seed,
         limit: a.limit,
         shard: a.shard,
         backends,
         profile: profile.clone(),
     };
-    let opts = EvalOptions { config, out_dir: a.out.clone(), jobs: a.jobs.max(1), backend: a.backend, navmesh_cache: crate::cli_util::navmesh_cache_dir() };
+    if let Some(p) = &a.scene_dataset {
+        sim::scene::SceneDatasetConfig::load(p).map_err(|e| anyhow!(e))?;
+    }
+    let (stats_agent, stats_profile) = (a.agent.clone(), profile.clone());
+    let vlm_stats = move || crate::agents::vlm_stats(&stats_agent, &stats_profile);
+    let backend_stats: sim::harness::eval::BackendStatsFn = {
+        let vlm_stats = vlm_stats.clone();
+        std::sync::Arc::new(move || {
+            let mut m = std::collections::BTreeMap::new();
+            if let Some(s) = vlm_stats() {
+                let mut v = serde_json::to_value(&s).unwrap_or_default();
+                v["line"] = serde_json::Value::String(s.progress_line());
+                m.insert("vlm".to_string(), v);
+            }
+            m
+        })
+    };
+    let opts = EvalOptions {
+        config,
+        out_dir: a.out.clone(),
+        jobs: a.jobs.max(1),
+        backend: a.backend,
+        navmesh_cache: crate::cli_util::navmesh_cache_dir(),
+        backend_stats: Some(backend_stats),
+    };
     let _ = ctrlc::set_handler(|| {
         if INTERRUPT.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
@@ -107,8 +142,9 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let name = a.agent.clone();
     let progress = |p: &Progress| {
         let r = p.record;
+        let vlm = vlm_stats().map(|s| format!(" | {}", s.progress_line())).unwrap_or_default();
         eprintln!(
-            "[{}/{}] SR {:.3} SPL {:.3} ETA {:.0}s | {} {:?} steps {} d={}",
+            "[{}/{}] SR {:.3} SPL {:.3} ETA {:.0}s | {} {:?} steps {} d={}{vlm}",
             p.done,
             p.total,
             p.success_rate,

@@ -6,26 +6,76 @@ use agent::vlm::{self, openai::ImageFormat, BackendKind, VlmConfig};
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
 
-/// VLM backend options (`--vlm`, the OpenAI client's options, the cache and the oracle seed), for the commands
-/// that run the agent: `#[command(flatten)] vlm: VlmOpts`, then `agent::vlm::build(&vlm.config())`.
-#[derive(clap::Args, Clone, Debug)]
-#[allow(dead_code)] // not yet flattened into `mcnav eval`
+/// `mcnav eval`'s VLM flags. Each one given becomes a profile override of `[agent.vlm]` (so the saved
+/// `config.toml` records it, and one validated profile stays the only source of settings); absent flags leave
+/// the profile's value (the oracle VLM by default).
+#[derive(clap::Args, Clone, Debug, Default)]
 pub struct VlmOpts {
     /// `oracle` (scene ground truth with seeded noise; the offline default) or `openai` (any OpenAI-compatible
     /// server: vLLM, SGLang, Ollama, llama.cpp).
-    #[arg(long = "vlm", default_value = "oracle")]
-    pub backend: BackendKind,
-    #[command(flatten)]
-    pub openai: OpenAiOpts,
-    /// Response cache directory; a rerun answers repeated calls from it.
-    #[arg(long = "vlm-cache")]
+    #[arg(long = "vlm", id = "vlm")]
+    pub backend: Option<BackendKind>,
+    /// OpenAI server base URL (`http://host:port`, `…/v1`, or the full `…/chat/completions`).
+    #[arg(long = "vlm-url", id = "vlm-url")]
+    pub url: Option<String>,
+    /// Model name as the server knows it.
+    #[arg(long = "vlm-model", id = "vlm-model")]
+    pub model: Option<String>,
+    /// Requests in flight at once, over all parallel episodes.
+    #[arg(long = "vlm-concurrency", id = "vlm-concurrency")]
+    pub concurrency: Option<usize>,
+    /// Read timeout per request (seconds).
+    #[arg(long = "vlm-timeout-s", id = "vlm-timeout-s")]
+    pub timeout_s: Option<f64>,
+    /// Response cache directory; a rerun answers repeated calls from it (no network call).
+    #[arg(long = "vlm-cache", id = "vlm-cache")]
     pub cache: Option<PathBuf>,
-    /// Answer from the cache only (a miss is an error, handled by the agent's fallback).
-    #[arg(long = "vlm-offline")]
+    /// Answer from the cache only (a miss is an error, handled by the agent's fallback and recorded).
+    #[arg(long = "vlm-offline", id = "vlm-offline")]
     pub offline: bool,
     /// Oracle VLM seed.
-    #[arg(long = "vlm-seed", default_value_t = 0)]
-    pub seed: u64,
+    #[arg(long = "vlm-seed", id = "vlm-seed")]
+    pub seed: Option<u64>,
+}
+
+impl VlmOpts {
+    /// The flags as `--set` overrides (TOML values).
+    pub fn overrides(&self) -> Vec<String> {
+        let s = |v: &str| toml::Value::String(v.to_string()).to_string();
+        let mut o = Vec::new();
+        if let Some(b) = self.backend {
+            o.push(format!("agent.vlm.backend={}", s(match b {
+                BackendKind::Oracle => "oracle",
+                BackendKind::Openai => "openai",
+            })));
+        }
+        if let Some(u) = &self.url {
+            o.push(format!("agent.vlm.openai.url={}", s(u)));
+        }
+        if let Some(m) = &self.model {
+            o.push(format!("agent.vlm.openai.model={}", s(m)));
+        }
+        if let Some(c) = self.concurrency {
+            o.push(format!("agent.vlm.openai.concurrency={c}"));
+        }
+        if let Some(t) = self.timeout_s {
+            o.push(format!("agent.vlm.openai.read_timeout_s={}", toml::Value::Float(t)));
+        }
+        if let Some(c) = &self.cache {
+            o.push(format!("agent.vlm.cache_dir={}", s(&c.display().to_string())));
+        }
+        if self.offline {
+            o.push("agent.vlm.offline=true".into());
+        }
+        if let Some(seed) = self.seed {
+            o.push(format!("agent.vlm.oracle.seed={seed}"));
+        }
+        o
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.overrides().is_empty()
+    }
 }
 
 /// OpenAI-compatible client options. The API key, if any, comes from $MCNAV_VLM_API_KEY or $OPENAI_API_KEY.
@@ -69,21 +119,6 @@ impl OpenAiOpts {
             json_mode: self.json_mode,
             ..Default::default()
         }
-    }
-}
-
-#[allow(dead_code)]
-impl VlmOpts {
-    pub fn config(&self) -> VlmConfig {
-        let mut c = match self.backend {
-            BackendKind::Oracle => VlmConfig::new_oracle(self.seed),
-            BackendKind::Openai => VlmConfig::new_openai(&self.openai.url, ""),
-        };
-        c.openai = self.openai.config();
-        c.oracle.seed = self.seed;
-        c.cache_dir = self.cache.clone();
-        c.offline = self.offline;
-        c
     }
 }
 

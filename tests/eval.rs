@@ -155,13 +155,14 @@ fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<sim::h
         agent: "flaky".into(),
         episodes: dataset().display().to_string(),
         scenes: Path::new(ROOT).join("scenes").display().to_string(),
+        scene_dataset: None,
         seed: 0,
         limit: Some(3),
         shard: None,
         backends: Default::default(),
         profile,
     };
-    let opts = EvalOptions { config, out_dir: out.to_path_buf(), jobs: 1, backend: Backend::Auto, navmesh_cache: None };
+    let opts = EvalOptions { config, out_dir: out.to_path_buf(), jobs: 1, backend: Backend::Auto, navmesh_cache: None, backend_stats: None };
     let stop = AtomicBool::new(false);
     evaluate(&opts, &|| Ok(Box::new(Flaky { n: 0, budget: agent_budget }) as Box<dyn Agent>), &stop, &|_| {}).unwrap();
     read_records(&out.join("episodes.jsonl")).unwrap()
@@ -194,4 +195,52 @@ fn stop_on_the_last_allowed_step_counts() {
     let short = run_with(None, n - 1, &tmp.path().join("short"));
     let r = short.iter().find(|r| r.key == ok.key).unwrap();
     assert_eq!((r.success, r.stop_called), (0.0, false));
+}
+
+/// `--vlm openai` against a server that is not there: every VLM call fails, the agent takes each prompt's
+/// documented fallback, the run still finishes, and the records, config and summary say so.
+#[test]
+fn eval_with_a_dead_vlm_server_records_fallbacks_and_stats() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("dead");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port(); // closed again
+    let url = format!("http://127.0.0.1:{port}");
+    let extra = ["--limit", "2", "--set", "oracle.sensor=true", "--set", "max_episode_steps=40", "--vlm", "openai", "--vlm-url", &url, "--vlm-model", "qwen", "--set", "agent.vlm.openai.max_retries=0"];
+    let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav", &extra));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("| vlm: ") && err.contains(" failed"), "the progress line shows VLM stats:\n{err}");
+    let recs = read_records(&out.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.len(), 2);
+    for r in &recs {
+        let errs: Vec<_> = r.events.iter().filter(|e| e["event"] == "vlm_error").collect();
+        assert!(!errs.is_empty(), "{}: the fallback is recorded", r.key);
+        assert!(errs.iter().all(|e| e["code"].is_string() && e["prompt"].is_string()), "{errs:?}");
+    }
+    let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(cfg.contains("backend = \"openai\"") && cfg.contains(&url) && cfg.contains("model = \"qwen\""), "flags land in the saved profile:\n{cfg}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let v = &s["backend_stats"]["vlm"];
+    assert!(v["total"]["calls"].as_u64().unwrap() > 0 && v["total"]["failures"] == v["total"]["calls"], "{v}");
+    assert!(v["backend"].as_str().unwrap().contains(&url), "{v}");
+    assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("vlm — vlm: "));
+}
+
+/// `--vlm-offline` with an empty cache: every call is a cache miss (no network), handled the same way.
+#[test]
+fn eval_offline_with_an_empty_cache_misses_without_network() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, cache) = (tmp.path().join("off"), tmp.path().join("cache"));
+    let extra = ["--limit", "1", "--set", "oracle.sensor=true", "--set", "max_episode_steps=20", "--vlm", "openai", "--vlm-url", "http://127.0.0.1:9", "--vlm-model", "m", "--vlm-cache", cache.to_str().unwrap(), "--vlm-offline"];
+    let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav", &extra));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let recs = read_records(&out.join("episodes.jsonl")).unwrap();
+    let codes: std::collections::BTreeSet<String> = recs[0].events.iter().filter(|e| e["event"] == "vlm_error").map(|e| e["code"].as_str().unwrap().to_string()).collect();
+    assert_eq!(codes.into_iter().collect::<Vec<_>>(), vec!["cache_miss".to_string()]);
+    // The VLM flags are the full agent's: another agent is refused with a message.
+    let o = mcnav(&eval_args(&ds, tmp.path().join("x").to_str().unwrap(), "mcnav-base", &["--vlm", "oracle", "--set", "oracle.sensor=true"]));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("need --agent mcnav"), "{}", String::from_utf8_lossy(&o.stderr));
 }

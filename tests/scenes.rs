@@ -543,6 +543,57 @@ fn hm3d_layout_fixture_loads_with_instances_and_renders_their_ids() {
     assert_eq!(ids, [0, 1, 2].into_iter().collect(), "only known ids appear");
 }
 
+/// HM3D's stage defaults, as `hm3d_annotated_basis.scene_dataset_config.json` gives them, with the semantic
+/// files looked up through `prefix` (HM3D itself has none: they sit beside the stage).
+fn hm3d_dataset_config(dir: &Path, prefix: &str) -> scene::SceneDatasetConfig {
+    let text = format!(
+        r#"{{"stages": {{"default_attributes": {{"shader_type": "flat", "up": [0,0,1], "front": [0,1,0], "origin": [0,0,0],
+            "semantic_descriptor_filename": "{prefix}%%CONFIG_NAME_AS_ASSET_FILENAME%%.semantic.txt",
+            "semantic_asset": "{prefix}%%CONFIG_NAME_AS_ASSET_FILENAME%%.semantic.glb", "has_semantic_textures": true}},
+            "paths": {{".glb": ["*.glb"]}}}}}}"#
+    );
+    let p = dir.join("test.scene_dataset_config.json");
+    std::fs::write(&p, text).unwrap();
+    scene::SceneDatasetConfig::load(&p).unwrap()
+}
+
+#[test]
+fn hm3d_scene_dataset_config_gives_the_frame_and_the_semantic_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = write_hm3d_fixture(dir.path());
+    // HM3D's own config reproduces what the sibling rules find.
+    let cfg = hm3d_dataset_config(dir.path(), "");
+    assert!(cfg.lists(&glb));
+    let (plain, configured) = (scene::load(&glb).unwrap(), scene::load_with(&glb, Some(&cfg)).unwrap());
+    assert_eq!(configured.semantics, plain.semantics);
+    assert_eq!(configured.geometry_hash(), plain.geometry_hash());
+    assert!(configured.semantic_meshes.is_some());
+
+    // Semantic files elsewhere: only the config finds them (and only the config says the stage is Z-up).
+    std::fs::create_dir(dir.path().join("sem")).unwrap();
+    for f in ["fixture.semantic.txt", "fixture.semantic.glb"] {
+        std::fs::rename(dir.path().join(f), dir.path().join("sem").join(f)).unwrap();
+    }
+    let bare = scene::load(&glb).unwrap();
+    assert!(bare.semantics.instances.is_empty());
+    assert!((bare.bounds().max.z - 1.0).abs() < 1e-5, "without a config the file is read Y-up (its Z is height): {:?}", bare.bounds());
+    let moved = scene::load_with(&glb, Some(&hm3d_dataset_config(dir.path(), "sem/"))).unwrap();
+    assert_eq!(moved.semantics, plain.semantics, "instances, regions and AABBs from sem/");
+    assert_eq!(moved.geometry_hash(), plain.geometry_hash());
+    let chair = moved.semantics.instance(1).unwrap();
+    assert!((chair.aabb.min - Vec3::new(-1.5, 0.0, -4.0)).length() < 1e-5, "{:?}", chair.aabb);
+
+    // A config naming a descriptor that is not there loads the geometry and warns.
+    let missing = scene::load_with(&glb, Some(&hm3d_dataset_config(dir.path(), "nowhere/"))).unwrap();
+    assert!(missing.semantics.instances.is_empty());
+    assert!(missing.warnings.iter().any(|w| w.contains("nowhere") && w.contains("scene dataset config")), "{:?}", missing.warnings);
+    // A broken config names the file and the field.
+    let bad = dir.path().join("bad.scene_dataset_config.json");
+    std::fs::write(&bad, r#"{"stages": {"default_attributes": {"up": "z"}}}"#).unwrap();
+    let e = scene::SceneDatasetConfig::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("bad.scene_dataset_config.json") && e.contains("stages.default_attributes.up"), "{e}");
+}
+
 #[test]
 fn room_polygons_contain_their_centroid_probe() {
     // The reachability probe starts at the polygon's area centroid; for an L-shaped room that is outside the

@@ -27,6 +27,10 @@ pub struct RunConfig {
     pub agent: String,
     pub episodes: String,
     pub scenes: String,
+    /// habitat-sim scene-dataset config for every scene (habitat-lab's `simulator.scene_dataset`); an episode's
+    /// own `scene_dataset_config` overrides it, as in habitat-lab's `Env.reset`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene_dataset: Option<String>,
     pub seed: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub limit: Option<usize>,
@@ -53,6 +57,32 @@ pub struct EvalOptions {
     pub jobs: usize,
     pub backend: Backend,
     pub navmesh_cache: Option<PathBuf>,
+    /// Statistics of the run's shared backends (e.g. the VLM's calls, cache hits, failures, latency), asked for
+    /// when the summary is written and put in `summary.json` under `backend_stats`.
+    pub backend_stats: Option<BackendStatsFn>,
+}
+
+/// See [`EvalOptions::backend_stats`]: backend name → a JSON object; a `"line"` string in it is shown in
+/// `summary.md`.
+pub type BackendStatsFn = std::sync::Arc<dyn Fn() -> BTreeMap<String, serde_json::Value> + Send + Sync>;
+
+/// The scene-dataset config for a scene's episodes: the episode's `scene_dataset_config` (resolved under the
+/// scenes root like a `scene_id`), else the run's `--scene-dataset` (a path as given). An episode naming a config
+/// that is not on disk falls back to the run's, then to none (the loader's own HM3D defaults, which are HM3D's
+/// config values), with a warning: HM3D downloads often lack the config files.
+fn scene_dataset_for(scenes_root: &Path, run: Option<&str>, episode: Option<&str>) -> Result<Option<crate::scene::SceneDatasetConfig>, String> {
+    let load = |p: &Path| crate::scene::SceneDatasetConfig::load(p).map(Some).map_err(|e| e.to_string());
+    if let Some(ep) = episode.filter(|s| !s.is_empty() && *s != "default") {
+        let p = resolve_scene(scenes_root, ep)?;
+        if p.is_file() {
+            return load(&p);
+        }
+        log::warn!("scene dataset config {} (from the episode's scene_dataset_config) not found; using {}", p.display(), run.unwrap_or("the loader's defaults"));
+    }
+    match run {
+        Some(r) => load(Path::new(r)),
+        None => Ok(None),
+    }
 }
 
 /// Aggregates: plain means over episodes (habitat-lab `benchmark.py`).
@@ -77,6 +107,10 @@ pub struct Summary {
     pub per_scene: BTreeMap<String, Aggregate>,
     pub outcomes: BTreeMap<String, usize>,
     pub backends: BTreeMap<String, String>,
+    /// [`EvalOptions::backend_stats`] as of the end of the invocation that wrote this summary (they count that
+    /// invocation's calls only: a resumed run's figures cover the episodes it ran).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub backend_stats: BTreeMap<String, serde_json::Value>,
 }
 
 pub fn aggregate<'a>(recs: impl Iterator<Item = &'a EpisodeRecord>) -> Aggregate {
@@ -122,6 +156,7 @@ pub fn summarize(cfg: &RunConfig, recs: &[EpisodeRecord]) -> Summary {
         per_scene: by_scene.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
         outcomes,
         backends: cfg.backends.clone(),
+        backend_stats: BTreeMap::new(),
     }
 }
 
@@ -158,6 +193,11 @@ pub fn summary_markdown(s: &Summary) -> String {
     for (o, n) in &s.outcomes {
         md.push_str(&format!("| {o} | {n} |\n"));
     }
+    for (k, v) in &s.backend_stats {
+        if let Some(line) = v.get("line").and_then(|l| l.as_str()) {
+            md.push_str(&format!("\n{k} — {line} (this invocation)\n"));
+        }
+    }
     md
 }
 
@@ -193,9 +233,17 @@ pub fn write_records_sorted(path: &Path, recs: &mut Vec<EpisodeRecord>) -> Resul
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// Write summary.json and summary.md for these records.
+/// Write summary.json and summary.md for these records, keeping the `backend_stats` an earlier summary.json in
+/// `dir` has (e.g. when `mcnav report` rewrites it).
 pub fn write_summary(dir: &Path, cfg: &RunConfig, recs: &[EpisodeRecord]) -> Result<Summary, String> {
-    let s = summarize(cfg, recs);
+    let old = std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str::<Summary>(&t).ok());
+    write_summary_with(dir, cfg, recs, old.map(|s| s.backend_stats).unwrap_or_default())
+}
+
+/// [`write_summary`] with these backend statistics.
+pub fn write_summary_with(dir: &Path, cfg: &RunConfig, recs: &[EpisodeRecord], backend_stats: BTreeMap<String, serde_json::Value>) -> Result<Summary, String> {
+    let mut s = summarize(cfg, recs);
+    s.backend_stats = backend_stats;
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
     // Links to the run's plots and episode videos, when it has any (issue 8).
     let md = summary_markdown(&s) + &crate::video::links_markdown(dir, recs);
@@ -309,7 +357,8 @@ pub fn evaluate_with_video(
                     }
                     let Some((scene_id, eps)) = queue.lock().unwrap().pop() else { return };
                     let world = resolve_scene(&scenes_root, &scene_id).and_then(|p| {
-                        let scene = crate::scene::load(&p).map_err(|e| e.to_string())?;
+                        let dataset = scene_dataset_for(&scenes_root, cfg.scene_dataset.as_deref(), eps[0].scene_dataset_config.as_deref())?;
+                        let scene = crate::scene::load_with(&p, dataset.as_ref()).map_err(|e| e.to_string())?;
                         let sc = SimConfig { backend: opts.backend, navmesh_cache: opts.navmesh_cache.clone(), ..Default::default() };
                         SceneWorld::new(scene, &cfg.profile, sc)
                     });
@@ -363,7 +412,7 @@ pub fn evaluate_with_video(
     let mut seen = BTreeSet::new();
     recs.retain(|r| wanted.contains(&r.key) && seen.insert(r.key.clone()));
     write_records_sorted(&jsonl, &mut recs)?;
-    write_summary(dir, cfg, &recs)
+    write_summary_with(dir, cfg, &recs, opts.backend_stats.as_ref().map(|f| f()).unwrap_or_default())
 }
 
 fn failed_record(ep: &Episode, profile: &Profile, agent: &str, seed: u64, why: &str) -> EpisodeRecord {
@@ -410,4 +459,32 @@ pub fn merge(runs: &[PathBuf], out: &Path) -> Result<Summary, String> {
     std::fs::write(out.join("config.toml"), toml::to_string_pretty(&cfg).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
     write_records_sorted(&out.join("episodes.jsonl"), &mut recs)?;
     write_summary(out, &cfg, &recs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn episode_scene_dataset_config_overrides_the_runs() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path();
+        std::fs::create_dir_all(root.join("hm3d")).unwrap();
+        let ep_cfg = root.join("hm3d/hm3d_annotated_basis.scene_dataset_config.json");
+        std::fs::write(&ep_cfg, r#"{"stages": {"default_attributes": {"up": [0,0,1], "front": [0,1,0]}}}"#).unwrap();
+        let run_cfg = root.join("run.scene_dataset_config.json");
+        std::fs::write(&run_cfg, "{}").unwrap();
+        let run = Some(run_cfg.to_str().unwrap());
+        // habitat-lab's spelling of the episode field resolves under the scenes root, like a scene_id.
+        let got = scene_dataset_for(root, run, Some("./data/scene_datasets/hm3d/hm3d_annotated_basis.scene_dataset_config.json")).unwrap().unwrap();
+        assert_eq!(got.path, ep_cfg);
+        assert_eq!(got.stage.frame, crate::scene::AssetFrame::HM3D);
+        // Missing on disk: the run's config; neither: none.
+        assert_eq!(scene_dataset_for(root, run, Some("hm3d/absent.json")).unwrap().unwrap().path, run_cfg);
+        assert!(scene_dataset_for(root, None, Some("hm3d/absent.json")).unwrap().is_none());
+        assert!(scene_dataset_for(root, None, None).unwrap().is_none());
+        // A run config that is not there is an error naming it.
+        let e = scene_dataset_for(root, Some("/nope/x.json"), None).unwrap_err();
+        assert!(e.contains("/nope/x.json"), "{e}");
+    }
 }

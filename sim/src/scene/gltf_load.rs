@@ -2,19 +2,12 @@
 //!
 //! Node transforms are baked into world-space vertices. Nodes named `instance_<id>` (mcnav's own scenes) tag
 //! their subtree's vertices with that instance id. HM3D files are Z-up (habitat-sim treats a `.glb` stage as
-//! Z-up, +Y-front): see [`UpAxis`].
+//! Z-up, +Y-front): see [`default_frame`] and [`AssetFrame`].
 
-use super::{Material, Mesh, Scene, SceneError, Texture, NO_INSTANCE};
+use super::{AssetFrame, Material, Mesh, Scene, SceneError, Texture, NO_INSTANCE};
 use glam::{Mat3, Mat4, Vec3};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
-
-/// The file's up axis. World = file for `Y`; world = (x, z, −y) for `Z` (habitat-sim's HM3D stage frame).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum UpAxis {
-    Y,
-    Z,
-}
 
 /// Extensions whose data we cannot decode: loading fails with a clear message.
 const UNSUPPORTED_REQUIRED: &[(&str, &str)] = &[
@@ -23,26 +16,23 @@ const UNSUPPORTED_REQUIRED: &[(&str, &str)] = &[
     ("KHR_mesh_quantization", "quantized vertex attributes are not supported"),
 ];
 
-pub(super) fn load(path: &Path) -> Result<Scene, SceneError> {
-    load_with_up(path, default_up(path))
-}
-
-/// HM3D layout (`NAME.basis.glb`, or a sibling `NAME.semantic.txt`) is Z-up; anything else follows the glTF spec (Y-up).
-pub fn default_up(path: &Path) -> UpAxis {
+/// The frame of a glb without a scene-dataset config: HM3D layout (`NAME.basis.glb`, or a sibling
+/// `NAME.semantic.txt`) is Z-up ([`AssetFrame::HM3D`]); anything else follows the glTF spec (Y-up).
+pub fn default_frame(path: &Path) -> AssetFrame {
     let file = path.file_name().and_then(|f| f.to_str()).unwrap_or("");
     let stem = super::scene_name(path);
     let txt = path.with_file_name(format!("{stem}.semantic.txt"));
     if file.ends_with(".basis.glb") || (file.ends_with(".glb") && !file.ends_with(".semantic.glb") && txt.is_file()) {
-        UpAxis::Z
+        AssetFrame::HM3D
     } else {
-        UpAxis::Y
+        AssetFrame::Y_UP
     }
 }
 
-pub(crate) fn load_with_up(path: &Path, up: UpAxis) -> Result<Scene, SceneError> {
+pub(crate) fn load(path: &Path, frame: AssetFrame) -> Result<Scene, SceneError> {
     let bytes = std::fs::read(path).map_err(|e| SceneError::new(path, format!("cannot read: {e}")))?;
     // The gltf crate indexes buffers by accessor offsets; guard against malformed files that slip past validation.
-    match catch_unwind(AssertUnwindSafe(|| load_bytes(path, &bytes, up))) {
+    match catch_unwind(AssertUnwindSafe(|| load_bytes(path, &bytes, frame))) {
         Ok(r) => r,
         Err(p) => {
             let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()));
@@ -51,7 +41,7 @@ pub(crate) fn load_with_up(path: &Path, up: UpAxis) -> Result<Scene, SceneError>
     }
 }
 
-fn load_bytes(path: &Path, bytes: &[u8], up: UpAxis) -> Result<Scene, SceneError> {
+fn load_bytes(path: &Path, bytes: &[u8], frame: AssetFrame) -> Result<Scene, SceneError> {
     // Check required extensions before validation, which would only say "Missing data" for compressed buffers.
     if let Ok(raw) = gltf::Gltf::from_slice_without_validation(bytes) {
         for req in raw.document.extensions_required() {
@@ -107,11 +97,7 @@ fn load_bytes(path: &Path, bytes: &[u8], up: UpAxis) -> Result<Scene, SceneError
     let default_material = scene.materials.len();
     scene.materials.push(Material::default());
 
-    let root = match up {
-        UpAxis::Y => Mat4::IDENTITY,
-        // world = (x, z, −y)
-        UpAxis::Z => Mat4::from_cols_array(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
-    };
+    let root = frame.matrix();
     let gscene = doc.default_scene().or_else(|| doc.scenes().next());
     let roots: Vec<gltf::Node> = match gscene {
         Some(s) => s.nodes().collect(),

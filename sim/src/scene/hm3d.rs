@@ -5,7 +5,7 @@
 //! semantic glb's textures (nearest texel) map to ids; unknown colours and black map to 0. Instance bounding
 //! boxes come from the semantic mesh's vertex colours, as habitat-sim computes them.
 
-use super::{categories::project_category, gltf_load, Aabb, IdTexture, Instance, Region, Scene, SceneError, SemanticMeshes};
+use super::{categories::project_category, gltf_load, Aabb, AssetFrame, IdTexture, Instance, Region, Scene, SceneError, SemanticMeshes};
 use glam::Vec3;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -55,7 +55,8 @@ pub fn parse_semantic_txt(path: &Path, text: &str) -> Result<Vec<Hm3dObject>, Sc
     Ok(out)
 }
 
-pub(super) fn attach(scene: &mut Scene, txt: &Path, sem_glb: &Path) -> Result<(), SceneError> {
+/// Attach `txt`'s objects and the ids painted in `sem_glb` (loaded in `frame`, the stage's frame).
+pub(super) fn attach(scene: &mut Scene, txt: &Path, sem_glb: &Path, frame: AssetFrame) -> Result<(), SceneError> {
     let text = std::fs::read_to_string(txt).map_err(|e| SceneError::new(txt, format!("cannot read: {e}")))?;
     let objects = parse_semantic_txt(txt, &text)?;
     let by_color: HashMap<u32, u32> = objects.iter().map(|o| (o.color, o.id)).collect();
@@ -82,7 +83,7 @@ pub(super) fn attach(scene: &mut Scene, txt: &Path, sem_glb: &Path) -> Result<()
     regions.dedup();
 
     if sem_glb.is_file() {
-        let sem = gltf_load::load_with_up(sem_glb, gltf_load::UpAxis::Z)?;
+        let sem = gltf_load::load(sem_glb, frame)?;
         let lookup = |rgb: [u8; 3]| {
             let c = (rgb[0] as u32) << 16 | (rgb[1] as u32) << 8 | rgb[2] as u32;
             if c == 0 { 0 } else { by_color.get(&c).copied().unwrap_or(0) }

@@ -4,6 +4,7 @@
 //! vertices, so every [`Mesh`] is in world space.
 
 pub mod categories;
+pub mod dataset_config;
 mod gltf_load;
 pub mod hm3d;
 mod obj_load;
@@ -14,7 +15,7 @@ pub mod shapes;
 pub mod synth;
 pub mod validate;
 
-pub use gltf_load::UpAxis;
+pub use dataset_config::{AssetFrame, SceneDatasetConfig};
 pub use semantic::{Instance, Region, SemanticScene};
 
 use glam::Vec3;
@@ -207,6 +208,18 @@ impl Scene {
         }
         (verts, tris)
     }
+    /// Apply a rigid transform to every render vertex and normal (the semantic meshes, instance boxes and regions
+    /// are left alone: call before attaching semantics).
+    pub fn transform(&mut self, m: glam::Mat4) {
+        for mesh in &mut self.meshes {
+            for p in &mut mesh.positions {
+                *p = m.transform_point3(Vec3::from(*p)).into();
+            }
+            for n in &mut mesh.normals {
+                *n = m.transform_vector3(Vec3::from(*n)).normalize_or_zero().into();
+            }
+        }
+    }
     /// A stable hash of the geometry (positions and indices), for cache keys and reproducibility checks.
     pub fn geometry_hash(&self) -> String {
         use sha2::{Digest, Sha256};
@@ -243,18 +256,40 @@ impl SceneError {
 
 /// Load a scene by extension: `.glb`/`.gltf` (with HM3D or mcnav semantic side files when present) or `.obj`.
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    load_with(path, None)
+}
+
+/// [`load`] under a habitat-sim scene-dataset config (the episode's `scene_dataset_config`, or the run's
+/// `--scene-dataset`): the config's stage frame replaces the default one ([`gltf_load::default_frame`] for
+/// glTF, Y-up for OBJ) and its semantic file names replace the `NAME.semantic.*` siblings.
+pub fn load_with(path: &Path, dataset: Option<&SceneDatasetConfig>) -> Result<Scene, SceneError> {
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
     if !path.is_file() {
         return Err(SceneError::new(path, "no such file"));
     }
+    let stage = dataset.map(|d| d.stage_files(path));
+    let frame = match &stage {
+        Some(s) => s.frame,
+        None if ext == "obj" => AssetFrame::Y_UP,
+        None => gltf_load::default_frame(path),
+    };
     let mut scene = match ext.as_str() {
-        "glb" | "gltf" => gltf_load::load(path)?,
-        "obj" => obj_load::load(path)?,
+        "glb" | "gltf" => gltf_load::load(path, frame)?,
+        "obj" => {
+            let mut s = obj_load::load(path)?;
+            if !frame.is_identity() {
+                s.transform(frame.matrix());
+            }
+            s
+        }
         other => return Err(SceneError::new(path, format!("unsupported scene format '.{other}' (expected .glb, .gltf or .obj)"))),
     };
     scene.name = scene_name(path);
     scene.source = path.to_path_buf();
-    semantic::attach(&mut scene, path)?;
+    match &stage {
+        Some(st) => semantic::attach_configured(&mut scene, st)?,
+        None => semantic::attach(&mut scene, path, frame)?,
+    }
     if scene.triangle_count() == 0 {
         return Err(SceneError::new(path, "scene has no triangles"));
     }

@@ -58,7 +58,8 @@ impl SemanticScene {
 /// Attach semantics found beside `path`:
 /// - mcnav's own `NAME.semantic.json` (a serialised [`SemanticScene`]; ids already on the vertices), or
 /// - HM3D's `NAME.semantic.txt` + `NAME.semantic.glb` (ids from the texture-painted semantic mesh).
-pub(super) fn attach(scene: &mut Scene, path: &Path) -> Result<(), SceneError> {
+/// `frame` is the stage's frame, which the semantic glb shares.
+pub(super) fn attach(scene: &mut Scene, path: &Path, frame: super::AssetFrame) -> Result<(), SceneError> {
     let stem = super::scene_name(path);
     let json = path.with_file_name(format!("{stem}.semantic.json"));
     let txt = path.with_file_name(format!("{stem}.semantic.txt"));
@@ -73,7 +74,24 @@ pub(super) fn attach(scene: &mut Scene, path: &Path) -> Result<(), SceneError> {
         }
     } else if txt.is_file() {
         let sem_glb = path.with_file_name(format!("{stem}.semantic.glb"));
-        super::hm3d::attach(scene, &txt, &sem_glb)?;
+        super::hm3d::attach(scene, &txt, &sem_glb, frame)?;
     }
     Ok(())
+}
+
+/// Attach semantics where a scene-dataset config puts them ([`super::dataset_config::StageFiles`]). A config
+/// that names a descriptor which does not exist loads the scene without semantics and says so in the warnings
+/// (habitat-sim does the same); without a descriptor the sibling rules of [`attach`] apply.
+pub(super) fn attach_configured(scene: &mut Scene, stage: &super::dataset_config::StageFiles) -> Result<(), SceneError> {
+    match &stage.semantic_descriptor {
+        Some(txt) if txt.is_file() => {
+            let sem_glb = stage.semantic_asset.clone().unwrap_or_else(|| txt.with_file_name(format!("{}.semantic.glb", scene.name)));
+            super::hm3d::attach(scene, txt, &sem_glb, stage.frame)
+        }
+        Some(txt) => {
+            scene.warnings.push(format!("{} not found (named by the scene dataset config): no semantics", txt.display()));
+            Ok(())
+        }
+        None => attach(scene, &scene.source.clone(), stage.frame),
+    }
 }
