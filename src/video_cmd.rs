@@ -4,6 +4,7 @@ use anyhow::{anyhow, bail, Result};
 use sim::harness::eval::{read_records, write_summary, RunConfig};
 use sim::render::Backend;
 use sim::video::replay::{replay as replay_episode, ReplayOptions};
+use sim::harness::Agent;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -28,6 +29,35 @@ pub struct ReplayArgs {
     /// Also save video frame K as PNG: `K:FILE` (K a frame index or `last`); repeatable.
     #[arg(long = "still")]
     pub stills: Vec<String>,
+    /// Play the recorded actions only, without the run's agent (the harness map, no detections or strategy).
+    #[arg(long)]
+    pub no_agent: bool,
+    /// VLM response cache to answer from (offline), when the run used the OpenAI backend; default: the run's
+    /// `agent.vlm.cache_dir`.
+    #[arg(long = "vlm-cache")]
+    pub vlm_cache: Option<PathBuf>,
+}
+
+/// The run's agent, rebuilt from its saved config, for the replay to shadow. The VLM must not be asked again:
+/// an OpenAI backend answers from the run's response cache in offline mode (a miss is the agent's VLM failure,
+/// handled as in the run), the oracle VLM is a pure function of its seed.
+fn shadow_agent(cfg: &RunConfig, vlm_cache: Option<&PathBuf>) -> Result<Box<dyn Agent>, String> {
+    let mut profile = cfg.profile.clone();
+    if let Some(toml::Value::Table(v)) = profile.agent.get_mut("vlm") {
+        let openai = v.get("backend").and_then(|b| b.as_str()).is_some_and(|b| b.parse::<agent::vlm::BackendKind>() == Ok(agent::vlm::BackendKind::Openai));
+        if openai {
+            if let Some(d) = vlm_cache {
+                v.insert("cache_dir".into(), toml::Value::String(d.display().to_string()));
+            }
+            match v.get("cache_dir").and_then(|d| d.as_str()) {
+                Some(d) if std::path::Path::new(d).is_dir() => {}
+                Some(d) => return Err(format!("the run's VLM cache {d} is not a directory here: pass --vlm-cache DIR (or --no-agent)")),
+                None => return Err("the run used the OpenAI VLM without a response cache, so its answers cannot be replayed offline: pass --vlm-cache DIR or --no-agent".into()),
+            }
+            v.insert("offline".into(), toml::Value::Boolean(true));
+        }
+    }
+    crate::eval_cmd::make_agent(&cfg.agent, &profile)
 }
 
 fn parse_still(s: &str) -> Result<(u32, PathBuf)> {
@@ -39,13 +69,20 @@ fn parse_still(s: &str) -> Result<(u32, PathBuf)> {
 pub fn replay(a: ReplayArgs) -> Result<()> {
     let stills = a.stills.iter().map(|s| parse_still(s)).collect::<Result<Vec<_>>>()?;
     let o = ReplayOptions { run_dir: a.run, episode: a.episode, out: a.out, backend: a.backend, episodes: a.episodes, scenes: a.scenes, navmesh_cache: crate::cli_util::navmesh_cache_dir(), stills };
-    let r = replay_episode(&o).map_err(|e| anyhow!(e))?;
+    let vlm_cache = a.vlm_cache.clone();
+    let build = move |cfg: &RunConfig| shadow_agent(cfg, vlm_cache.as_ref());
+    let r = replay_episode(&o, if a.no_agent { None } else { Some(&build) }).map_err(|e| anyhow!(e))?;
     let v = &r.video;
     println!("wrote {} ({} frames, {}x{}, {:.0} KiB, {:.1} s)", r.out.display(), v.frames, v.width, v.height, v.bytes as f64 / 1024.0, r.wall_s);
     for (_, p) in &o.stills {
         println!("wrote {}", p.display());
     }
     println!("compose_ms_per_frame={:.2} encode_ms_per_frame={:.2}", v.compose_ms_per_frame, v.encode_ms_per_frame);
+    match (&r.divergence, r.shadowed) {
+        (Some(d), _) => eprintln!("warning: the run's agent diverged from the record at {d}; the recorded actions were executed, its map and overlays after that step are not the run's"),
+        (None, true) => println!("agent: the run's agent chose every recorded action (its map and overlays are the run's)"),
+        (None, false) => println!("agent: not replayed (--no-agent): the harness map, no detections or strategy"),
+    }
     match &r.record_check {
         Ok(()) => println!("record: replayed actions and measures equal the run's"),
         Err(e) => println!("record: DIFFERS from the run's: {e}"),
@@ -57,7 +94,7 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     }
     match r.stream_matches() {
         Some(true) => println!("video: encoded stream identical to the original's (video_stream_sha256 {})", v.video_stream_sha256),
-        Some(false) => println!("video: encoded stream differs from the original's (the panels differ: the agent's map and strategy are not replayed, or the video code changed)"),
+        Some(false) => println!("video: encoded stream differs from the original's (the panels differ: {})", if r.divergence.is_some() { "the agent diverged" } else if r.shadowed { "the video code changed since the run" } else { "--no-agent shows the harness map and no overlays" }),
         None => {}
     }
     if r.record_check.is_err() || r.frames_match() == Some(false) {

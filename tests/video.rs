@@ -128,3 +128,46 @@ fn failures_mode_records_only_failures_and_report_writes_plots() {
     }
     assert!(md.contains("## Videos"));
 }
+
+/// Replay with the run's own agent (mcnav-base, oracle perception): it is rebuilt from the run's config, fed
+/// every observation and executes the recorded actions, so the raw frames and the composed video (its map,
+/// detections and strategy included) are the run's. `--no-agent` gives the same raw frames but another video
+/// (the harness map, no overlays), which shows the agent's panels are really drawn from the shadow agent.
+#[test]
+fn replay_with_the_runs_agent_reproduces_its_map_and_overlays() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    eval(&run, "mcnav-base", &["--video", "all", "--limit", "1", "--set", "oracle.sensor=true", "--set", "max_episode_steps=80"]);
+    let recs = read_records(&run.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.len(), 1);
+    let rec = &recs[0];
+    assert!(rec.num_steps > 12, "{}: the agent looked around and moved ({} steps, {:?})", rec.key, rec.num_steps, rec.outcome);
+    let side = VideoSidecar::read(&run.join("videos").join(video_file_name(&rec.key)).with_extension("json")).unwrap();
+    assert_eq!(side.frames, rec.num_steps + 1);
+
+    let re = tmp.path().join("replay.mp4");
+    let mid = tmp.path().join("mid.png");
+    let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", re.to_str().unwrap(), "--still", &format!("{}:{}", rec.num_steps / 2, mid.display())]);
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("agent: the run's agent chose every recorded action"), "{stdout}\n{stderr}");
+    assert!(!stderr.contains("diverged"), "{stderr}");
+    assert!(stdout.contains("frames: identical to the original run's"), "{stdout}");
+    let rside = VideoSidecar::read(&re.with_extension("json")).unwrap();
+    assert_eq!((rside.frames, &rside.raw_frames_xxh3), (side.frames, &side.raw_frames_xxh3), "replayed raw frames hash as the run's");
+    assert_eq!(rside.video_stream_sha256, side.video_stream_sha256, "the composed frames (agent map, boxes, strategy) are the run's");
+    // The agent's map panel is on the frame: its frontier centroids (red) and trajectory (cyan) are there.
+    let png = image::open(&mid).unwrap().to_rgb8();
+    let l = Layout::new(160, 120);
+    let count = |col: [u8; 3]| (l.map.x as u32..l.map.x as u32 + l.map.w).flat_map(|x| (0..l.map.h).map(move |y| (x, y))).filter(|&(x, y)| png.get_pixel(x, y).0 == col).count();
+    assert!(count(agent::policy::map_colours::FRONTIER_CENTROID) > 0, "red frontier centroids on the agent map");
+    assert!(count(agent::policy::map_colours::TRAJECTORY) > 0, "cyan trajectory on the agent map");
+
+    let plain = tmp.path().join("plain.mp4");
+    let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", plain.to_str().unwrap(), "--no-agent"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    let pside = VideoSidecar::read(&plain.with_extension("json")).unwrap();
+    assert_eq!(pside.raw_frames_xxh3, side.raw_frames_xxh3);
+    assert_ne!(pside.video_stream_sha256, side.video_stream_sha256, "without the agent the panels differ");
+}

@@ -797,9 +797,60 @@ fn id_of(c: &Option<crate::policy::CandidateInfo>) -> Option<u32> {
     c.as_ref().map(|c| c.id)
 }
 
+impl Mcnav {
+    /// The cognitive map on the base's map image (videos): confirmed object nodes as green dots labelled with
+    /// their category's first letter, unconfirmed objects as small pale-green dots, the temporary goal of a
+    /// re-validation / re-exploration in the long-term goal's magenta.
+    fn video_marks(&self) -> (Vec<crate::policy::MapMark>, Vec<sim::harness::MapLabel>) {
+        use crate::policy::{map_colours as k, MapMark};
+        let (mut marks, mut labels) = (Vec::new(), Vec::new());
+        for n in self.cogmap.candidates() {
+            let (colour, radius_cells) = if n.confirmed { (k::NODE, 2.5) } else { (k::NODE_CANDIDATE, 1.5) };
+            marks.push(MapMark { xz: n.center, colour, radius_cells });
+            if let (true, Some(xy)) = (n.confirmed, self.base.map_pixel(n.center)) {
+                let text = n.category.chars().next().map(|c| c.to_ascii_uppercase().to_string()).unwrap_or_default();
+                labels.push(sim::harness::MapLabel { xy, text, colour: k::NODE });
+            }
+        }
+        if let Some(t) = &self.temp {
+            marks.push(MapMark { xz: t.target, colour: k::LONG_TERM_GOAL, radius_cells: 2.5 });
+        }
+        (marks, labels)
+    }
+}
+
 impl Agent for Mcnav {
     fn name(&self) -> &str {
         "mcnav"
+    }
+
+    fn debug_map(&self) -> Option<sim::harness::RgbImage> {
+        Some(self.base.map_image_marked(&self.video_marks().0))
+    }
+
+    /// The base's detections and map legend, plus the cognitive map's node labels; while a temporary goal
+    /// (re-validation / re-exploration) overrides the base, it is the target and no detection box is.
+    fn debug_overlay(&self) -> Option<sim::harness::DebugOverlay> {
+        let mut o = self.base.overlay();
+        o.map_labels = self.video_marks().1;
+        o.map_legend.push((crate::policy::map_colours::NODE, "map node (letter: category)".into()));
+        o.map_legend.push((crate::policy::map_colours::NODE_CANDIDATE, "unconfirmed object".into()));
+        if let Some(t) = &self.temp {
+            for b in &mut o.boxes {
+                b.target = false;
+            }
+            let cat = self.cogmap.node(t.node).map(|n| n.category.as_str()).unwrap_or("?");
+            let kind = match t.kind {
+                TempKind::Revalidation => "re-validating",
+                TempKind::Reexploration => "re-exploring around",
+            };
+            let phase = match t.phase {
+                Phase::Going => "going",
+                Phase::Scanning { .. } => "scanning",
+            };
+            o.text = Some(format!("{kind} node {} ({cat}) at ({:.1}, {:.1}) m: {phase}", t.node, t.target.x, t.target.y));
+        }
+        Some(o)
     }
 
     fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {

@@ -33,6 +33,7 @@ use crate::perception::keypoints::{self, Features, Gray};
 use crate::perception::{build_detector, Detection, Detector};
 use crate::planning::{action_toward, wrap_angle, yaw_of, Planner};
 use glam::Vec2;
+use sim::harness::{DebugOverlay, OverlayBox};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
@@ -119,6 +120,10 @@ pub struct McnavBase {
     goal_seen: bool,
     rng: ChaCha8Rng,
     timings: Vec<StepTiming>,
+    /// This step's detections, for the video overlay: (box, category, score, goal candidate index).
+    frame_dets: Vec<([u32; 4], String, f32, Option<usize>)>,
+    /// The candidate the last decision pursued (None: exploring, recovering or looking around).
+    pursued: Option<usize>,
 }
 
 fn fnv1a(bytes: impl IntoIterator<Item = u8>, mut h: u64) -> u64 {
@@ -165,6 +170,8 @@ impl McnavBase {
             goal_seen: false,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             timings: Vec::new(),
+            frame_dets: Vec::new(),
+            pursued: None,
             cfg,
         }
     }
@@ -517,6 +524,7 @@ impl McnavBase {
                         }
                         if let Some(k) = best {
                             if let Some(a) = self.pursue(k, pose, true) {
+                                self.pursued = Some(k);
                                 return a;
                             }
                             continue;
@@ -574,6 +582,7 @@ impl McnavBase {
     }
 
     fn decide(&mut self, pose: &AgentPose) -> Action {
+        self.pursued = None;
         if self.spin_left > 0 {
             self.spin_left -= 1;
             return Action::TurnLeft;
@@ -592,7 +601,10 @@ impl McnavBase {
         for _ in 0..3 {
             let Some(k) = self.select_candidate(agent) else { break };
             match self.pursue(k, pose, false) {
-                Some(a) => return a,
+                Some(a) => {
+                    self.pursued = Some(k);
+                    return a;
+                }
                 None => {
                     if self.candidates[k].status != Status::Rejected {
                         break; // unreachable for now: explore meanwhile
@@ -664,6 +676,8 @@ impl Agent for McnavBase {
         self.step = 0;
         self.goal_seen = false;
         self.timings.clear();
+        self.frame_dets.clear();
+        self.pursued = None;
         let kp = self.goal_features.as_ref().map(|f| f.keypoints.len());
         self.emit(json!({
             "event": "reset", "agent": "mcnav-base", "task": goal.task.map(|t| t.as_str()), "category": goal.category,
@@ -679,6 +693,7 @@ impl Agent for McnavBase {
             return Err(AgentError(format!("observation buffers do not match {}x{}", obs.width, obs.height)));
         }
         self.step = obs.step;
+        self.frame_dets.clear();
         let pose = obs.pose;
         let mut t = StepTiming::default();
         let t0 = Instant::now();
@@ -714,6 +729,7 @@ impl Agent for McnavBase {
             t.detect_ms = (t3 - t2).as_secs_f64() * 1e3;
             let mut view_feats: Option<Features> = None;
             for det in &dets {
+                self.frame_dets.push((det.bbox, det.category.clone(), det.score, None));
                 let pts = self.map.integrate_detection(&det.mask, &det.category, obs.depth, obs.sensor, &pose, &self.cfg.map, 2);
                 if det.category != self.category || self.category.is_empty() {
                     // A vote against any goal candidate this object is (label confusions repeat over frames).
@@ -745,7 +761,10 @@ impl Agent for McnavBase {
                     }
                     None => None,
                 };
-                self.add_goal_detection(det, &pts, &pose, inliers);
+                let k = self.add_goal_detection(det, &pts, &pose, inliers);
+                if let Some(last) = self.frame_dets.last_mut() {
+                    last.3 = k;
+                }
             }
         }
         // Decide and plan.
@@ -765,60 +784,188 @@ impl Agent for McnavBase {
     fn debug_map(&self) -> Option<sim::harness::RgbImage> {
         Some(self.map_image())
     }
+
+    fn debug_overlay(&self) -> Option<DebugOverlay> {
+        Some(self.overlay())
+    }
+}
+
+/// The map image's colours ([`McnavBase::map_image`]).
+pub mod map_colours {
+    pub const UNKNOWN: [u8; 3] = [150, 150, 150];
+    pub const FREE: [u8; 3] = [245, 245, 245];
+    pub const OBSTACLE: [u8; 3] = [20, 20, 20];
+    pub const COLLISION: [u8; 3] = [140, 90, 40];
+    pub const FRONTIER: [u8; 3] = [40, 90, 230];
+    /// Frontier cluster centroids (the paper's decision figure: red).
+    pub const FRONTIER_CENTROID: [u8; 3] = [235, 20, 20];
+    pub const TRAJECTORY: [u8; 3] = [0, 200, 220];
+    pub const AGENT: [u8; 3] = [255, 225, 0];
+    pub const CANDIDATE: [u8; 3] = [250, 150, 20];
+    pub const REJECTED: [u8; 3] = [130, 60, 160];
+    pub const LONG_TERM_GOAL: [u8; 3] = [230, 30, 200];
+    /// Cognitive-map object nodes (the full agent; the paper's figure: green).
+    pub const NODE: [u8; 3] = [20, 200, 40];
+    /// Nodes not confirmed yet (fewer observations).
+    pub const NODE_CANDIDATE: [u8; 3] = [120, 190, 120];
+}
+
+/// A dot on the map image in episode-frame (x, z), drawn as a disc of `radius_cells` (see
+/// [`McnavBase::map_image_marked`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapMark {
+    pub xz: Vec2,
+    pub colour: [u8; 3],
+    pub radius_cells: f32,
 }
 
 impl McnavBase {
-    /// The map around the explored area, north (−z) up: unknown grey, free white, obstacles black, collision
-    /// cells brown, frontier cells blue, trajectory green, the agent red, goal-candidate cells orange (rejected:
-    /// purple), the long-term goal magenta.
+    /// The cells [`map_image`](Self::map_image) shows: the explored box plus a 10-cell margin.
+    fn map_box(&self) -> crate::mapping::CellBox {
+        if self.map.explored_box.is_empty() { crate::mapping::CellBox { r0: 350, c0: 350, r1: 370, c1: 370 } } else { self.map.explored_box }.expand(10, self.map.size)
+    }
+
+    /// Where episode-frame (x, z) falls in [`map_image`](Self::map_image) (pixel x, y; fractional); `None`
+    /// outside the image.
+    pub fn map_pixel(&self, xz: Vec2) -> Option<[f32; 2]> {
+        let b = self.map_box();
+        let h = (self.map.size / 2) as f32;
+        let (r, c) = (xz.y / self.res() + h, xz.x / self.res() + h);
+        let (x, y) = (c - b.c0 as f32, r - b.r0 as f32);
+        (x >= 0.0 && y >= 0.0 && x < b.cols() as f32 && y < b.rows() as f32).then_some([x, y])
+    }
+
+    /// The map around the explored area, one pixel a cell, north (−z) up. Colours ([`map_colours`]): unknown
+    /// grey, free white, obstacles black, collision cells brown, frontier cells blue, frontier cluster centroids
+    /// red dots, trajectory cyan, the agent yellow, goal-candidate cells orange (rejected: purple), the long-term
+    /// goal a magenta ring.
     pub fn map_image(&self) -> sim::harness::RgbImage {
-        let b = if self.map.explored_box.is_empty() { crate::mapping::CellBox { r0: 350, c0: 350, r1: 370, c1: 370 } } else { self.map.explored_box }.expand(10, self.map.size);
+        self.map_image_marked(&[])
+    }
+
+    /// [`map_image`](Self::map_image) with extra dots (e.g. the full agent's cognitive-map nodes, green), drawn
+    /// last.
+    pub fn map_image_marked(&self, marks: &[MapMark]) -> sim::harness::RgbImage {
+        use map_colours as k;
+        let b = self.map_box();
         let (h, w) = (b.rows(), b.cols());
         let mut rgb = vec![0u8; w * h * 3];
         let mut put = |r: i32, c: i32, col: [u8; 3]| {
             if b.contains(r, c) {
-                let k = ((r - b.r0) as usize * w + (c - b.c0) as usize) * 3;
-                rgb[k..k + 3].copy_from_slice(&col);
+                let i = ((r - b.r0) as usize * w + (c - b.c0) as usize) * 3;
+                rgb[i..i + 3].copy_from_slice(&col);
             }
         };
         for r in b.r0..=b.r1 {
             for c in b.c0..=b.c1 {
                 let i = self.map.index(r, c);
                 let col = if self.map.current[i] != 0 {
-                    [220, 30, 30]
+                    k::AGENT
                 } else if self.map.visited[i] != 0 {
-                    [40, 170, 60]
+                    k::TRAJECTORY
                 } else if self.planner.collision[i] != 0 {
-                    [140, 90, 40]
+                    k::COLLISION
                 } else if self.map.obstacle[i] != 0 {
-                    [20, 20, 20]
+                    k::OBSTACLE
                 } else if self.frontiers.flag[i] != 0 {
-                    [40, 90, 230]
+                    k::FRONTIER
                 } else if self.map.explored[i] != 0 {
-                    [245, 245, 245]
+                    k::FREE
                 } else {
-                    [150, 150, 150]
+                    k::UNKNOWN
                 };
                 put(r, c, col);
             }
         }
         let s = self.map.size as i32;
         for cand in &self.candidates {
-            let col = if cand.status == Status::Rejected { [130, 60, 160] } else { [250, 150, 20] };
+            let col = if cand.status == Status::Rejected { k::REJECTED } else { k::CANDIDATE };
             for &i in &cand.cells {
                 put(i as i32 / s, i as i32 % s, col);
             }
         }
+        // The long-term goal: a magenta ring (7 × 7 cells) around its cell and the cell itself, under the dots
+        // (it sits next to its frontier's centroid).
         if let Some(g) = self.ltg {
             let (r, c) = (g.cell as i32 / s, g.cell as i32 % s);
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    put(r + dr, c + dc, [230, 30, 200]);
+            put(r, c, k::LONG_TERM_GOAL);
+            for d in -3..=3 {
+                for (dr, dc) in [(d, -3), (d, 3), (-3, d), (3, d)] {
+                    put(r + dr, c + dc, k::LONG_TERM_GOAL);
                 }
             }
         }
+        let mut disc = |rc: (f32, f32), radius: f32, col: [u8; 3]| {
+            let rr = radius.ceil() as i32;
+            let (r0, c0) = (rc.0.floor() as i32, rc.1.floor() as i32);
+            for dr in -rr..=rr {
+                for dc in -rr..=rr {
+                    let (cy, cx) = ((r0 + dr) as f32 + 0.5 - rc.0, (c0 + dc) as f32 + 0.5 - rc.1);
+                    if cy * cy + cx * cx <= radius * radius + 0.5 {
+                        put(r0 + dr, c0 + dc, col);
+                    }
+                }
+            }
+        };
+        // Frontier cluster centroids: red dots.
+        for cl in self.frontiers.clusters() {
+            disc((cl.centroid.0 + 0.5, cl.centroid.1 + 0.5), 2.0, k::FRONTIER_CENTROID);
+        }
+        let h2 = (self.map.size / 2) as f32;
+        for m in marks {
+            disc((m.xz.y / self.res() + h2, m.xz.x / self.res() + h2), m.radius_cells, m.colour);
+        }
         // Rows are +z downward already (row = z), so −z (the start's forward) is up.
         sim::harness::RgbImage { width: w as u32, height: h as u32, rgb }
+    }
+
+    /// The legend of [`map_image`](Self::map_image)'s colours, for the video.
+    pub fn map_legend() -> Vec<([u8; 3], String)> {
+        use map_colours as k;
+        [
+            (k::FRONTIER, "frontier"),
+            (k::FRONTIER_CENTROID, "frontier centroid"),
+            (k::TRAJECTORY, "trajectory"),
+            (k::AGENT, "agent"),
+            (k::CANDIDATE, "goal candidate"),
+            (k::REJECTED, "rejected candidate"),
+            (k::LONG_TERM_GOAL, "long-term goal"),
+            (k::OBSTACLE, "obstacle"),
+            (k::COLLISION, "collision"),
+        ]
+        .into_iter()
+        .map(|(c, n)| (c, n.to_string()))
+        .collect()
+    }
+
+    /// This step's detections (the pursued candidate's marked as the target) and a line on what the policy is
+    /// doing, for the video ([`Agent::debug_overlay`]).
+    pub fn overlay(&self) -> DebugOverlay {
+        let boxes = self
+            .frame_dets
+            .iter()
+            .map(|(bbox, label, score, cand)| OverlayBox { bbox: *bbox, label: label.clone(), score: *score, target: cand.is_some() && *cand == self.pursued })
+            .collect();
+        let agent = self.last_pose.map(|p| Vec2::new(p.position.x, p.position.z));
+        let text = if let Some(c) = self.pursued.and_then(|k| self.candidates.get(k)) {
+            let d = agent.map(|a| format!(", {:.1} m", self.nearest_cell_distance(c, a))).unwrap_or_default();
+            let st = match c.status {
+                Status::Confirmed => ", confirmed",
+                Status::Rejected => ", rejected",
+                Status::Pending => "",
+            };
+            format!("target: {} candidate {} ({} detections{st}{d})", self.category, c.id, c.detections)
+        } else if self.recovery.is_some() {
+            "stuck: recovering to an earlier pose".to_string()
+        } else if let Some(g) = self.ltg {
+            let p = self.cell_xz(g.cell);
+            format!("exploring: frontier at ({:.1}, {:.1}) m, {} frontiers", p.x, p.y, self.frontiers.len())
+        } else if self.step < self.cfg.initial_spin_steps {
+            "looking around".to_string()
+        } else {
+            format!("no target ({} candidates)", self.candidates.len())
+        };
+        DebugOverlay { boxes, text: Some(text), map_labels: Vec::new(), map_legend: Self::map_legend() }
     }
 }
 
@@ -935,5 +1082,87 @@ impl McnavBase {
     /// The map vocabulary the detector is asked for.
     pub fn vocabulary(&self) -> &[String] {
         &self.map.categories
+    }
+}
+
+#[cfg(test)]
+mod overlay_tests {
+    use super::*;
+    use sim::sensor::SensorSpec;
+
+    /// Reports one `chair` over the central block of every frame.
+    struct FixedChair;
+    impl Detector for FixedChair {
+        fn name(&self) -> &str {
+            "fixed-chair"
+        }
+        fn reset(&mut self, _seed: u64) {}
+        fn detect(&mut self, obs: &Observation, _vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
+            let (x0, y0, x1, y1) = (obs.width * 2 / 5, obs.height * 2 / 5, obs.width * 3 / 5, obs.height * 3 / 5);
+            let mask = (y0..y1).flat_map(|y| (x0..x1).map(move |x| y * obs.width + x)).collect();
+            Ok(vec![Detection { category: "chair".into(), score: 0.8, bbox: [x0, y0, x1, y1], mask, source_instance: None }])
+        }
+    }
+
+    /// An agent with no look-around after `steps` turns in front of a flat wall 2 m away.
+    fn agent_in_front_of_a_wall(steps: u32) -> McnavBase {
+        let cfg = AgentConfig { initial_spin_steps: 0, ..AgentConfig::default() };
+        let mut a = McnavBase::with_detector(cfg, Box::new(FixedChair));
+        a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() }).unwrap();
+        let sensor = SensorSpec { width: 64, height: 48, ..SensorSpec::default() };
+        let (rgb, depth) = (vec![100u8; 64 * 48 * 3], vec![2.0f32; 64 * 48]);
+        for step in 0..steps {
+            let obs = Observation { step, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose: AgentPose::default(), collided: false, oracle: None };
+            a.act(&obs).unwrap();
+        }
+        a
+    }
+
+    #[test]
+    fn map_image_draws_frontier_centroids_red_and_the_agent_yellow() {
+        let a = agent_in_front_of_a_wall(1);
+        let clusters: Vec<(f32, f32)> = a.frontiers.clusters().map(|c| c.centroid).collect();
+        assert!(!clusters.is_empty(), "the view cone's edges are frontiers");
+        let img = a.map_image();
+        let px = |x: u32, y: u32| -> [u8; 3] {
+            let i = ((y * img.width + x) * 3) as usize;
+            [img.rgb[i], img.rgb[i + 1], img.rgb[i + 2]]
+        };
+        let b = a.map_box();
+        for (r, c) in &clusters {
+            let (x, y) = ((c.round() as i32 - b.c0) as u32, (r.round() as i32 - b.r0) as u32);
+            assert_eq!(px(x, y), map_colours::FRONTIER_CENTROID, "centroid ({r}, {c}) at pixel ({x}, {y})");
+        }
+        // Red only in small dots around centroids (within 5 × 5 cells each; the agent is yellow, not red).
+        let red = (0..img.height).flat_map(|y| (0..img.width).map(move |x| (x, y))).filter(|&(x, y)| px(x, y) == map_colours::FRONTIER_CENTROID).count();
+        assert!(red >= clusters.len() && red <= 25 * clusters.len(), "{red} red pixels for {} clusters", clusters.len());
+        // The agent's cell is yellow, at the map pixel of its position.
+        let [ax, ay] = a.map_pixel(Vec2::ZERO).unwrap();
+        assert_eq!(px(ax as u32, ay as u32), map_colours::AGENT);
+        assert!(!img.rgb.chunks(3).any(|p| p == [40, 170, 60]), "the old green trajectory is gone (green means nodes)");
+        // A mark lands where map_pixel says.
+        let p = Vec2::new(0.4, -1.0);
+        let img = a.map_image_marked(&[MapMark { xz: p, colour: map_colours::NODE, radius_cells: 2.0 }]);
+        let [mx, my] = a.map_pixel(p).unwrap();
+        let i = ((my as u32 * img.width + mx as u32) * 3) as usize;
+        assert_eq!(&img.rgb[i..i + 3], &map_colours::NODE);
+        assert_eq!(a.map_pixel(Vec2::new(100.0, 0.0)), None);
+    }
+
+    #[test]
+    fn overlay_reports_this_steps_detections_and_marks_the_pursued_one() {
+        // First step: one detection, a fresh candidate (one detection: not yet eligible), so no target.
+        let a = agent_in_front_of_a_wall(1);
+        let o = a.overlay();
+        assert_eq!(o.boxes.len(), 1);
+        assert_eq!((o.boxes[0].bbox, o.boxes[0].label.as_str(), o.boxes[0].target), ([25, 19, 38, 28], "chair", false));
+        assert!(o.text.as_deref().is_some_and(|t| !t.starts_with("target")), "{:?}", o.text);
+        assert!(o.map_legend.iter().any(|(c, n)| *c == map_colours::FRONTIER_CENTROID && n == "frontier centroid"));
+        // Second step: two detections of the same chair: the agent goes for it and the box is its target.
+        let a = agent_in_front_of_a_wall(2);
+        let o = a.overlay();
+        assert_eq!(o.boxes.len(), 1);
+        assert!(o.boxes[0].target, "{o:?}");
+        assert!(o.text.as_deref().is_some_and(|t| t.starts_with("target: chair candidate 0")), "{:?}", o.text);
     }
 }

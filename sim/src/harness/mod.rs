@@ -57,6 +57,41 @@ pub struct RgbImage {
     pub rgb: Vec<u8>,
 }
 
+/// One of the agent's own detections on the frame it just acted on, for the video's RGB panel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OverlayBox {
+    /// Pixel box `[x0, y0, x1, y1]` in the observation (inclusive-exclusive).
+    pub bbox: [u32; 4],
+    /// Category (or any short name).
+    pub label: String,
+    pub score: f32,
+    /// Whether this detection belongs to the object the agent is heading for now.
+    pub target: bool,
+}
+
+/// A labelled point on the agent's map image ([`Agent::debug_map`]), drawn by the video at panel scale.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapLabel {
+    /// Pixel position in the map image (x right, y down; fractional).
+    pub xy: [f32; 2],
+    pub text: String,
+    pub colour: [u8; 3],
+}
+
+/// What an agent shows on the video besides its map: its detections on this frame, the current target, a line
+/// of text about its decision and the legend of its map's colours. Agent-agnostic: any policy can fill it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DebugOverlay {
+    /// Detections on the observation the agent just acted on (empty when it did not detect this step).
+    pub boxes: Vec<OverlayBox>,
+    /// One line about the decision (strategy, target), shown in the text strip.
+    pub text: Option<String>,
+    /// Labels on the map image (e.g. cognitive-map nodes' categories).
+    pub map_labels: Vec<MapLabel>,
+    /// The colours of the map image and what they mean.
+    pub map_legend: Vec<([u8; 3], String)>,
+}
+
 /// What the agent is told at reset.
 #[derive(Clone, Debug, Default)]
 pub struct GoalSpec {
@@ -156,6 +191,11 @@ pub trait Agent: Send {
     /// The agent's top-down map for episode videos (obstacles, explored area, frontiers, nodes, goal), drawn as
     /// it likes; asked once a step only while a video is recorded. `None`: the video draws the harness map.
     fn debug_map(&self) -> Option<RgbImage> {
+        None
+    }
+    /// The agent's detections and decision for the frame it just acted on ([`DebugOverlay`]), asked once a step
+    /// only while a video is recorded. `None`: the RGB panel shows only the ground-truth goal boxes.
+    fn debug_overlay(&self) -> Option<DebugOverlay> {
         None
     }
 }

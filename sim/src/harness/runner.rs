@@ -1,6 +1,6 @@
 //! Running one episode: reset, the observe → act → step loop, measures, and the episode record.
 
-use super::{Agent, AgentPose, GoalSpec, Observation, OracleInstance, OracleView, RgbImage, TaskKind};
+use super::{Agent, AgentPose, GoalSpec, Observation, OracleInstance, OracleView, DebugOverlay, RgbImage, TaskKind};
 use crate::body::{Action, BodyState};
 use crate::nav::{DistanceField, NavMesh, NavMeshSettings};
 use crate::render::SensorTarget;
@@ -303,6 +303,9 @@ pub struct StepFrame<'a> {
     pub events: &'a [serde_json::Value],
     /// The agent's own top-down map ([`Agent::debug_map`]).
     pub agent_map: Option<RgbImage>,
+    /// The agent's detections and decision on this observation ([`Agent::debug_overlay`]); on the final frame
+    /// its text and map labels only (its boxes belong to the previous observation).
+    pub agent_overlay: Option<DebugOverlay>,
     /// The outcome, on the final frame only.
     pub outcome: Option<Outcome>,
 }
@@ -424,8 +427,8 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut dyn Agent, run: &Epi
         let events = agent.drain_events();
         if let Some(s) = sink.as_deref_mut() {
             let (step, state, distance_to_goal, collided, collisions, path_length) = before;
-            let agent_map = agent.debug_map();
-            s.frame(&StepFrame { step, frame: &frame_obs, state, action: Some(action), distance_to_goal, collided, collisions, path_length, goal_ids: &goal_ids, events: &events, agent_map, outcome: None });
+            let (agent_map, agent_overlay) = (agent.debug_map(), agent.debug_overlay());
+            s.frame(&StepFrame { step, frame: &frame_obs, state, action: Some(action), distance_to_goal, collided, collisions, path_length, goal_ids: &goal_ids, events: &events, agent_map, agent_overlay, outcome: None });
         }
         rec.events.extend(events);
         if stop || m.num_steps >= profile.max_episode_steps {
@@ -443,9 +446,10 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut dyn Agent, run: &Epi
     if let Some(s) = sink {
         // The final frame: the pose the episode ended in, with its outcome.
         let agent_map = agent.debug_map();
+        let agent_overlay = agent.debug_overlay().map(|o| DebugOverlay { boxes: Vec::new(), ..o });
         let state = world.sim.state;
         if let Ok(f) = world.sim.observe() {
-            s.frame(&StepFrame { step: m.num_steps, frame: f, state, action: None, distance_to_goal: dtg, collided, collisions: m.collisions, path_length: m.path_length, goal_ids: &goal_ids, events: &events, agent_map, outcome: Some(rec.outcome) });
+            s.frame(&StepFrame { step: m.num_steps, frame: f, state, action: None, distance_to_goal: dtg, collided, collisions: m.collisions, path_length: m.path_length, goal_ids: &goal_ids, events: &events, agent_map, agent_overlay, outcome: Some(rec.outcome) });
         }
     }
     rec.events.extend(events);

@@ -59,7 +59,7 @@ pub fn bench_video(scene: Scene, cfg: SimConfig, steps: usize, seed: u64, out: &
             6 | 7 => Action::TurnLeft,
             _ => Action::TurnRight,
         };
-        let sf = StepFrame { step: k as u32, frame: &frame, state: sim.state, action: Some(a), distance_to_goal: 3.0, collided: false, collisions: 0, path_length: 0.0, goal_ids: &goal_ids, events: &[], agent_map: None, outcome: None };
+        let sf = StepFrame { step: k as u32, frame: &frame, state: sim.state, action: Some(a), distance_to_goal: 3.0, collided: false, collisions: 0, path_length: 0.0, goal_ids: &goal_ids, events: &[], agent_map: None, agent_overlay: None, outcome: None };
         map.observe(&sim.state, &frame, &sensor);
         comp.compose(&mut canvas, &sf, &info, &map, Some("explore"));
         let mut h = xxhash_rust::xxh3::Xxh3::new();

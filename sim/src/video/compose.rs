@@ -3,7 +3,7 @@
 //! ```text
 //! +------------------------+-------------+
 //! | RGB  (W×H)             | top-down    |
-//! | goal boxes drawn       | map (H×H)   |
+//! | goal + agent boxes     | map (H×H)   |
 //! +----------+-------------+-------------+
 //! | depth    | text: step, action, strategy, distance, outcome
 //! | (W/3×H/3)|
@@ -79,7 +79,14 @@ pub struct EpisodeInfo {
     pub goal_image: Option<RgbImage>,
 }
 
-const GOAL_BOX: Rgb = [60, 235, 90];
+/// Ground-truth goal instances (from the instance-id buffer).
+pub const GOAL_BOX: Rgb = [60, 235, 90];
+/// The agent's own detections ([`crate::harness::DebugOverlay`]).
+pub const DET_BOX: Rgb = [255, 215, 40];
+/// The agent's detection of its current target.
+pub const TARGET_BOX: Rgb = [255, 60, 220];
+/// The RGB panel's legend.
+pub const RGB_LEGEND: [(Rgb, &str); 3] = [(GOAL_BOX, "goal (truth)"), (DET_BOX, "detection"), (TARGET_BOX, "target")];
 /// Far end of the depth colour map (metres), whatever the sensor's range.
 pub const DEPTH_DISPLAY_MAX_M: f32 = 10.0;
 const WHITE: Rgb = [235, 235, 235];
@@ -131,7 +138,17 @@ impl Compositor {
             c.blit_fit(&fr.rgb, fr.width, fr.height, l.rgb.x, l.rgb.y, l.rgb.w, l.rgb.h);
         }
         self.goal_boxes(c, f, info);
+        self.agent_boxes(c, f);
         c.label(l.rgb.x + 4 * s as i32, l.rgb.y + 4 * s as i32, "RGB", s, WHITE);
+        // Legend of the box colours, bottom left.
+        {
+            let mut ly = l.rgb.y + l.rgb.h as i32 - 3 - RGB_LEGEND.len() as i32 * (GLYPH as i32 + 2);
+            for (col, name) in RGB_LEGEND {
+                c.fill_rect(l.rgb.x + 3, ly, 7, 7, col);
+                c.label(l.rgb.x + 13, ly, name, 1, WHITE);
+                ly += GLYPH as i32 + 2;
+            }
+        }
         // Depth as a colour map.
         self.depth_panel(c, f, info);
         // Map: the agent's own when it offers one, else the harness's.
@@ -140,6 +157,25 @@ impl Compositor {
             Some(img) if img.width > 0 && img.height > 0 => {
                 c.blit_fit(&img.rgb, img.width, img.height, m.x, m.y, m.w, m.h);
                 c.label(m.x + 4 * s as i32, m.y + 4 * s as i32, "map (agent)", s, WHITE);
+                if let Some(o) = &f.agent_overlay {
+                    // Labels at blit_fit's scale and offset.
+                    let k = (m.w as f32 / img.width as f32).min(m.h as f32 / img.height as f32);
+                    let (tw, th) = (((img.width as f32 * k) as u32).max(1), ((img.height as f32 * k) as u32).max(1));
+                    let (ox, oy) = (m.x + (m.w - tw.min(m.w)) as i32 / 2, m.y + (m.h - th.min(m.h)) as i32 / 2);
+                    for lb in &o.map_labels {
+                        let (x, y) = (ox as f32 + lb.xy[0] * k, oy as f32 + lb.xy[1] * k);
+                        c.label(x as i32 + 4, y as i32 - 4, &lb.text, 1, lb.colour);
+                    }
+                    let mut ly = m.y + m.h as i32 - 4 * s as i32 - (o.map_legend.len() as i32) * (GLYPH as i32 + 2);
+                    for (col, name) in &o.map_legend {
+                        let lx = m.x + m.w as i32 - text_width(name, 1) as i32 - 16;
+                        // A grey rim, so black (obstacles) shows too.
+                        c.fill_rect(lx - 11, ly - 1, 9, 9, [120, 120, 130]);
+                        c.fill_rect(lx - 10, ly, 7, 7, *col);
+                        c.label(lx, ly, name, 1, WHITE);
+                        ly += GLYPH as i32 + 2;
+                    }
+                }
             }
             _ => {
                 let (ox, oy) = (m.x + (m.w as i32 - map.width as i32) / 2, m.y + (m.h as i32 - map.height as i32) / 2);
@@ -209,6 +245,34 @@ impl Compositor {
         }
     }
 
+    /// The agent's detections ([`crate::harness::DebugOverlay::boxes`]): yellow boxes with `category score`,
+    /// the current target's magenta and thicker, labelled `TARGET`. Drawn when the frame is shown unscaled.
+    fn agent_boxes(&self, c: &mut Canvas, f: &StepFrame) {
+        let (Some(o), fr, r) = (&f.agent_overlay, f.frame, self.layout.rgb) else { return };
+        if (fr.width, fr.height) != (r.w, r.h) {
+            return;
+        }
+        let s = self.layout.scale as i32;
+        // Targets last, so they are on top.
+        let mut boxes: Vec<_> = o.boxes.iter().collect();
+        boxes.sort_by_key(|b| b.target);
+        for b in boxes {
+            let [x0, y0, x1, y1] = b.bbox;
+            let (x0, y0, x1, y1) = (x0.min(r.w) as i32, y0.min(r.h) as i32, x1.min(r.w) as i32, y1.min(r.h) as i32);
+            if x1 <= x0 || y1 <= y0 {
+                continue;
+            }
+            let (col, t) = if b.target { (TARGET_BOX, 2 * s) } else { (DET_BOX, s) };
+            c.rect(r.x + x0, r.y + y0, x1 - x0, y1 - y0, t, col);
+            let text = if b.target { format!("TARGET {} {:.2}", b.label, b.score) } else { format!("{} {:.2}", b.label, b.score) };
+            // Inside the box's bottom edge (the truth label sits above the box).
+            let ty = (r.y + y1 - t - (GLYPH as i32 + 1) * s).max(r.y + y0 + t);
+            // Kept inside the panel (a box at the right edge would clip its label).
+            let tx = (r.x + x0 + t + s).min(r.x + r.w as i32 - text_width(&text, s as u32) as i32 - s).max(r.x + s);
+            c.label(tx, ty, &text, s as u32, col);
+        }
+    }
+
     fn depth_panel(&self, c: &mut Canvas, f: &StepFrame, info: &EpisodeInfo) {
         let r = self.layout.depth;
         let fr = f.frame;
@@ -262,14 +326,18 @@ impl Compositor {
         if let Some(st) = strategy {
             lines.push((format!("strategy: {st}"), [120, 200, 255]));
         }
+        if let Some(t) = f.agent_overlay.as_ref().and_then(|o| o.text.as_deref()) {
+            lines.push((t.to_string(), TARGET_BOX));
+        }
+        // The goal before the events and counters: lines that do not fit are dropped from the end.
+        for g in wrap(&format!("goal ({}): {}", info.task, info.goal), max_chars) {
+            lines.push((g, [255, 210, 120]));
+        }
         let names: Vec<&str> = f.events.iter().filter_map(|e| e.get("event").and_then(|v| v.as_str())).collect();
         if !names.is_empty() {
             lines.push((format!("events: {}", names.join(", ")), [120, 200, 255]));
         }
         lines.push((format!("collisions {}{}  path {:.2} m", f.collisions, if f.collided { " (bump)" } else { "" }, f.path_length), GREY));
-        for g in wrap(&format!("goal ({}): {}", info.task, info.goal), max_chars) {
-            lines.push((g, [255, 210, 120]));
-        }
         lines.push((format!("{}  agent {}", info.key, info.agent), GREY));
         let fit = ((r.h as i32 - 2 * pad) / line_h).max(1) as usize;
         for (k, (t, col)) in lines.iter().take(fit).enumerate() {
@@ -294,6 +362,82 @@ mod tests {
             assert!(l.map.w >= h, "the map is at least H wide");
         }
         assert_eq!((Layout::new(640, 480).width, Layout::new(640, 480).height), (1120, 640));
+    }
+
+    fn step_frame<'a>(fr: &'a crate::sensor::Frame, goal_ids: &'a [u32], overlay: Option<crate::harness::DebugOverlay>) -> StepFrame<'a> {
+        StepFrame {
+            step: 3,
+            frame: fr,
+            state: Default::default(),
+            action: None,
+            distance_to_goal: 1.0,
+            collided: false,
+            collisions: 0,
+            path_length: 0.0,
+            goal_ids,
+            events: &[],
+            agent_map: None,
+            agent_overlay: overlay,
+            outcome: None,
+        }
+    }
+
+    #[test]
+    fn overlay_boxes_are_drawn_in_their_colours_at_their_pixels() {
+        use crate::harness::{DebugOverlay, OverlayBox};
+        let (w, h) = (160u32, 120u32);
+        let comp = Compositor::new(w, h);
+        let l = comp.layout;
+        // A grey frame; instance 7 (the goal) covers x 100..130, y 20..50.
+        let mut fr = crate::sensor::Frame { width: w, height: h, rgb: vec![90; (w * h * 3) as usize], depth: vec![2.0; (w * h) as usize], instance: vec![0; (w * h) as usize] };
+        for y in 20..50 {
+            for x in 100..130 {
+                fr.instance[(y * w + x) as usize] = 7;
+            }
+        }
+        let ov = DebugOverlay {
+            boxes: vec![
+                OverlayBox { bbox: [10, 30, 50, 90], label: "chair".into(), score: 0.9, target: true },
+                OverlayBox { bbox: [60, 10, 80, 40], label: "sofa".into(), score: 0.5, target: false },
+            ],
+            text: Some("target: chair".into()),
+            ..Default::default()
+        };
+        let goal_ids = [7u32];
+        let f = step_frame(&fr, &goal_ids, Some(ov));
+        let mut c = Canvas::new(l.width, l.height, [0, 0, 0]);
+        c.blit(&fr.rgb, w, h, 0, 0);
+        let info = EpisodeInfo { categories: [(7, "chair".to_string())].into_iter().collect(), ..Default::default() };
+        comp.goal_boxes(&mut c, &f, &info);
+        comp.agent_boxes(&mut c, &f);
+        // Target: magenta outline 2 px thick on every edge (scale 1 at 120 rows), the inside untouched.
+        for (x, y) in [(10, 30), (11, 31), (49, 60), (30, 89), (30, 30), (48, 88)] {
+            assert_eq!(c.get(x, y), TARGET_BOX, "target outline at ({x}, {y})");
+        }
+        assert_eq!(c.get(30, 60), [90, 90, 90], "inside the target box");
+        assert_ne!(c.get(9, 60), TARGET_BOX, "just left of the target box");
+        assert_ne!(c.get(51, 60), TARGET_BOX, "just right of the target box");
+        // Other detection: yellow, 1 px.
+        for (x, y) in [(60, 10), (79, 25), (70, 39)] {
+            assert_eq!(c.get(x, y), DET_BOX, "detection outline at ({x}, {y})");
+        }
+        assert_eq!(c.get(61, 25), [90, 90, 90], "a 1-pixel outline");
+        // Ground truth: green, around the instance's pixels (one pixel out, 2 px thick).
+        for (x, y) in [(99, 45), (130, 45), (115, 19), (115, 50)] {
+            assert_eq!(c.get(x, y), GOAL_BOX, "truth box at ({x}, {y})");
+        }
+        // No overlay, no agent boxes.
+        let f = step_frame(&fr, &goal_ids, None);
+        let mut c2 = Canvas::new(l.width, l.height, [0, 0, 0]);
+        c2.blit(&fr.rgb, w, h, 0, 0);
+        comp.agent_boxes(&mut c2, &f);
+        assert_eq!(c2.get(10, 30), [90, 90, 90]);
+        // A box past the frame's edge is clipped, not a panic, and its label is moved inside the RGB panel.
+        let f = step_frame(&fr, &goal_ids, Some(DebugOverlay { boxes: vec![OverlayBox { bbox: [150, 100, 400, 400], label: "x".into(), score: 1.0, target: false }], ..Default::default() }));
+        comp.agent_boxes(&mut c2, &f);
+        assert_eq!((c2.get(150, 100), c2.get(159, 105)), (DET_BOX, DET_BOX));
+        assert!((160..l.width).all(|x| (100..120).all(|y| c2.get(x, y) == [0, 0, 0])), "nothing drawn right of the RGB panel");
+        assert!((100..150).any(|x| c2.get(x, 112) == DET_BOX), "the label moved left, into the panel");
     }
 
     #[test]

@@ -1,11 +1,13 @@
 //! Episode videos and visual reports (issue 8).
 //!
 //! - [`recorder::EpisodeVideo`]: a [`FrameSink`](crate::harness::runner::FrameSink) that composes each step's
-//!   panels ([`compose`]: RGB with the goal's visible box, depth colour map, top-down map, text strip), encodes
+//!   panels ([`compose`]: RGB with the goal's visible box and the agent's detections and target
+//!   ([`DebugOverlay`](crate::harness::DebugOverlay)), depth colour map, top-down map, text strip), encodes
 //!   H.264 with OpenH264 ([`encode`]) and writes `videos/<scene>_<episode>.mp4` plus a JSON sidecar.
 //! - [`run_recorded`]: what `mcnav eval --video none|failures|all` calls per episode.
-//! - [`replay`]: re-runs an episode's recorded actions through the simulator (no agent, no VLM) and regenerates
-//!   its video; the raw frames hash to the original run's.
+//! - [`replay`]: re-runs an episode's recorded actions through the simulator, optionally shadowed by the run's
+//!   own agent (its map and overlays; the VLM from cache), and regenerates its video; the raw frames hash to the
+//!   original run's.
 //! - [`report`]: PNG plots of a run (SR/SPL per category, success vs start distance, outcomes).
 //! - [`links_markdown`]: the videos and plots section of `summary.md`.
 

@@ -1,14 +1,19 @@
-//! `mcnav replay`: rerun an episode's recorded actions through the simulator (no agent, no VLM) under the run's
-//! saved configuration, and regenerate its video. Rendering and physics are deterministic, so the raw frames hash
-//! to the original run's (checked against the original video's sidecar when there is one) and the replayed
-//! measures equal the recorded ones.
+//! `mcnav replay`: rerun an episode's recorded actions through the simulator under the run's saved configuration,
+//! and regenerate its video. Rendering and physics are deterministic, so the raw frames hash to the original
+//! run's (checked against the original video's sidecar when there is one) and the replayed measures equal the
+//! recorded ones.
+//!
+//! With a shadow agent ([`ShadowAgent`]: the run's own agent, rebuilt from its config by the caller, its VLM
+//! answering from cache or the seeded oracle), every observation is also fed to that agent, so its map, overlays
+//! and strategy are reproduced on the video; the recorded action is executed whatever it answers, and the first
+//! step where it answers differently is reported ([`Divergence`]).
 
 use super::recorder::{EpisodeVideo, VideoSidecar};
 use super::video_file_name;
 use crate::body::Action;
 use crate::harness::eval::{read_records, RunConfig};
 use crate::harness::runner::{run_episode_with, EpisodeRecord, EpisodeRun, FrameSink, Outcome, SceneWorld};
-use crate::harness::{Agent, AgentError, GoalSpec, Observation};
+use crate::harness::{Agent, AgentError, DebugOverlay, GoalSpec, Observation, RgbImage};
 use crate::render::Backend;
 use crate::simulator::SimConfig;
 use crate::task::{resolve_scene, Dataset};
@@ -45,6 +50,93 @@ impl Agent for ReplayAgent {
     }
 }
 
+/// The first step where the shadow agent did not answer the recorded action.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Divergence {
+    pub step: u32,
+    /// The action executed (the record's).
+    pub recorded: Action,
+    /// What the agent answered: an action, or its error.
+    pub agent: Result<Action, String>,
+}
+
+impl std::fmt::Display for Divergence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.agent {
+            Ok(a) => write!(f, "step {}: the agent chose {} where the run recorded {}", self.step, a.name(), self.recorded.name()),
+            Err(e) => write!(f, "step {}: the agent failed ({e}) where the run recorded {}", self.step, self.recorded.name()),
+        }
+    }
+}
+
+/// Executes the recorded actions while feeding every observation to the run's own agent (`inner`), whose events,
+/// map and overlay the video shows. Once the agent fails it is not asked again (its last map and overlay stay).
+pub struct ShadowAgent {
+    inner: Box<dyn Agent>,
+    replay: ReplayAgent,
+    pub divergence: Option<Divergence>,
+    failed: bool,
+}
+
+impl ShadowAgent {
+    pub fn new(inner: Box<dyn Agent>, rec: &EpisodeRecord) -> Result<ShadowAgent, String> {
+        Ok(ShadowAgent { inner, replay: ReplayAgent::new(rec)?, divergence: None, failed: false })
+    }
+    fn diverged(&mut self, step: u32, recorded: Action, agent: Result<Action, String>) {
+        if self.divergence.is_none() {
+            self.divergence = Some(Divergence { step, recorded, agent });
+        }
+    }
+}
+
+impl Agent for ShadowAgent {
+    fn name(&self) -> &str {
+        self.replay.name()
+    }
+    fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
+        self.replay.reset(goal)?;
+        self.divergence = None;
+        self.failed = false;
+        if let Err(e) = self.inner.reset(goal) {
+            self.failed = true;
+            let first = self.replay.actions.first().copied().unwrap_or(Action::Stop);
+            self.diverged(0, first, Err(format!("reset: {e}")));
+        }
+        Ok(())
+    }
+    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+        let a = self.replay.act(obs)?;
+        if !self.failed {
+            // A panic in the agent is its failure here, not the replay's.
+            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.inner.act(obs))) {
+                Ok(Ok(b)) if b == a => {}
+                Ok(Ok(b)) => self.diverged(obs.step, a, Ok(b)),
+                Ok(Err(e)) => {
+                    self.failed = true;
+                    self.diverged(obs.step, a, Err(e.0));
+                }
+                Err(_) => {
+                    self.failed = true;
+                    self.diverged(obs.step, a, Err("panicked".into()));
+                }
+            }
+        }
+        Ok(a)
+    }
+    fn drain_events(&mut self) -> Vec<serde_json::Value> {
+        self.inner.drain_events()
+    }
+    fn debug_map(&self) -> Option<RgbImage> {
+        self.inner.debug_map()
+    }
+    fn debug_overlay(&self) -> Option<DebugOverlay> {
+        self.inner.debug_overlay()
+    }
+}
+
+/// Builds the run's agent from its saved configuration (the CLI knows the agents; `sim` does not).
+pub type AgentBuilder<'a> = &'a dyn Fn(&RunConfig) -> Result<Box<dyn Agent>, String>;
+
 #[derive(Clone, Debug, Default)]
 pub struct ReplayOptions {
     pub run_dir: PathBuf,
@@ -70,6 +162,10 @@ pub struct ReplayReport {
     pub original: Option<VideoSidecar>,
     /// `Ok` when the replayed measures and actions equal the record's; else what differs.
     pub record_check: Result<(), String>,
+    /// Whether the run's agent shadowed the replay (its map and overlays are on the video).
+    pub shadowed: bool,
+    /// The first step where the shadow agent answered differently from the record.
+    pub divergence: Option<Divergence>,
     pub wall_s: f64,
 }
 
@@ -125,11 +221,17 @@ pub fn compare_records(orig: &EpisodeRecord, re: &EpisodeRecord) -> Result<(), S
     }
 }
 
-/// Replay one episode of a run and write its video.
-pub fn replay(o: &ReplayOptions) -> Result<ReplayReport, String> {
+/// The run's saved configuration (`RUN/config.toml`).
+pub fn read_run_config(run_dir: &std::path::Path) -> Result<RunConfig, String> {
+    let p = run_dir.join("config.toml");
+    toml::from_str(&std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+/// Replay one episode of a run and write its video. With `shadow`, the run's agent is rebuilt by it and fed
+/// every observation ([`ShadowAgent`]); without, only the recorded actions play (the harness map, no strategy).
+pub fn replay(o: &ReplayOptions, shadow: Option<AgentBuilder>) -> Result<ReplayReport, String> {
     let t0 = Instant::now();
-    let cfg_path = o.run_dir.join("config.toml");
-    let cfg: RunConfig = toml::from_str(&std::fs::read_to_string(&cfg_path).map_err(|e| format!("{}: {e}", cfg_path.display()))?).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+    let cfg = read_run_config(&o.run_dir)?;
     let recs = read_records(&o.run_dir.join("episodes.jsonl"))?;
     let rec = find_record(&recs, &o.episode)?.clone();
     let ds_path = o.episodes.clone().unwrap_or_else(|| PathBuf::from(&cfg.episodes));
@@ -142,13 +244,22 @@ pub fn replay(o: &ReplayOptions) -> Result<ReplayReport, String> {
     let sc = SimConfig { backend, navmesh_cache: o.navmesh_cache.clone(), ..Default::default() };
     let mut world = SceneWorld::new(scene, &cfg.profile, sc)?;
     let text = ep.goal_key().and_then(|k| ds.text_goals.get(&k));
-    let mut agent = ReplayAgent::new(&rec)?;
+    let mut plain = ReplayAgent::new(&rec)?;
+    let mut shadow_agent = match shadow {
+        Some(build) => Some(ShadowAgent::new(build(&cfg).map_err(|e| format!("rebuilding the run's agent '{}': {e}", cfg.agent))?, &rec)?),
+        None => None,
+    };
+    let agent: &mut dyn Agent = match shadow_agent.as_mut() {
+        Some(s) => s,
+        None => &mut plain,
+    };
     let mut video = EpisodeVideo::new(&mut world, ep, &cfg.profile, text, &rec.agent)?;
     let last = rec.num_steps;
     video.keep_frames = Some(o.stills.iter().map(|(k, _)| if *k == u32::MAX { last } else { *k }).collect());
     let interrupt = AtomicBool::new(false);
     let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed: rec.seed, interrupt: &interrupt };
-    let re = run_episode_with(&mut world, &mut agent, &run, Some(&mut video as &mut dyn FrameSink)).ok_or("interrupted")?;
+    let re = run_episode_with(&mut world, agent, &run, Some(&mut video as &mut dyn FrameSink)).ok_or("interrupted")?;
+    let divergence = shadow_agent.as_ref().and_then(|s| s.divergence.clone());
     if video.frames() == 0 {
         return Err(format!("{}: the episode has no frames ({:?}: {})", rec.key, rec.outcome, rec.error.as_deref().unwrap_or("")));
     }
@@ -164,5 +275,48 @@ pub fn replay(o: &ReplayOptions) -> Result<ReplayReport, String> {
         c.save_png(p)?;
     }
     let side = video.finish(&rec, &out, "replay")?;
-    Ok(ReplayReport { out, video: side, original, record_check, wall_s: t0.elapsed().as_secs_f64() })
+    Ok(ReplayReport { out, video: side, original, record_check, shadowed: shadow.is_some(), divergence, wall_s: t0.elapsed().as_secs_f64() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::harness::agents::ForwardAgent;
+    use crate::sensor::SensorSpec;
+
+    fn shadow(inner: Box<dyn Agent>, recorded: &[Action]) -> ShadowAgent {
+        let replay = ReplayAgent { name: "forward".into(), actions: recorded.to_vec(), next: 0 };
+        ShadowAgent { inner, replay, divergence: None, failed: false }
+    }
+
+    fn run(a: &mut ShadowAgent, steps: u32) -> Vec<Result<Action, String>> {
+        let sensor = SensorSpec { width: 4, height: 2, ..SensorSpec::default() };
+        let (rgb, depth) = (vec![0u8; 24], vec![1.0f32; 8]);
+        a.reset(&GoalSpec::default()).unwrap();
+        (0..steps)
+            .map(|step| {
+                let obs = Observation { step, sensor: &sensor, width: 4, height: 2, rgb: &rgb, depth: &depth, pose: Default::default(), collided: false, oracle: None };
+                a.act(&obs).map_err(|e| e.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shadow_executes_the_record_and_reports_the_first_divergence() {
+        let (f, l) = (Action::MoveForward, Action::TurnLeft);
+        // Agrees throughout.
+        let mut a = shadow(Box::new(ForwardAgent), &[f, f, f]);
+        assert_eq!(run(&mut a, 3), vec![Ok(f), Ok(f), Ok(f)]);
+        assert_eq!(a.divergence, None);
+        // Differs at steps 1 and 3: the recorded actions are executed, step 1 is reported.
+        let mut a = shadow(Box::new(ForwardAgent), &[f, l, f, l]);
+        assert_eq!(run(&mut a, 4), vec![Ok(f), Ok(l), Ok(f), Ok(l)]);
+        assert_eq!(a.divergence, Some(Divergence { step: 1, recorded: l, agent: Ok(f) }));
+        assert!(a.divergence.as_ref().unwrap().to_string().contains("step 1: the agent chose move_forward where the run recorded turn_left"), "{}", a.divergence.unwrap());
+        // Past the record: the replay's error, as when the original agent failed there.
+        let mut a = shadow(Box::new(ForwardAgent), &[f]);
+        let r = run(&mut a, 2);
+        assert_eq!(r[0], Ok(f));
+        assert!(r[1].as_ref().is_err_and(|e| e.contains("no more actions")), "{r:?}");
+    }
 }
