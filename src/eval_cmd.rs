@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 static INTERRUPT: AtomicBool = AtomicBool::new(false);
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct EvalArgs {
     /// Bundled profile name (`mcnav profiles`) or a TOML file.
     #[arg(long)]
@@ -80,6 +80,20 @@ pub fn make_agent(name: &str, profile: &Profile) -> Result<Box<dyn Agent>, Strin
 }
 
 pub fn eval(a: EvalArgs) -> Result<()> {
+    let s = run_eval(&a)?;
+    if !a.quiet {
+        print!("{}", sim::harness::eval::summary_markdown(&s));
+    }
+    Ok(())
+}
+
+/// Whether Ctrl-C stopped the last [`run_eval`].
+pub fn interrupted() -> bool {
+    INTERRUPT.load(Ordering::SeqCst)
+}
+
+/// Run (or resume) one evaluation and return its summary.
+pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
     let mut overrides = a.overrides.clone();
     if !a.vlm.is_empty() && a.agent != "mcnav" {
         bail!("the --vlm… flags configure the full agent's VLM: they need --agent mcnav (got '{}')", a.agent);
@@ -161,10 +175,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     if INTERRUPT.load(Ordering::SeqCst) {
         eprintln!("interrupted: rerun the same command to resume {}", a.out.display());
     }
-    if !a.quiet {
-        print!("{}", sim::harness::eval::summary_markdown(&s));
-    }
-    Ok(())
+    Ok(s)
 }
 
 pub fn merge_cmd(runs: &[PathBuf], out: &PathBuf) -> Result<()> {

@@ -1,5 +1,6 @@
 //! `mcnav`: command-line glue over the `sim` and `agent` crates.
 
+mod ablate_cmd;
 mod agents;
 mod cli_util;
 mod eval_cmd;
@@ -115,6 +116,14 @@ enum Cmd {
     },
     /// Evaluate an agent on a dataset under a profile; writes results/RUN/ (resumable).
     Eval(eval_cmd::EvalArgs),
+    /// The paper's ablations (Table 2 rows a–f, Table 3 threshold pairs) with the full agent: one eval run per
+    /// experiment in OUT/<exp>/, then OUT/ablation.md beside the paper's numbers.
+    Ablate(ablate_cmd::AblateArgs),
+    /// Calibrate agent thresholds on a dataset.
+    Calibrate {
+        #[command(subcommand)]
+        cmd: CalibrateCmd,
+    },
     /// Combine shard runs (`--shard I/N`) into one run; refuses mismatched configs.
     Merge {
         runs: Vec<PathBuf>,
@@ -199,6 +208,35 @@ enum ScenesCmd {
 enum EpisodesCmd {
     /// Generate ON / IIN / TN episodes for a scene set in Habitat's formats.
     Generate(eval_cmd::GenerateArgs),
+}
+
+#[derive(Subcommand)]
+enum CalibrateCmd {
+    /// IIN keypoint thresholds: match each episode's goal image against views of the goal instance (positives)
+    /// and of the other instances of its category (negatives); print the inlier distributions and the
+    /// accept/reject counts they give (`agent::calibrate`).
+    IinKeypoints {
+        #[arg(long, default_value = "episodes/iin/val")]
+        episodes: PathBuf,
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        #[arg(long, default_value = "mcnav-iin")]
+        profile: String,
+        /// Views per instance.
+        #[arg(long, default_value_t = 3)]
+        views: usize,
+        /// Largest share of negative views the accept threshold may let through.
+        #[arg(long, default_value_t = 0.05)]
+        max_fpr: f64,
+        /// Largest share of positive views the reject threshold may turn down.
+        #[arg(long, default_value_t = 0.2)]
+        max_fnr: f64,
+        /// Write every pair and the result as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[arg(long, default_value = "auto")]
+        backend: Backend,
+    },
 }
 
 #[derive(Subcommand)]
@@ -369,6 +407,10 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Cmd::Eval(a) => eval_cmd::eval(a)?,
+        Cmd::Ablate(a) => ablate_cmd::ablate(a)?,
+        Cmd::Calibrate { cmd: CalibrateCmd::IinKeypoints { episodes, scenes, profile, views, max_fpr, max_fnr, json, backend } } => {
+            calibrate_iin(&episodes, &scenes, &profile, views, max_fpr, max_fnr, json.as_deref(), backend)?
+        }
         Cmd::Merge { runs, out } => eval_cmd::merge_cmd(&runs, &out)?,
         Cmd::Profiles => eval_cmd::profiles(),
         Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
@@ -449,5 +491,29 @@ fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, render: &RenderOp
     println!("steps: {steps}  collisions: {collisions}  seconds: {secs:.3}");
     println!("physics_ms_per_step: {:.3}  render_readback_ms_per_step: {:.3}", 1e3 * t_phys / steps as f64, 1e3 * t_render / steps as f64);
     println!("steps_per_s={:.1}", steps as f64 / secs);
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn calibrate_iin(episodes: &std::path::Path, scenes: &std::path::Path, profile: &str, views: usize, max_fpr: f64, max_fnr: f64, json: Option<&std::path::Path>, backend: Backend) -> Result<()> {
+    use agent::calibrate::{calibrate_iin, percentiles, Options};
+    let profile = sim::task::Profile::resolve(profile, &[]).map_err(anyhow::Error::msg)?;
+    let cfg = agents::agent_config(&profile).map_err(anyhow::Error::msg)?;
+    let sim = sim::simulator::SimConfig { backend, navmesh_cache: cli_util::navmesh_cache_dir(), ..Default::default() };
+    let o = Options { profile: &profile, keypoints: cfg.goal.keypoints.clone(), views_per_instance: views.max(1), max_fpr, max_fnr, sim };
+    let c = calibrate_iin(episodes, scenes, &o, &|m| eprintln!("{m}")).map_err(anyhow::Error::msg)?;
+    let qs = [0.1, 0.25, 0.5, 0.75, 0.9, 1.0];
+    let pos: Vec<usize> = c.pairs.iter().filter(|p| p.positive).map(|p| p.inliers).collect();
+    let neg: Vec<usize> = c.pairs.iter().filter(|p| !p.positive).map(|p| p.inliers).collect();
+    println!("inliers            p10 p25 p50 p75 p90 max");
+    println!("positives ({:>4})  {:?}", c.positives, percentiles(&pos, &qs));
+    println!("negatives ({:>4})  {:?}", c.negatives, percentiles(&neg, &qs));
+    println!("AUC {:.3}", c.auc);
+    println!("accept_inliers={} (TPR {:.2}, FPR {:.2} at max_fpr {max_fpr})", c.accept_inliers, c.tpr_at_accept, c.fpr_at_accept);
+    println!("reject_inliers={} (positives below it: {:.2}, max_fnr {max_fnr})", c.reject_inliers, c.fnr_at_reject);
+    println!("current config: accept_inliers={} reject_inliers={}", cfg.goal.keypoints.accept_inliers, cfg.goal.keypoints.reject_inliers);
+    if let Some(p) = json {
+        std::fs::write(p, serde_json::to_string_pretty(&c)?)?;
+    }
     Ok(())
 }

@@ -244,3 +244,54 @@ fn eval_offline_with_an_empty_cache_misses_without_network() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("need --agent mcnav"), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `mcnav ablate` runs each chosen experiment as an eval run with the paper's switches and thresholds, and writes
+/// the table beside the paper's numbers.
+#[test]
+fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("abl");
+    let args = [
+        "ablate", "--profile", "mcnav-on", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t2a,t2f,t3a,t3c", "--limit", "1",
+        "--set", "oracle.sensor=true", "--set", "max_episode_steps=30", "--set", "sensor.width=160", "--set", "sensor.height=120",
+    ];
+    let o = mcnav(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("ablation.md")).unwrap();
+    for needle in ["## Table 2", "## Table 3", "| a |", "| f |", "55.8", "61.4", "τ_rev=0.5, τ_ree=0.3", "54.3", "60.1"] {
+        assert!(md.contains(needle), "{needle} missing:\n{md}");
+    }
+    let cfg = |run: &str| std::fs::read_to_string(out.join(run).join("config.toml")).unwrap();
+    let (a, f, t3a) = (cfg("t2a"), cfg("t2f"), cfg("t3a"));
+    assert!(a.contains("cmap = false") && a.contains("dc = false"), "{a}");
+    assert!(f.contains("cmap = true") && f.contains("dc = true"), "{f}");
+    assert!(t3a.contains("tau_rev = 0.5") && t3a.contains("tau_ree = 0.3") && t3a.contains("dc = false") && t3a.contains("mgr = true"), "{t3a}");
+    assert!(out.join("t2c/episodes.jsonl").is_file(), "Table 3 row c runs as (and reuses) Table 2 row c");
+    assert!(!out.join("t3c").exists());
+    let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("ablation.json")).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 4);
+    assert!(rows.as_array().unwrap().iter().all(|r| r["episodes"] == 1), "{rows}");
+    // Unknown experiment names are refused.
+    let o = mcnav(&["ablate", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t9z"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown experiment"));
+}
+
+/// `agent::calibrate` on generated IIN episodes in the bundled flat (three chairs): the goal chair's views are
+/// positives, the other chairs' views negatives, and the thresholds come out ordered.
+#[test]
+fn iin_keypoint_calibration_on_generated_episodes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("iin/val");
+    let scenes = [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
+    let opts = GenerateOptions { task: TaskKind::Iin, per_scene: 3, seed: 5, categories: vec!["chair".into()], ..Default::default() };
+    let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
+    ds.save(&out).unwrap();
+    let profile = Profile::resolve("mcnav-iin", &["sensor.width=320".into(), "sensor.height=240".into()]).unwrap();
+    let o = agent::calibrate::Options { profile: &profile, keypoints: Default::default(), views_per_instance: 2, max_fpr: 0.05, max_fnr: 0.2, sim: Default::default() };
+    let c = agent::calibrate::calibrate_iin(&out, &Path::new(ROOT).join("scenes"), &o, &|_| {}).unwrap();
+    assert!(c.positives > 0 && c.negatives > 0, "{} positives, {} negatives", c.positives, c.negatives);
+    assert!(c.pairs.iter().all(|p| p.positive == (p.view_instance == p.goal_instance)));
+    assert!(c.pairs.iter().all(|p| (0.5..=3.0).contains(&p.distance_m) && p.coverage >= 0.01 && p.inliers <= p.matches));
+    assert!(c.reject_inliers <= c.accept_inliers && c.fpr_at_accept <= 0.05 && (0.0..=1.0).contains(&c.auc));
+}

@@ -12,6 +12,7 @@ pub mod perception;
 pub mod planning;
 pub mod policy;
 pub mod bench;
+pub mod calibrate;
 pub mod vlm;
 pub mod memory;
 pub mod mcnav;

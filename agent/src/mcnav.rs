@@ -824,6 +824,9 @@ impl Agent for Mcnav {
         "mcnav"
     }
 
+    fn failure_reason(&self, events: &[Value], success: bool, goal_ids: &[u32]) -> Option<String> {
+        failure_reason(events, success, Some(goal_ids)).map(str::to_string)
+    }
     fn debug_map(&self) -> Option<sim::harness::RgbImage> {
         Some(self.base.map_image_marked(&self.video_marks().0))
     }

@@ -644,6 +644,11 @@ impl Agent for McnavBase {
     fn name(&self) -> &str {
         "mcnav-base"
     }
+    /// The same derivation as the full agent's ([`crate::mcnav::failure_reason`]): the base emits the same
+    /// detection, rejection and stop events.
+    fn failure_reason(&self, events: &[Value], success: bool, goal_ids: &[u32]) -> Option<String> {
+        crate::mcnav::failure_reason(events, success, Some(goal_ids)).map(str::to_string)
+    }
 
     fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
         let base = self.cfg.map.semantic_categories.clone();

@@ -106,6 +106,9 @@ pub struct Summary {
     pub per_category: BTreeMap<String, Aggregate>,
     pub per_scene: BTreeMap<String, Aggregate>,
     pub outcomes: BTreeMap<String, usize>,
+    /// Failed episodes by their record's `failure_reason` (`unknown` when the agent gave none).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub failure_reasons: BTreeMap<String, usize>,
     pub backends: BTreeMap<String, String>,
     /// [`EvalOptions::backend_stats`] as of the end of the invocation that wrote this summary (they count that
     /// invocation's calls only: a resumed run's figures cover the episodes it ran).
@@ -142,7 +145,11 @@ pub fn summarize(cfg: &RunConfig, recs: &[EpisodeRecord]) -> Summary {
     let mut by_cat: BTreeMap<String, Vec<&EpisodeRecord>> = BTreeMap::new();
     let mut by_scene: BTreeMap<String, Vec<&EpisodeRecord>> = BTreeMap::new();
     let mut outcomes = BTreeMap::new();
+    let mut failure_reasons = BTreeMap::new();
     for r in recs {
+        if r.success <= 0.0 {
+            *failure_reasons.entry(r.failure_reason.clone().unwrap_or_else(|| "unknown".into())).or_insert(0) += 1;
+        }
         by_cat.entry(r.object_category.clone()).or_default().push(r);
         by_scene.entry(r.key.split(':').next().unwrap_or("").to_string()).or_default().push(r);
         *outcomes.entry(serde_json::to_value(r.outcome).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()).or_insert(0) += 1;
@@ -155,6 +162,7 @@ pub fn summarize(cfg: &RunConfig, recs: &[EpisodeRecord]) -> Summary {
         per_category: by_cat.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
         per_scene: by_scene.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
         outcomes,
+        failure_reasons,
         backends: cfg.backends.clone(),
         backend_stats: BTreeMap::new(),
     }
@@ -192,6 +200,12 @@ pub fn summary_markdown(s: &Summary) -> String {
     md.push_str("\n| outcome | episodes |\n|---|---|\n");
     for (o, n) in &s.outcomes {
         md.push_str(&format!("| {o} | {n} |\n"));
+    }
+    if !s.failure_reasons.is_empty() {
+        md.push_str("\n| failure reason | episodes |\n|---|---|\n");
+        for (o, n) in &s.failure_reasons {
+            md.push_str(&format!("| {o} | {n} |\n"));
+        }
     }
     for (k, v) in &s.backend_stats {
         if let Some(line) = v.get("line").and_then(|l| l.as_str()) {

@@ -188,6 +188,13 @@ pub trait Agent: Send {
     fn drain_events(&mut self) -> Vec<serde_json::Value> {
         Vec::new()
     }
+    /// Why an episode failed, from its recorded events, once it has ended (`None` on success or when the agent
+    /// cannot tell). `goal_ids` are the episode's goal instances, which the evaluator knows and the agent did
+    /// not. Goes into the record's `failure_reason` and is counted in `summary.md`.
+    fn failure_reason(&self, events: &[serde_json::Value], success: bool, goal_ids: &[u32]) -> Option<String> {
+        let _ = (events, success, goal_ids);
+        None
+    }
     /// The agent's top-down map for episode videos (obstacles, explored area, frontiers, nodes, goal), drawn as
     /// it likes; asked once a step only while a video is recorded. `None`: the video draws the harness map.
     fn debug_map(&self) -> Option<RgbImage> {

@@ -67,6 +67,9 @@ pub struct EpisodeRecord {
     /// The agent's decisions and diagnostics, in order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<serde_json::Value>,
+    /// [`Agent::failure_reason`] of a failed episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure_reason: Option<String>,
 }
 
 impl EpisodeRecord {
@@ -94,6 +97,7 @@ impl EpisodeRecord {
             actions: String::new(),
             error: None,
             events: Vec::new(),
+            failure_reason: None,
         }
     }
 }
@@ -461,6 +465,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut dyn Agent, run: &Epi
     rec.num_steps = m.num_steps;
     rec.collisions = m.collisions;
     rec.stop_called = m.stop_called;
+    rec.failure_reason = agent.failure_reason(&rec.events, m.success > 0.0, &goal_ids);
     Some(rec)
 }
 

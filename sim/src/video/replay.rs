@@ -132,6 +132,9 @@ impl Agent for ShadowAgent {
     fn debug_overlay(&self) -> Option<DebugOverlay> {
         self.inner.debug_overlay()
     }
+    fn failure_reason(&self, events: &[serde_json::Value], success: bool, goal_ids: &[u32]) -> Option<String> {
+        self.inner.failure_reason(events, success, goal_ids)
+    }
 }
 
 /// Builds the run's agent from its saved configuration (the CLI knows the agents; `sim` does not).

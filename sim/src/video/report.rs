@@ -205,6 +205,7 @@ mod tests {
             stop_called: true,
             actions: "110".into(),
             error: None,
+            failure_reason: None,
             events: vec![],
         }
     }
