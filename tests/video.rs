@@ -162,6 +162,8 @@ fn replay_with_the_runs_agent_reproduces_its_map_and_overlays() {
     let count = |col: [u8; 3]| (l.map.x as u32..l.map.x as u32 + l.map.w).flat_map(|x| (0..l.map.h).map(move |y| (x, y))).filter(|&(x, y)| png.get_pixel(x, y).0 == col).count();
     assert!(count(agent::policy::map_colours::FRONTIER_CENTROID) > 0, "red frontier centroids on the agent map");
     assert!(count(agent::policy::map_colours::TRAJECTORY) > 0, "cyan trajectory on the agent map");
+    // The agent gives its map's frame, so the truth is drawn on it and named in its legend.
+    assert!(count(sim::video::compose::TRUTH_VIEW) >= 49, "the goal view points' legend swatch on the agent map");
 
     let plain = tmp.path().join("plain.mp4");
     let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", plain.to_str().unwrap(), "--no-agent"]);

@@ -831,7 +831,8 @@ impl Agent for Mcnav {
         Some(self.base.map_image_marked(&self.video_marks().0))
     }
 
-    /// The base's detections and map legend, plus the cognitive map's node labels; while a temporary goal
+    /// The base's detections, map legend and map frame (its image is the base's, marked), plus the cognitive
+    /// map's node labels; while a temporary goal
     /// (re-validation / re-exploration) overrides the base, it is the target and no detection box is.
     fn debug_overlay(&self) -> Option<sim::harness::DebugOverlay> {
         let mut o = self.base.overlay();

@@ -33,7 +33,7 @@ use crate::perception::keypoints::{self, Features, Gray};
 use crate::perception::{build_detector, Detection, Detector};
 use crate::planning::{action_toward, wrap_angle, yaw_of, Planner};
 use glam::Vec2;
-use sim::harness::{DebugOverlay, OverlayBox};
+use sim::harness::{DebugOverlay, MapFrame, OverlayBox};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
@@ -830,13 +830,19 @@ impl McnavBase {
         if self.map.explored_box.is_empty() { crate::mapping::CellBox { r0: 350, c0: 350, r1: 370, c1: 370 } } else { self.map.explored_box }.expand(10, self.map.size)
     }
 
+    /// How [`map_image`](Self::map_image)'s pixels relate to the episode frame: one pixel a cell, +x right, +z
+    /// down, the origin at the centre cell's corner (the map's cell (size/2, size/2) starts at frame (0, 0)).
+    pub fn map_frame(&self) -> MapFrame {
+        let b = self.map_box();
+        let (h, k) = ((self.map.size / 2) as f32, 1.0 / self.res());
+        MapFrame { origin_px: [h - b.c0 as f32, h - b.r0 as f32], px_per_m_x: [k, 0.0], px_per_m_z: [0.0, k] }
+    }
+
     /// Where episode-frame (x, z) falls in [`map_image`](Self::map_image) (pixel x, y; fractional); `None`
     /// outside the image.
     pub fn map_pixel(&self, xz: Vec2) -> Option<[f32; 2]> {
         let b = self.map_box();
-        let h = (self.map.size / 2) as f32;
-        let (r, c) = (xz.y / self.res() + h, xz.x / self.res() + h);
-        let (x, y) = (c - b.c0 as f32, r - b.r0 as f32);
+        let [x, y] = self.map_frame().pixel(xz.x, xz.y);
         (x >= 0.0 && y >= 0.0 && x < b.cols() as f32 && y < b.rows() as f32).then_some([x, y])
     }
 
@@ -943,8 +949,9 @@ impl McnavBase {
         .collect()
     }
 
-    /// This step's detections (the pursued candidate's marked as the target) and a line on what the policy is
-    /// doing, for the video ([`Agent::debug_overlay`]).
+    /// This step's detections (the pursued candidate's marked as the target), a line on what the policy is
+    /// doing and the map image's [`map_frame`](Self::map_frame) (so the video draws the episode's goals and view
+    /// points on it), for the video ([`Agent::debug_overlay`]).
     pub fn overlay(&self) -> DebugOverlay {
         let boxes = self
             .frame_dets
@@ -970,7 +977,7 @@ impl McnavBase {
         } else {
             format!("no target ({} candidates)", self.candidates.len())
         };
-        DebugOverlay { boxes, text: Some(text), map_labels: Vec::new(), map_legend: Self::map_legend() }
+        DebugOverlay { boxes, text: Some(text), map_labels: Vec::new(), map_legend: Self::map_legend(), map_frame: Some(self.map_frame()) }
     }
 }
 
@@ -1152,6 +1159,33 @@ mod overlay_tests {
         let i = ((my as u32 * img.width + mx as u32) * 3) as usize;
         assert_eq!(&img.rgb[i..i + 3], &map_colours::NODE);
         assert_eq!(a.map_pixel(Vec2::new(100.0, 0.0)), None);
+    }
+
+    #[test]
+    fn overlay_map_frame_puts_episode_frame_points_on_their_map_cells() {
+        let a = agent_in_front_of_a_wall(1);
+        let mf = a.overlay().map_frame.expect("the base gives its map's frame");
+        let img = a.map_image();
+        let (b, res) = (a.map_box(), a.res());
+        assert_eq!((mf.px_per_m_x, mf.px_per_m_z), ([1.0 / res, 0.0], [0.0, 1.0 / res]), "north up, one pixel a cell");
+        // The start (the frame's origin) is the agent's cell, yellow.
+        let [x, y] = mf.pixel(0.0, 0.0);
+        let i = ((y as u32 * img.width + x as u32) * 3) as usize;
+        assert_eq!(&img.rgb[i..i + 3], &map_colours::AGENT);
+        // A point lands in the pixel of the map cell that holds it, where a mark drawn there is.
+        for p in [Vec2::new(0.4, -1.0), Vec2::new(-0.73, 0.31), Vec2::new(0.12, -0.58)] {
+            let (r, c) = a.map.cell_of(p.x, p.y);
+            let [x, y] = mf.pixel(p.x, p.y);
+            assert_eq!((x.floor() as i32, y.floor() as i32), (c - b.c0, r - b.r0), "{p}");
+            let img = a.map_image_marked(&[MapMark { xz: p, colour: map_colours::NODE, radius_cells: 0.5 }]);
+            let i = ((y as u32 * img.width + x as u32) * 3) as usize;
+            assert_eq!(&img.rgb[i..i + 3], &map_colours::NODE, "{p}");
+        }
+        // The frame follows the image as the explored box grows: after more steps the origin moves with it.
+        let a2 = agent_in_front_of_a_wall(6);
+        let b2 = a2.map_box();
+        let mf2 = a2.overlay().map_frame.unwrap();
+        assert_eq!([mf2.origin_px[0] - mf.origin_px[0], mf2.origin_px[1] - mf.origin_px[1]], [(b.c0 - b2.c0) as f32, (b.r0 - b2.r0) as f32]);
     }
 
     #[test]

@@ -90,6 +90,33 @@ pub struct DebugOverlay {
     pub map_labels: Vec<MapLabel>,
     /// The colours of the map image and what they mean.
     pub map_legend: Vec<([u8; 3], String)>,
+    /// How the map image's pixels relate to the observation frame ([`AgentPose`]); with it the video draws the
+    /// episode's ground-truth goals and view points on the agent's map. `None`: no truth on the agent's map.
+    pub map_frame: Option<MapFrame>,
+}
+
+/// Where the episode frame ([`AgentPose`]: x right, −z forward of the start) lies on the agent's map image
+/// ([`Agent::debug_map`]): an affine map from frame (x, z) in metres to image pixels (x right, y down,
+/// fractional; pixel `i` spans `[i, i + 1)`). Any rotation or flip is expressible; a north-up map with one
+/// pixel a cell of `r` metres has `px_per_m_x = [1/r, 0]`, `px_per_m_z = [0, 1/r]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MapFrame {
+    /// Image pixel of the frame's origin (the episode's start position).
+    pub origin_px: [f32; 2],
+    /// Image pixels moved per metre along the frame's +x.
+    pub px_per_m_x: [f32; 2],
+    /// Image pixels moved per metre along the frame's +z (backward of the start).
+    pub px_per_m_z: [f32; 2],
+}
+
+impl MapFrame {
+    /// The image pixel of episode-frame `(x, z)`.
+    pub fn pixel(&self, x: f32, z: f32) -> [f32; 2] {
+        [
+            self.origin_px[0] + x * self.px_per_m_x[0] + z * self.px_per_m_z[0],
+            self.origin_px[1] + x * self.px_per_m_x[1] + z * self.px_per_m_z[1],
+        ]
+    }
 }
 
 /// What the agent is told at reset.

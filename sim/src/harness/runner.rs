@@ -241,17 +241,26 @@ fn wrap(a: f32) -> f32 {
 }
 
 /// The episode frame: start position at the origin, start heading along −Z.
-struct EpisodeFrame {
+/// The episode frame ([`AgentPose`]) in the world: the start position (placed on the floor) is its origin and
+/// the start heading its −z. Observations' poses and the oracle's instances are given in it.
+#[derive(Clone, Copy, Debug)]
+pub struct EpisodeFrame {
     origin: Vec3,
     inv_rot: Quat,
     yaw0: f32,
 }
 
 impl EpisodeFrame {
-    fn point(&self, p: Vec3) -> Vec3 {
+    /// The frame of an episode starting at `origin` (the body's placed start position) with heading `start_yaw`.
+    pub fn new(origin: Vec3, start_yaw: f32) -> EpisodeFrame {
+        EpisodeFrame { origin, inv_rot: Quat::from_rotation_y(-start_yaw), yaw0: start_yaw }
+    }
+    /// A world point in the episode frame.
+    pub fn point(&self, p: Vec3) -> Vec3 {
         self.inv_rot * (p - self.origin)
     }
-    fn pose(&self, s: &BodyState) -> AgentPose {
+    /// A body's pose in the episode frame, as observations give it.
+    pub fn pose(&self, s: &BodyState) -> AgentPose {
         AgentPose { position: self.point(s.position), yaw_rad: wrap(s.yaw_rad - self.yaw0), pitch_rad: s.pitch_rad }
     }
     fn instance(&self, i: &OracleInstance) -> OracleInstance {
@@ -333,7 +342,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut dyn Agent, run: &Epi
     // Reset: place the body, measure d₀ live (habitat-lab's SPL does not read info.geodesic_distance).
     world.sim.set_state(ep.start_position(), ep.start_yaw());
     let start = world.sim.state.position;
-    let frame = EpisodeFrame { origin: start, inv_rot: Quat::from_rotation_y(-ep.start_yaw()), yaw0: ep.start_yaw() };
+    let frame = EpisodeFrame::new(start, ep.start_yaw());
     let targets = ep.goal_targets(profile.measures.distance_to);
     let nav = match world.sim.navmesh() {
         Ok(n) => n.clone(),

@@ -13,7 +13,7 @@
 use super::canvas::{text_width, turbo_lut, wrap, Canvas, Rgb, GLYPH};
 use super::map::{HarnessMap, LEGEND};
 use crate::harness::runner::{Outcome, StepFrame};
-use crate::harness::RgbImage;
+use crate::harness::{MapFrame, RgbImage};
 
 /// Where each panel sits, in pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,6 +77,11 @@ pub struct EpisodeInfo {
     pub categories: std::collections::HashMap<u32, String>,
     /// IIN: the goal image, drawn at the strip's right end.
     pub goal_image: Option<RgbImage>,
+    /// The episode's goal positions in the episode frame (x, z; [`crate::harness::AgentPose`]'s frame), on the
+    /// start floor: drawn on the agent's map when its overlay gives a [`MapFrame`].
+    pub truth_goals: Vec<glam::Vec2>,
+    /// The goals' view points, likewise.
+    pub truth_view_points: Vec<glam::Vec2>,
 }
 
 /// Ground-truth goal instances (from the instance-id buffer).
@@ -87,9 +92,17 @@ pub const DET_BOX: Rgb = [255, 215, 40];
 pub const TARGET_BOX: Rgb = [255, 60, 220];
 /// The RGB panel's legend.
 pub const RGB_LEGEND: [(Rgb, &str); 3] = [(GOAL_BOX, "goal (truth)"), (DET_BOX, "detection"), (TARGET_BOX, "target")];
+/// The episode's goal positions on the agent's map (a white-outlined cross; the RGB panel's truth green).
+pub const TRUTH_GOAL: Rgb = GOAL_BOX;
+/// The goals' view points on the agent's map (small dots; habitat's lie on a dense grid around each goal).
+pub const TRUTH_VIEW: Rgb = [0, 160, 120];
+/// What the compositor adds to the agent's map legend when it draws the truth.
+pub const TRUTH_LEGEND: [(Rgb, &str); 2] = [(TRUTH_GOAL, "goal (truth, cross)"), (TRUTH_VIEW, "goal view points")];
 /// Far end of the depth colour map (metres), whatever the sensor's range.
 pub const DEPTH_DISPLAY_MAX_M: f32 = 10.0;
 const WHITE: Rgb = [235, 235, 235];
+/// Behind the panels where they leave room.
+const PANEL_BG: Rgb = [12, 12, 16];
 const GREY: Rgb = [150, 150, 160];
 
 /// Draws frames; keeps the depth colour table.
@@ -114,6 +127,41 @@ fn outcome_text(o: Outcome) -> (&'static str, Rgb) {
     }
 }
 
+/// Where the agent map's legend goes (its top-left corner): the corner of the panel `m` where it hides the
+/// least of the map — the fewest pixels that differ from the map image's commonest colour (its unknown space)
+/// and from the panel's background — among bottom right (preferred on a tie), bottom left and top right (the
+/// title is top left).
+fn legend_corner(c: &Canvas, m: Rect, s: i32, img: &RgbImage, legend: &[(Rgb, &str)]) -> (i32, i32) {
+    let lh = legend.len() as i32 * (GLYPH as i32 + 2);
+    let lw = legend.iter().map(|(_, n)| text_width(n, 1) as i32).max().unwrap_or(0) + 11;
+    let pad = 4 * s;
+    let (xr, xl) = (m.x + m.w as i32 - 16 - lw, m.x + pad);
+    let (yb, yt) = (m.y + m.h as i32 - pad - lh, m.y + pad);
+    let mut counts = std::collections::BTreeMap::<Rgb, u32>::new();
+    for p in img.rgb.chunks_exact(3).step_by(7) {
+        *counts.entry([p[0], p[1], p[2]]).or_default() += 1;
+    }
+    let common = counts.iter().max_by_key(|&(col, n)| (*n, std::cmp::Reverse(*col))).map(|(col, _)| *col);
+    let busy = |x: i32, y: i32| {
+        let mut n = 0;
+        for py in (y.max(m.y)..(y + lh).min(m.y + m.h as i32)).step_by(2) {
+            for px in (x.max(m.x)..(x + lw).min(m.x + m.w as i32)).step_by(2) {
+                let col = c.get(px as u32, py as u32);
+                n += (Some(col) != common && col != PANEL_BG) as u32;
+            }
+        }
+        n
+    };
+    let mut best = ((xr, yb), busy(xr, yb));
+    for at in [(xl, yb), (xr, yt)] {
+        let b = busy(at.0, at.1);
+        if b < best.1 {
+            best = (at, b);
+        }
+    }
+    best.0
+}
+
 impl Compositor {
     pub fn new(obs_w: u32, obs_h: u32) -> Compositor {
         Compositor { layout: Layout::new(obs_w, obs_h), lut: turbo_lut() }
@@ -123,7 +171,7 @@ impl Compositor {
     pub fn compose(&self, c: &mut Canvas, f: &StepFrame, info: &EpisodeInfo, map: &HarnessMap, strategy: Option<&str>) {
         let l = &self.layout;
         let s = l.scale;
-        let bg = [12, 12, 16];
+        let bg = PANEL_BG;
         // Backgrounds only where the panels below do not cover every pixel.
         for r in [l.map, l.text] {
             c.fill_rect(r.x, r.y, r.w as i32, r.h as i32, bg);
@@ -166,13 +214,17 @@ impl Compositor {
                         let (x, y) = (ox as f32 + lb.xy[0] * k, oy as f32 + lb.xy[1] * k);
                         c.label(x as i32 + 4, y as i32 - 4, &lb.text, 1, lb.colour);
                     }
-                    let mut ly = m.y + m.h as i32 - 4 * s as i32 - (o.map_legend.len() as i32) * (GLYPH as i32 + 2);
-                    for (col, name) in &o.map_legend {
-                        let lx = m.x + m.w as i32 - text_width(name, 1) as i32 - 16;
+                    let mut legend: Vec<(Rgb, &str)> = o.map_legend.iter().map(|(c, n)| (*c, n.as_str())).collect();
+                    if let Some(mf) = &o.map_frame {
+                        self.truth_on_agent_map(c, info, mf, (ox as f32, oy as f32), k);
+                        legend.extend(TRUTH_LEGEND);
+                    }
+                    let (bx, mut ly) = legend_corner(c, m, s as i32, img, &legend);
+                    for (col, name) in legend {
                         // A grey rim, so black (obstacles) shows too.
-                        c.fill_rect(lx - 11, ly - 1, 9, 9, [120, 120, 130]);
-                        c.fill_rect(lx - 10, ly, 7, 7, *col);
-                        c.label(lx, ly, name, 1, WHITE);
+                        c.fill_rect(bx, ly - 1, 9, 9, [120, 120, 130]);
+                        c.fill_rect(bx + 1, ly, 7, 7, col);
+                        c.label(bx + 11, ly, name, 1, WHITE);
                         ly += GLYPH as i32 + 2;
                     }
                 }
@@ -195,6 +247,41 @@ impl Compositor {
         c.fill_rect(0, l.rgb.h as i32, l.width as i32, 1, [60, 60, 70]);
         c.fill_rect(l.text.x, l.text.y, 1, l.text.h as i32, [60, 60, 70]);
         self.text_strip(c, f, info, strategy);
+    }
+
+    /// The episode's goals (white-outlined crosses) and view points (dots) on the agent's map, drawn at the map
+    /// image's panel scale `k` with its top-left at `origin`, through the agent's [`MapFrame`]; clipped to the
+    /// map panel.
+    fn truth_on_agent_map(&self, c: &mut Canvas, info: &EpisodeInfo, mf: &MapFrame, origin: (f32, f32), k: f32) {
+        let m = self.layout.map;
+        let s = self.layout.scale as i32;
+        let mut fill = |x: i32, y: i32, w: i32, h: i32, col: Rgb| {
+            let (x0, y0) = (x.max(m.x), y.max(m.y));
+            let (x1, y1) = ((x + w).min(m.x + m.w as i32), (y + h).min(m.y + m.h as i32));
+            if x1 > x0 && y1 > y0 {
+                c.fill_rect(x0, y0, x1 - x0, y1 - y0, col);
+            }
+        };
+        let at = |p: &glam::Vec2| {
+            let [u, v] = mf.pixel(p.x, p.y);
+            ((origin.0 + u * k).floor() as i32, (origin.1 + v * k).floor() as i32)
+        };
+        for p in &info.truth_view_points {
+            let (x, y) = at(p);
+            fill(x - s / 2, y - s / 2, s + 1, s + 1, TRUTH_VIEW);
+        }
+        // Crosses: arms 5s long either side, 2s + 1 wide, over a white rim one pixel wider all round.
+        let (a, t) = (5 * s, s);
+        for p in &info.truth_goals {
+            let (x, y) = at(p);
+            fill(x - a - 1, y - t - 1, 2 * a + 3, 2 * t + 3, WHITE);
+            fill(x - t - 1, y - a - 1, 2 * t + 3, 2 * a + 3, WHITE);
+        }
+        for p in &info.truth_goals {
+            let (x, y) = at(p);
+            fill(x - a, y - t, 2 * a + 1, 2 * t + 1, TRUTH_GOAL);
+            fill(x - t, y - a, 2 * t + 1, 2 * a + 1, TRUTH_GOAL);
+        }
     }
 
     fn goal_boxes(&self, c: &mut Canvas, f: &StepFrame, info: &EpisodeInfo) {
@@ -438,6 +525,84 @@ mod tests {
         assert_eq!((c2.get(150, 100), c2.get(159, 105)), (DET_BOX, DET_BOX));
         assert!((160..l.width).all(|x| (100..120).all(|y| c2.get(x, y) == [0, 0, 0])), "nothing drawn right of the RGB panel");
         assert!((100..150).any(|x| c2.get(x, 112) == DET_BOX), "the label moved left, into the panel");
+    }
+
+    #[test]
+    fn truth_goals_land_on_the_agent_map_through_its_frame() {
+        use crate::harness::runner::EpisodeFrame;
+        use crate::harness::{DebugOverlay, MapFrame};
+        use crate::video::recorder::on_floor_in_frame;
+        use glam::Vec3;
+        let (w, h) = (160u32, 120u32);
+        let comp = Compositor::new(w, h);
+        let l = comp.layout;
+        assert_eq!((l.map.x, l.map.y, l.map.w, l.map.h, l.scale), (160, 0, 120, 120, 1));
+        // The start at world (2, 0, 3) yawed 90° (facing −X): the frame's forward (−z) is world −X and its +x
+        // (right) world −Z.
+        let frame = EpisodeFrame::new(Vec3::new(2.0, 0.0, 3.0), std::f32::consts::FRAC_PI_2);
+        // A goal 2 m ahead, one 3.2 m to the left of the start (it falls just left of the map panel), one on
+        // another floor; a view point 1 m ahead and 1 m to the left.
+        let goals = [Vec3::new(0.0, 0.5, 3.0), Vec3::new(2.0, 0.0, 6.2), Vec3::new(0.0, 3.0, 3.0)];
+        let views = [Vec3::new(1.0, 0.0, 4.0)];
+        let (tg, tv) = (on_floor_in_frame(&frame, &goals), on_floor_in_frame(&frame, &views));
+        assert_eq!(tg.len(), 2, "the goal 3 m up is not on the start floor");
+        for (got, want) in [(tg[0], [0.0, -2.0]), (tg[1], [-3.2, 0.0]), (tv[0], [-1.0, -1.0])] {
+            assert!((got - glam::Vec2::from(want)).length() < 1e-5, "{got} vs {want:?}");
+        }
+        // A 60×60 agent map (k = 2 on the 120-pixel panel), 0.1 m a pixel, the start at pixel (30, 40).
+        let img = RgbImage { width: 60, height: 60, rgb: vec![150; 60 * 60 * 3] };
+        let mf = MapFrame { origin_px: [30.0, 40.0], px_per_m_x: [10.0, 0.0], px_per_m_z: [0.0, 10.0] };
+        let fr = crate::sensor::Frame { width: w, height: h, rgb: vec![90; (w * h * 3) as usize], depth: vec![2.0; (w * h) as usize], instance: vec![0; (w * h) as usize] };
+        let floor = [[Vec3::new(-5.0, 0.0, -5.0), Vec3::new(5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, -5.0)], [Vec3::new(-5.0, 0.0, -5.0), Vec3::new(-5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, 5.0)]];
+        let nav = crate::nav::NavMesh::build(&floor, &Default::default()).unwrap();
+        let hmap = HarnessMap::new(&nav, Vec3::ZERO, &[], &[], 120, 120);
+        let info = EpisodeInfo { truth_goals: tg, truth_view_points: tv, ..Default::default() };
+        let draw = |map_frame: Option<MapFrame>| {
+            let mut f = step_frame(&fr, &[], Some(DebugOverlay { map_frame, ..Default::default() }));
+            f.agent_map = Some(img.clone());
+            let mut c = Canvas::new(l.width, l.height, [0, 0, 0]);
+            comp.compose(&mut c, &f, &info, &hmap, None);
+            c
+        };
+        let c = draw(Some(mf));
+        // Goal 1: map pixel (30, 20) → panel (160 + 60, 40): a green cross 5 px each way, white-rimmed.
+        for (x, y) in [(220, 40), (215, 40), (225, 40), (220, 35), (220, 45), (221, 41)] {
+            assert_eq!(c.get(x, y), TRUTH_GOAL, "goal cross at ({x}, {y})");
+        }
+        for (x, y) in [(226, 40), (214, 40), (220, 46), (222, 42)] {
+            assert_eq!(c.get(x, y), WHITE, "cross rim at ({x}, {y})");
+        }
+        assert_eq!(c.get(230, 40), [150, 150, 150], "the map beside the cross");
+        // View point: map pixel (20, 30) → panel (200, 60), a 2×2 dot at scale 1.
+        assert_eq!((c.get(200, 60), c.get(201, 61)), (TRUTH_VIEW, TRUTH_VIEW));
+        assert_eq!((c.get(199, 60), c.get(202, 60)), ([150, 150, 150], [150, 150, 150]));
+        // Goal 2: map pixel (−2, 40) → panel (156, 80): clipped at the panel's left edge (x 160, under the
+        // separator), the RGB untouched.
+        assert_eq!((c.get(161, 80), c.get(162, 80)), (TRUTH_GOAL, WHITE));
+        assert!((150..160).all(|x| c.get(x, 80) == [90, 90, 90]), "nothing drawn on the RGB panel");
+        // The legend names them (its swatches are the only view-point colour outside the dot).
+        let view_px = (0..l.height).flat_map(|y| (0..l.width).map(move |x| (x, y))).filter(|&(x, y)| c.get(x, y) == TRUTH_VIEW).count();
+        assert_eq!(view_px, 4 + 49, "a 2×2 dot and a 7×7 legend swatch");
+        // Without a map frame the agent's map shows no truth.
+        let c = draw(None);
+        assert_eq!((c.get(220, 40), c.get(200, 60)), ([150, 150, 150], [150, 150, 150]));
+        assert!(!(0..l.height).any(|y| (0..l.width).any(|x| c.get(x, y) == TRUTH_VIEW)));
+    }
+
+    #[test]
+    fn agent_map_legend_goes_to_the_corner_that_hides_the_least() {
+        let m = Rect { x: 100, y: 0, w: 300, h: 300 };
+        let img = RgbImage { width: 10, height: 10, rgb: vec![150; 300] };
+        let legend = [([1, 2, 3], "frontier"), ([4, 5, 6], "goal (truth)")];
+        let mut c = Canvas::new(400, 300, [150, 150, 150]);
+        // All unknown: bottom right, right-aligned 16 px from the edge.
+        let lw = text_width("goal (truth)", 1) as i32 + 11;
+        assert_eq!(legend_corner(&c, m, 1, &img, &legend), (400 - 16 - lw, 300 - 4 - 20));
+        // Map drawn at the bottom right: bottom left; there too: top right.
+        c.fill_rect(250, 200, 150, 100, [245, 245, 245]);
+        assert_eq!(legend_corner(&c, m, 1, &img, &legend), (104, 276));
+        c.fill_rect(100, 200, 150, 100, [245, 245, 245]);
+        assert_eq!(legend_corner(&c, m, 1, &img, &legend), (400 - 16 - lw, 4));
     }
 
     #[test]

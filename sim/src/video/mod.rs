@@ -2,7 +2,8 @@
 //!
 //! - [`recorder::EpisodeVideo`]: a [`FrameSink`](crate::harness::runner::FrameSink) that composes each step's
 //!   panels ([`compose`]: RGB with the goal's visible box and the agent's detections and target
-//!   ([`DebugOverlay`](crate::harness::DebugOverlay)), depth colour map, top-down map, text strip), encodes
+//!   ([`DebugOverlay`](crate::harness::DebugOverlay)), depth colour map, top-down map — the agent's own with
+//!   the episode's goals and view points drawn through its [`MapFrame`](crate::harness::MapFrame) — text strip), encodes
 //!   H.264 with OpenH264 ([`encode`]) and writes `videos/<scene>_<episode>.mp4` plus a JSON sidecar.
 //! - [`run_recorded`]: what `mcnav eval --video none|failures|all` calls per episode.
 //! - [`replay`]: re-runs an episode's recorded actions through the simulator, optionally shadowed by the run's

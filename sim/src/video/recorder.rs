@@ -6,7 +6,7 @@ use super::canvas::Canvas;
 use super::compose::{strategy_of, Compositor, EpisodeInfo};
 use super::encode::{write_mp4, H264Encoder, FPS};
 use super::map::HarnessMap;
-use crate::harness::runner::{EpisodeRecord, FrameSink, SceneWorld, StepFrame};
+use crate::harness::runner::{EpisodeFrame, EpisodeRecord, FrameSink, SceneWorld, StepFrame};
 use crate::harness::TaskKind;
 use crate::sensor::{Pose, SensorSpec};
 use crate::task::episode::{quat, v3};
@@ -79,6 +79,9 @@ impl EpisodeVideo {
         let start = world.sim.world.place_body(&world.sim.body_shape(), ep.start_position()).unwrap_or(ep.start_position());
         let goals: Vec<glam::Vec3> = ep.goals.iter().map(|g| v3(g.position)).collect();
         let views: Vec<glam::Vec3> = ep.goals.iter().flat_map(|g| g.view_points.iter().map(|v| v3(v.agent_state.position))).collect();
+        // The truth for the agent's map, in the frame its observations are in (as the runner builds it).
+        let frame = EpisodeFrame::new(start, ep.start_yaw());
+        let (truth_goals, truth_view_points) = (on_floor_in_frame(&frame, &goals), on_floor_in_frame(&frame, &views));
         let nav = world.sim.navmesh().map_err(|e| e.to_string())?;
         let map = HarnessMap::new(nav, start, &goals, &views, l.map.w.min(l.map.h), l.map.h);
         let categories = world.sim.scene.semantics.instances.iter().map(|i| (i.id, i.category.clone())).collect();
@@ -105,6 +108,8 @@ impl EpisodeVideo {
             depth_range: (sensor.min_depth_m, sensor.max_depth_m),
             categories,
             goal_image,
+            truth_goals,
+            truth_view_points,
         };
         Ok(EpisodeVideo {
             canvas: Canvas::new(l.width, l.height, [0, 0, 0]),
@@ -165,6 +170,12 @@ impl EpisodeVideo {
     pub fn raw_hash(&self) -> String {
         format!("{:032x}", self.raw.digest128())
     }
+}
+
+/// World points in the episode frame as (x, z), keeping those within 2 m of the start floor's height (the band
+/// the harness map keeps): the goals and view points drawn on the agent's map.
+pub fn on_floor_in_frame(frame: &EpisodeFrame, world: &[glam::Vec3]) -> Vec<glam::Vec2> {
+    world.iter().map(|&p| frame.point(p)).filter(|p| p.y.abs() < 2.0).map(|p| glam::Vec2::new(p.x, p.z)).collect()
 }
 
 /// Hash one raw observation (size, RGB, depth f32 LE, instance u32 LE), as the sidecar chains them.
