@@ -923,8 +923,8 @@ impl Agent for Mcnav {
 }
 
 /// The failure reason of an episode from its events (None on success). `goal_ids` (the episode's goal instances,
-/// known to the evaluator) make "saw the goal" and "wrong instance" exact; without them they fall back on the
-/// agent's own view.
+/// known to the evaluator) make "saw the goal" and "wrong instance" exact when the detections name their source
+/// instance (oracle perception); without them, or with a real detector, they fall back on the agent's own view.
 ///
 /// Reasons: `never_saw_goal`, `matched_wrong_instance`, `stopped_near_goal_outside_radius`,
 /// `rejected_by_double_check`, `saw_but_failed_to_match`, `timed_out_while_revalidating`,
@@ -933,6 +933,9 @@ pub fn failure_reason(events: &[Value], success: bool, goal_ids: Option<&[u32]>)
     if success {
         return None;
     }
+    // A real detector (NanoDet) does not know which instance it saw: then judge by the agent's own view.
+    let attributed = events.iter().any(|e| e["event"] == "goal_detection" && e["source_instance"].is_u64());
+    let goal_ids = goal_ids.filter(|_| attributed);
     let is_goal = |v: &Value| match (goal_ids, v.as_u64()) {
         (Some(g), Some(id)) => g.contains(&(id as u32)),
         (Some(_), None) => false,

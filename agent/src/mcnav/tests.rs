@@ -39,6 +39,10 @@ fn failure_reasons_from_events() {
     assert_eq!(failure_reason(&rev, false, Some(g)), Some("timed_out_while_revalidating"));
     let overridden = [det(1, 7), json!({"event": "stop", "step": 4, "reason": "goal_reached", "detail": {"candidate": 0}}), json!({"event": "stop_overridden", "step": 4})];
     assert_eq!(failure_reason(&overridden, false, Some(g)), Some("timed_out_exploring"));
+    // A real detector's detections carry no source instance: the agent's own view decides, so seeing the category
+    // and being stopped by the keypoint check is not "never saw the goal".
+    let nano = [json!({"event": "goal_detection", "candidate": 1, "source_instance": null}), json!({"event": "candidate_rejected", "candidate": 1, "reason": "keypoints_below_threshold"})];
+    assert_eq!(failure_reason(&nano, false, Some(g)), Some("saw_but_failed_to_match"));
 }
 
 /// End to end in the bundled flat (software renderer, oracle perception, oracle VLM): the full agent runs ON and
