@@ -3,39 +3,23 @@
 //! row c: both report 60.1 / 22.6) — each an ordinary resumable `mcnav eval --agent mcnav` run in `OUT/<exp>/`,
 //! then `OUT/ablation.md` and `OUT/ablation.json` with SR/SPL beside the paper's numbers.
 
-use crate::eval_cmd::{run_eval, EvalArgs};
+use crate::eval_cmd::{run_eval, EvalArgs, RunArgs};
 use anyhow::{anyhow, bail, Result};
 use serde::Serialize;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct AblateArgs {
-    /// Profile (the paper's ablations are on IIN).
-    #[arg(long, default_value = "mcnav-iin")]
-    pub profile: String,
-    #[arg(long)]
-    pub episodes: PathBuf,
-    #[arg(long, default_value = "scenes")]
-    pub scenes: PathBuf,
+    /// Profile, dataset, scenes, `-j`, `--set` and `--vlm…` options, applied to every experiment (the paper's
+    /// ablations are on IIN: `--profile mcnav-iin`).
+    #[command(flatten)]
+    pub run: RunArgs,
     /// Output folder; each experiment is a run in OUT/<exp>/ (rerun to resume).
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long)]
-    pub limit: Option<usize>,
-    #[arg(short = 'j', long, default_value_t = 1)]
-    pub jobs: usize,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Profile overrides applied to every experiment (e.g. `--set oracle.sensor=true`).
-    #[arg(long = "set")]
-    pub overrides: Vec<String>,
-    #[arg(long, default_value = "auto")]
-    pub backend: sim::render::Backend,
     /// Experiments to run, comma-separated (`t2a…t2f`, `t3a…t3d`); default all.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
-    #[command(flatten)]
-    pub vlm: crate::vlm_cmd::VlmOpts,
 }
 
 /// One experiment of the paper's Tables 2 and 3.
@@ -98,8 +82,8 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
         let c = base.ablation_row(e.switches).ok_or_else(|| anyhow!("no ablation row {}", e.switches))?;
         // Table 3 row c is Table 2 row c.
         let dir = if e.id == "t3c" { "t2c" } else { e.id };
-        let mut overrides = a.overrides.clone();
-        overrides.extend([
+        let mut run = a.run.clone();
+        run.overrides.extend([
             format!("agent.cmap={}", c.cmap),
             format!("agent.gr={}", c.gr),
             format!("agent.mgr={}", c.mgr),
@@ -108,23 +92,7 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             format!("agent.tau_rev={}", toml::Value::Float(e.tau.0)),
             format!("agent.tau_ree={}", toml::Value::Float(e.tau.1)),
         ]);
-        let args = EvalArgs {
-            profile: a.profile.clone(),
-            episodes: a.episodes.clone(),
-            scenes: a.scenes.clone(),
-            agent: "mcnav".into(),
-            out: a.out.join(dir),
-            limit: a.limit,
-            jobs: a.jobs,
-            shard: None,
-            seed: a.seed,
-            overrides,
-            backend: a.backend,
-            quiet: true,
-            video: sim::video::VideoMode::None,
-            scene_dataset: None,
-            vlm: a.vlm.clone(),
-        };
+        let args = EvalArgs { run, agent: "mcnav".into(), out: a.out.join(dir), shard: None, quiet: true, video: sim::video::VideoMode::None, scene_dataset: None };
         eprintln!("== ablation {} (Table {} row {}): cmap={} gr={} mgr={} bl={} dc={} tau_rev={} tau_ree={} → {}", e.id, e.table, e.row, c.cmap, c.gr, c.mgr, c.bl, c.dc, e.tau.0, e.tau.1, args.out.display());
         let s = run_eval(&args)?;
         if crate::eval_cmd::interrupted() {
@@ -162,8 +130,8 @@ fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
     let tick = |b: bool| if b { "✓" } else { "" };
     let mut md = format!(
         "# MCNav ablations on {} ({})\n\nOurs: SR / SPL (%) on this dataset; paper: HM3D IIN, Qwen2.5-VL-7B. Each row is a run in `{}/<run>/`.\n",
-        a.profile,
-        a.episodes.display(),
+        a.run.profile,
+        a.run.episodes.display(),
         a.out.display()
     );
     if rows.iter().any(|r| r.table == 2) {

@@ -12,8 +12,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 static INTERRUPT: AtomicBool = AtomicBool::new(false);
 
+/// What an evaluation runs: profile, dataset, scenes and how (shared by `mcnav eval` and `mcnav ablate`).
 #[derive(clap::Args, Clone)]
-pub struct EvalArgs {
+pub struct RunArgs {
     /// Bundled profile name (`mcnav profiles`) or a TOML file.
     #[arg(long)]
     pub profile: String,
@@ -23,20 +24,11 @@ pub struct EvalArgs {
     /// Root that episodes' `scene_id`s resolve under.
     #[arg(long, default_value = "scenes")]
     pub scenes: PathBuf,
-    /// Agent: shortest-path, random, forward (harness agents) or an MCNav agent.
-    #[arg(long)]
-    pub agent: String,
-    /// Output folder `results/RUN`; rerunning with the same options resumes it.
-    #[arg(long)]
-    pub out: PathBuf,
     #[arg(long)]
     pub limit: Option<usize>,
     /// Parallel episodes.
     #[arg(short = 'j', long, default_value_t = 1)]
     pub jobs: usize,
-    /// `I/N`: run every N-th episode starting at I (combine shards with `mcnav merge`).
-    #[arg(long, value_parser = parse_shard)]
-    pub shard: Option<[usize; 2]>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Override a profile key: `--set body.sliding=true` (repeatable; values in TOML syntax).
@@ -44,6 +36,23 @@ pub struct EvalArgs {
     pub overrides: Vec<String>,
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
+    #[command(flatten)]
+    pub vlm: crate::vlm_cmd::VlmOpts,
+}
+
+#[derive(clap::Args, Clone)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Agent: shortest-path, random, forward (harness agents) or an MCNav agent.
+    #[arg(long)]
+    pub agent: String,
+    /// Output folder `results/RUN`; rerunning with the same options resumes it.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// `I/N`: run every N-th episode starting at I (combine shards with `mcnav merge`).
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<[usize; 2]>,
     /// Print the summary table when done (on by default).
     #[arg(long, default_value_t = false)]
     pub quiet: bool,
@@ -54,8 +63,6 @@ pub struct EvalArgs {
     /// `hm3d_annotated_basis.scene_dataset_config.json`); an episode's `scene_dataset_config` overrides it.
     #[arg(long)]
     pub scene_dataset: Option<PathBuf>,
-    #[command(flatten)]
-    pub vlm: crate::vlm_cmd::VlmOpts,
 }
 
 fn parse_shard(s: &str) -> Result<[usize; 2], String> {
@@ -94,30 +101,30 @@ pub fn interrupted() -> bool {
 
 /// Run (or resume) one evaluation and return its summary.
 pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
-    let mut overrides = a.overrides.clone();
-    if !a.vlm.is_empty() && a.agent != "mcnav" {
+    let mut overrides = a.run.overrides.clone();
+    if !a.run.vlm.is_empty() && a.agent != "mcnav" {
         bail!("the --vlm… flags configure the full agent's VLM: they need --agent mcnav (got '{}')", a.agent);
     }
-    overrides.extend(a.vlm.overrides());
+    overrides.extend(a.run.vlm.overrides());
     if a.agent == "shortest-path" {
         // The follower is privileged: it reads the oracle sensor, and the saved config says so.
         overrides.push("oracle.sensor=true".into());
     }
-    let profile = Profile::resolve(&a.profile, &overrides).map_err(|e| anyhow!(e))?;
+    let profile = Profile::resolve(&a.run.profile, &overrides).map_err(|e| anyhow!(e))?;
     // Fail early on an unknown agent or a bad agent config.
     let probe = make_agent(&a.agent, &profile).map_err(|e| anyhow!(e))?;
     let mut backends = crate::agents::backends(&a.agent, &profile);
     backends.insert("oracle_sensor".into(), profile.oracle.sensor.to_string());
-    backends.insert("renderer_requested".into(), a.backend.as_str().into());
+    backends.insert("renderer_requested".into(), a.run.backend.as_str().into());
     drop(probe);
     let config = RunConfig {
-        profile_name: a.profile.clone(),
+        profile_name: a.run.profile.clone(),
         agent: a.agent.clone(),
-        episodes: a.episodes.display().to_string(),
-        scenes: a.scenes.display().to_string(),
+        episodes: a.run.episodes.display().to_string(),
+        scenes: a.run.scenes.display().to_string(),
         scene_dataset: a.scene_dataset.as_ref().map(|p| p.display().to_string()),
-        seed: a.seed,
-        limit: a.limit,
+        seed: a.run.seed,
+        limit: a.run.limit,
         shard: a.shard,
         backends,
         profile: profile.clone(),
@@ -142,8 +149,8 @@ pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
     let opts = EvalOptions {
         config,
         out_dir: a.out.clone(),
-        jobs: a.jobs.max(1),
-        backend: a.backend,
+        jobs: a.run.jobs.max(1),
+        backend: a.run.backend,
         navmesh_cache: crate::cli_util::navmesh_cache_dir(),
         backend_stats: Some(backend_stats),
     };

@@ -13,28 +13,28 @@ use std::path::{Path, PathBuf};
 pub struct VlmOpts {
     /// `oracle` (scene ground truth with seeded noise; the offline default) or `openai` (any OpenAI-compatible
     /// server: vLLM, SGLang, Ollama, llama.cpp).
-    #[arg(long = "vlm", id = "vlm")]
+    #[arg(long = "vlm", id = "vlm", value_name = "BACKEND")]
     pub backend: Option<BackendKind>,
     /// OpenAI server base URL (`http://host:port`, `…/v1`, or the full `…/chat/completions`).
-    #[arg(long = "vlm-url", id = "vlm-url")]
+    #[arg(long = "vlm-url", id = "vlm-url", value_name = "URL")]
     pub url: Option<String>,
     /// Model name as the server knows it.
-    #[arg(long = "vlm-model", id = "vlm-model")]
+    #[arg(long = "vlm-model", id = "vlm-model", value_name = "NAME")]
     pub model: Option<String>,
     /// Requests in flight at once, over all parallel episodes.
-    #[arg(long = "vlm-concurrency", id = "vlm-concurrency")]
+    #[arg(long = "vlm-concurrency", id = "vlm-concurrency", value_name = "N")]
     pub concurrency: Option<usize>,
     /// Read timeout per request (seconds).
-    #[arg(long = "vlm-timeout-s", id = "vlm-timeout-s")]
+    #[arg(long = "vlm-timeout-s", id = "vlm-timeout-s", value_name = "SECONDS")]
     pub timeout_s: Option<f64>,
     /// Response cache directory; a rerun answers repeated calls from it (no network call).
-    #[arg(long = "vlm-cache", id = "vlm-cache")]
+    #[arg(long = "vlm-cache", id = "vlm-cache", value_name = "DIR")]
     pub cache: Option<PathBuf>,
     /// Answer from the cache only (a miss is an error, handled by the agent's fallback and recorded).
     #[arg(long = "vlm-offline", id = "vlm-offline")]
     pub offline: bool,
     /// Oracle VLM seed.
-    #[arg(long = "vlm-seed", id = "vlm-seed")]
+    #[arg(long = "vlm-seed", id = "vlm-seed", value_name = "SEED")]
     pub seed: Option<u64>,
 }
 

@@ -273,7 +273,7 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
     assert_eq!(rows.as_array().unwrap().len(), 4);
     assert!(rows.as_array().unwrap().iter().all(|r| r["episodes"] == 1), "{rows}");
     // Unknown experiment names are refused.
-    let o = mcnav(&["ablate", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t9z"]);
+    let o = mcnav(&["ablate", "--profile", "mcnav-iin", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t9z"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown experiment"));
 }
 
