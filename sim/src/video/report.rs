@@ -1,5 +1,6 @@
 //! `mcnav report`: PNG plots of a run, drawn with [`Canvas`] and its bitmap font (no plotting dependency):
-//! SR and SPL per category, success against the geodesic start distance, and the episode outcomes.
+//! SR and SPL per category, success against the geodesic start distance, and the episode outcomes with the
+//! failed episodes' failure reasons.
 
 use super::canvas::{text_width, Canvas, Rgb};
 use super::PLOTS;
@@ -88,18 +89,28 @@ pub fn plot_sr_spl(recs: &[EpisodeRecord]) -> Canvas {
     hbars(&format!("SR / SPL per category, % ({} episodes)", recs.len()), &rows, 100.0, &|t| format!("{t:.0}%"), &[0.0, 25.0, 50.0, 75.0, 100.0], &[(SR, "SR"), (SPL, "SPL")])
 }
 
-/// Episode counts per outcome.
-pub fn plot_outcomes(recs: &[EpisodeRecord]) -> Canvas {
-    let mut by: BTreeMap<Outcome, usize> = BTreeMap::new();
+/// Episode counts per outcome and, for failed episodes, failure reason (the record's `failure_reason`), as
+/// `(label, outcome, count)` rows: `success`, `stopped_far: matched_wrong_instance`, `timeout`, …
+pub fn outcome_rows(recs: &[EpisodeRecord]) -> Vec<(String, Outcome, usize)> {
+    let mut by: BTreeMap<(Outcome, Option<&str>), usize> = BTreeMap::new();
     for r in recs {
-        *by.entry(r.outcome).or_default() += 1;
+        let reason = if r.outcome == Outcome::Success { None } else { r.failure_reason.as_deref() };
+        *by.entry((r.outcome, reason)).or_default() += 1;
     }
-    let most = by.values().copied().max().unwrap_or(1).max(1) as f64;
+    by.into_iter()
+        .map(|((o, reason), n)| (reason.map_or_else(|| outcome_name(o), |why| format!("{}: {why}", outcome_name(o))), o, n))
+        .collect()
+}
+
+/// Episode counts per outcome and failure reason ([`outcome_rows`]), bars coloured by outcome.
+pub fn plot_outcomes(recs: &[EpisodeRecord]) -> Canvas {
+    let by = outcome_rows(recs);
+    let most = by.iter().map(|r| r.2).max().unwrap_or(1).max(1) as f64;
     let step = nice_step(most / 4.0);
     let max = (most / step).ceil() * step;
     let ticks: Vec<f64> = (0..).map(|k| k as f64 * step).take_while(|t| *t <= max + 1e-9).collect();
     let total = recs.len().max(1) as f64;
-    let rows: Vec<_> = by.iter().map(|(o, n)| (outcome_name(*o), vec![(*n as f64, outcome_colour(*o), format!("{n} ({:.0}%)", 100.0 * *n as f64 / total))])).collect();
+    let rows: Vec<_> = by.iter().map(|(label, o, n)| (label.clone(), vec![(*n as f64, outcome_colour(*o), format!("{n} ({:.0}%)", 100.0 * *n as f64 / total))])).collect();
     hbars(&format!("Episode outcomes / failure reasons ({} episodes)", recs.len()), &rows, max, &|t| format!("{t:.0}"), &ticks, &[])
 }
 
@@ -220,6 +231,16 @@ mod tests {
         assert!(count(&o, outcome_colour(Outcome::Timeout)) > 200);
         let d = plot_success_vs_distance(&recs);
         assert!(count(&d, FAIL) > 20 && count(&d, SR) > 10, "dots for both");
+        // Failure reasons split an outcome's bar.
+        let mut why = recs.clone();
+        why.push(rec("s:4", "bed", Outcome::StoppedFar, 2.0));
+        why[2].failure_reason = Some("matched_wrong_instance".into());
+        why[3].failure_reason = Some("never_saw_goal".into());
+        let rows: Vec<(String, usize)> = outcome_rows(&why).into_iter().map(|(l, _, n)| (l, n)).collect();
+        assert_eq!(
+            rows,
+            vec![("success".into(), 1), ("stopped_far: matched_wrong_instance".into(), 1), ("stopped_far: never_saw_goal".into(), 1), ("timeout".into(), 1)]
+        );
         assert_eq!(nice_step(0.8), 1.0);
         assert_eq!(nice_step(3.0), 5.0);
     }
