@@ -447,10 +447,12 @@ fn check_task(ds: &Dataset, task: TaskKind, path: &str) -> Result<(), String> {
     }
 }
 
-/// Combine shard runs into one: configs must agree (shard aside) and no episode may appear twice.
+/// Combine shard runs into one: configs must agree (shard aside) and no episode may appear twice. Each shard's
+/// `backend_stats` are kept under `"<name> (<shard folder>)"`.
 pub fn merge(runs: &[PathBuf], out: &Path) -> Result<Summary, String> {
     let mut cfg: Option<RunConfig> = None;
     let mut recs: Vec<EpisodeRecord> = Vec::new();
+    let mut backend_stats = BTreeMap::new();
     let mut seen = BTreeSet::new();
     for r in runs {
         let p = r.join("config.toml");
@@ -460,6 +462,13 @@ pub fn merge(runs: &[PathBuf], out: &Path) -> Result<Summary, String> {
             _ => {}
         }
         cfg.get_or_insert(c);
+        // Each shard's backend statistics, kept apart (latency percentiles do not add up).
+        if let Some(sum) = std::fs::read_to_string(r.join("summary.json")).ok().and_then(|t| serde_json::from_str::<Summary>(&t).ok()) {
+            let shard = r.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            for (k, v) in sum.backend_stats {
+                backend_stats.insert(format!("{k} ({shard})"), v);
+            }
+        }
         for rec in read_records(&r.join("episodes.jsonl"))? {
             if !seen.insert(rec.key.clone()) {
                 return Err(format!("episode {} appears in more than one run", rec.key));
@@ -472,12 +481,45 @@ pub fn merge(runs: &[PathBuf], out: &Path) -> Result<Summary, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     std::fs::write(out.join("config.toml"), toml::to_string_pretty(&cfg).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
     write_records_sorted(&out.join("episodes.jsonl"), &mut recs)?;
-    write_summary(out, &cfg, &recs)
+    write_summary_with(out, &cfg, &recs, backend_stats)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn merge_keeps_each_shards_backend_stats_apart() {
+        let dir = tempfile::tempdir().unwrap();
+        let profile = Profile::resolve("mcnav-on", &[]).unwrap();
+        let cfg = RunConfig {
+            profile_name: "mcnav-on".into(),
+            agent: "a".into(),
+            episodes: "e".into(),
+            scenes: "s".into(),
+            scene_dataset: None,
+            seed: 0,
+            limit: None,
+            shard: None,
+            backends: Default::default(),
+            profile,
+        };
+        let mut runs = Vec::new();
+        for (i, calls) in [(0, 3), (1, 5)] {
+            let r = dir.path().join(format!("shard{i}"));
+            std::fs::create_dir_all(&r).unwrap();
+            let c = RunConfig { shard: Some([i, 2]), ..cfg.clone() };
+            std::fs::write(r.join("config.toml"), toml::to_string_pretty(&c).unwrap()).unwrap();
+            std::fs::write(r.join("episodes.jsonl"), "").unwrap();
+            let stats = BTreeMap::from([("vlm".to_string(), serde_json::json!({"total": {"calls": calls}}))]);
+            write_summary_with(&r, &c, &[], stats).unwrap();
+            runs.push(r);
+        }
+        let s = merge(&runs, &dir.path().join("merged")).unwrap();
+        assert_eq!(s.backend_stats.len(), 2);
+        assert_eq!(s.backend_stats["vlm (shard0)"]["total"]["calls"], 3);
+        assert_eq!(s.backend_stats["vlm (shard1)"]["total"]["calls"], 5);
+    }
 
     #[test]
     fn episode_scene_dataset_config_overrides_the_runs() {
