@@ -490,7 +490,7 @@ fn semantic_ids_on_oblique_coplanar_surface() {
 
 /// Throughput on a ~78k-triangle scene at 640x480 (timing only; run with `--ignored --nocapture`).
 #[test]
-#[ignore = "benchmark"]
+#[ignore = "throughput benchmark, not a check: run with --ignored --nocapture to print frames per second"]
 fn render_throughput_640x480() {
     use std::f32::consts::{FRAC_PI_2, PI};
     // A tessellated room (6 x 3200 triangles) and ~4900 boxes over 40 materials, 8 of them textured.
