@@ -134,35 +134,6 @@ fn stored_cameras_show_the_furnished_rooms() {
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
 
-/// First hit of a ray against the scene's triangles: (distance, instance id).
-fn raycast(tris: &[([Vec3; 3], u32)], o: Vec3, d: Vec3) -> Option<(f32, u32)> {
-    let mut best: Option<(f32, u32)> = None;
-    for (t, id) in tris {
-        let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
-        let p = d.cross(e2);
-        let det = e1.dot(p);
-        if det.abs() < 1e-12 {
-            continue;
-        }
-        let inv = 1.0 / det;
-        let s = o - t[0];
-        let u = s.dot(p) * inv;
-        if !(0.0..=1.0).contains(&u) {
-            continue;
-        }
-        let q = s.cross(e1);
-        let v = d.dot(q) * inv;
-        if v < 0.0 || u + v > 1.0 {
-            continue;
-        }
-        let dist = e2.dot(q) * inv;
-        if dist > 1e-4 && best.is_none_or(|(b, _)| dist < b) {
-            best = Some((dist, *id));
-        }
-    }
-    best
-}
-
 #[test]
 fn instance_ids_land_on_the_right_furniture() {
     let (mut checked, mut wrong) = (0, Vec::new());
@@ -180,11 +151,6 @@ fn check_centre_pixels(name: &str, checked: &mut usize, wrong: &mut Vec<String>)
     let path = bundled(name);
     let s = scene::load(&path).unwrap();
     let rec = sh3d::read_record(&path).unwrap().unwrap();
-    let tris: Vec<([Vec3; 3], u32)> = s
-        .meshes
-        .iter()
-        .flat_map(|m| m.indices.chunks_exact(3).map(move |t| ([0, 1, 2].map(|k| Vec3::from(m.positions[t[k] as usize])), m.instance_ids[t[0] as usize])))
-        .collect();
     let (w, h) = (640u32, 480u32);
     for cam in &rec.cameras {
         let spec = SensorSpec { width: w, height: h, hfov_deg: cam.hfov_deg, ..Default::default() };
@@ -206,7 +172,7 @@ fn check_centre_pixels(name: &str, checked: &mut usize, wrong: &mut Vec<String>)
             let dir_cam = k.unproject(px as f32 + 0.5, py as f32 + 0.5, 1.0);
             let dir = (pose.rotation * dir_cam).normalize();
             // Unoccluded: the first surface along that pixel's ray belongs to the instance.
-            let Some((dist, hit)) = raycast(&tris, pose.position, dir) else { continue };
+            let Some((dist, hit)) = scene::first_hit(&s.meshes, pose.position, dir) else { continue };
             if hit != inst.id {
                 continue;
             }

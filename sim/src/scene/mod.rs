@@ -240,6 +240,39 @@ impl Scene {
     }
 }
 
+/// First hit of a ray (`o` + t·`d`, t > 0.1 mm, `d` of unit length for t in metres) against the meshes' triangles
+/// (Möller–Trumbore): distance and the hit triangle's instance id.
+pub fn first_hit(meshes: &[Mesh], o: Vec3, d: Vec3) -> Option<(f32, u32)> {
+    let mut best: Option<(f32, u32)> = None;
+    for m in meshes {
+        for t in m.indices.chunks_exact(3) {
+            let [a, b, c] = [0, 1, 2].map(|k| Vec3::from(m.positions[t[k] as usize]));
+            let (e1, e2) = (b - a, c - a);
+            let p = d.cross(e2);
+            let det = e1.dot(p);
+            if det.abs() < 1e-12 {
+                continue;
+            }
+            let inv = 1.0 / det;
+            let s = o - a;
+            let u = s.dot(p) * inv;
+            if !(0.0..=1.0).contains(&u) {
+                continue;
+            }
+            let q = s.cross(e1);
+            let v = d.dot(q) * inv;
+            if v < 0.0 || u + v > 1.0 {
+                continue;
+            }
+            let dist = e2.dot(q) * inv;
+            if dist > 1e-4 && best.is_none_or(|(bd, _)| dist < bd) {
+                best = Some((dist, m.instance_ids.get(t[0] as usize).copied().unwrap_or(0)));
+            }
+        }
+    }
+    best
+}
+
 /// Why a scene failed to load. Always names the file.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {message}")]

@@ -87,37 +87,6 @@ pub struct StoredCamera {
 /// A stored camera whose centre ray hits something nearer than this is marked [`StoredCamera::blocked_by`].
 pub const BLOCKED_VIEW_M: f32 = 0.6;
 
-/// First hit of a ray against the meshes: distance and the hit mesh's instance id.
-fn first_hit(meshes: &[Mesh], o: Vec3, d: Vec3) -> Option<(f32, u32)> {
-    let mut best: Option<(f32, u32)> = None;
-    for m in meshes {
-        for t in m.indices.chunks_exact(3) {
-            let [a, b, c] = [0, 1, 2].map(|k| Vec3::from(m.positions[t[k] as usize]));
-            let (e1, e2) = (b - a, c - a);
-            let p = d.cross(e2);
-            let det = e1.dot(p);
-            if det.abs() < 1e-12 {
-                continue;
-            }
-            let inv = 1.0 / det;
-            let s = o - a;
-            let u = s.dot(p) * inv;
-            if !(0.0..=1.0).contains(&u) {
-                continue;
-            }
-            let q = s.cross(e1);
-            let v = d.dot(q) * inv;
-            if v < 0.0 || u + v > 1.0 {
-                continue;
-            }
-            let dist = e2.dot(q) * inv;
-            if dist > 1e-4 && best.is_none_or(|(bd, _)| dist < bd) {
-                best = Some((dist, m.instance_ids.get(t[0] as usize).copied().unwrap_or(0)));
-            }
-        }
-    }
-    best
-}
 
 impl StoredCamera {
     pub fn pose(&self) -> Pose {
@@ -695,7 +664,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
     }
 
     for c in &mut cameras {
-        if let Some((d, id)) = first_hit(&meshes, Vec3::from(c.position), c.pose().forward()) {
+        if let Some((d, id)) = super::first_hit(&meshes, Vec3::from(c.position), c.pose().forward()) {
             if d < BLOCKED_VIEW_M {
                 let what = instances.iter().find(|i| i.id == id).map(|i| i.name.clone()).unwrap_or_else(|| "structure".into());
                 c.blocked_by = Some(format!("{what} at {d:.2} m"));
