@@ -1,19 +1,11 @@
 //! The `mcnav` binary end to end on the bundled scene: outputs, formats and error messages.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
+use common::mcnav;
 
 const FLAT: &str = "scenes/synthetic_flat/synthetic_flat.obj";
-
-fn mcnav(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mcnav"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .env("MCNAV_CACHE", std::env::temp_dir().join("mcnav-test-cache"))
-        .output()
-        .expect("run mcnav")
-}
 
 fn stdout(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()

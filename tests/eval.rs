@@ -8,9 +8,11 @@ use sim::render::Backend;
 use sim::task::generate::{generate, GenerateOptions, SceneEntry};
 use sim::task::Profile;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
+
+mod common;
+use common::mcnav;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -27,10 +29,6 @@ fn dataset() -> &'static PathBuf {
         ds.save(&out).unwrap();
         out
     })
-}
-
-fn mcnav(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mcnav")).args(args).current_dir(ROOT).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap()
 }
 
 fn eval_args<'a>(ds: &'a str, out: &'a str, agent: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
@@ -89,10 +87,8 @@ fn resume_after_sigkill_finishes_every_episode_once() {
     let out = tmp.path().join("run");
     let o = out.to_str().unwrap();
     // The forward agent runs to the 500-step limit, so episodes take a while: kill after the first record.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mcnav"))
+    let mut child = common::command()
         .args(eval_args(&ds, o, "forward", &[]))
-        .current_dir(ROOT)
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();

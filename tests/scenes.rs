@@ -10,8 +10,10 @@ use sim::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
 use sim::scene::{self, sh3d, Material, Mesh, Scene, Texture};
 use sim::sensor::{Frame, Pose, SensorSpec};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
+
+mod common;
+use common::mcnav;
 
 fn jar() -> PathBuf {
     let p = PathBuf::from(sh3d::DEFAULT_SH3D_JAR);
@@ -42,16 +44,6 @@ fn render(scene: &Scene, pose: &Pose, w: u32, h: u32, hfov: f32) -> Frame {
 fn save_rgb(f: &Frame, path: &Path) {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     image::RgbImage::from_raw(f.width, f.height, f.rgb.clone()).unwrap().save(path).unwrap();
-}
-
-fn mcnav(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mcnav"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .env("MCNAV_CACHE", std::env::temp_dir().join("mcnav-test-cache"))
-        .output()
-        .expect("run mcnav")
 }
 
 #[test]
@@ -133,6 +125,7 @@ fn stored_cameras_show_the_furnished_rooms() {
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
+
 
 #[test]
 fn instance_ids_land_on_the_right_furniture() {

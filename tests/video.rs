@@ -11,8 +11,10 @@ use sim::video::encode::{decode_frames, probe, psnr};
 use sim::video::recorder::VideoSidecar;
 use sim::video::video_file_name;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
+
+mod common;
+use common::mcnav;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -27,10 +29,6 @@ fn dataset() -> &'static PathBuf {
         ds.save(&out).unwrap();
         out
     })
-}
-
-fn mcnav(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_mcnav")).args(args).current_dir(ROOT).env("XDG_RUNTIME_DIR", std::env::temp_dir()).output().unwrap()
 }
 
 fn eval(out: &Path, agent: &str, extra: &[&str]) {
