@@ -12,10 +12,11 @@
 
 use crate::config::KeypointConfig;
 use crate::perception::keypoints::{self, Features, Gray};
-use glam::{Quat, Vec3};
+use glam::Vec3;
 use serde::Serialize;
 use sim::scene::Instance;
 use sim::simulator::{SimConfig, Simulator};
+use sim::task::episode::v3;
 use sim::task::{resolve_scene, Dataset, Profile};
 use std::path::Path;
 
@@ -99,13 +100,9 @@ pub fn calibrate_iin(dataset: &Path, scenes_root: &Path, o: &Options, log: &dyn 
             }
         }
         for ep in eps {
-            let Some(goal) = ep.goals.first() else { continue };
-            let Some(ig) = ep.goal_image_id.and_then(|i| goal.image_goals.get(i)) else { continue };
-            let pose = sim::sensor::Pose::new(v3(ig.position), Quat::from_xyzw(ig.rotation[0] as f32, ig.rotation[1] as f32, ig.rotation[2] as f32, ig.rotation[3] as f32));
+            let (Some(goal), Some(ig)) = (ep.goals.first(), ep.image_goal()) else { continue };
             let [h, w] = ig.image_dimensions;
-            let spec = sim::sensor::SensorSpec { width: w, height: h, hfov_deg: ig.hfov as f32, ..Default::default() };
-            let mut target = sim::render::SensorTarget::new(&sim.ctx, &spec).map_err(|e| e.to_string())?;
-            let img = sim.renderer.render(&sim.ctx, &mut target, &pose).map_err(|e| e.to_string())?;
+            let img = sim.render_view(&ig.pose(), w, h, ig.hfov as f32)?;
             let gf = keypoints::extract(&Gray::from_rgb(&img.rgb, w as usize, h as usize), &o.keypoints);
             let key = ep.key();
             // Positives: the goal's own view points.
@@ -182,10 +179,6 @@ fn spread(pts: &[Vec3], n: usize) -> Vec<Vec3> {
     (0..n).map(|k| pts[(k as f32 * step) as usize]).collect()
 }
 
-fn v3(p: [f64; 3]) -> Vec3 {
-    Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32)
-}
-
 /// Thresholds from the pairs.
 pub fn summarize(pairs: Vec<Pair>, o: &Options) -> Calibration {
     let pos: Vec<usize> = pairs.iter().filter(|p| p.positive).map(|p| p.inliers).collect();
@@ -217,11 +210,10 @@ pub fn summarize(pairs: Vec<Pair>, o: &Options) -> Calibration {
     }
 }
 
-/// Percentiles (nearest rank) of a sample, for the report.
+/// Nearest-rank percentiles of inlier counts, for the report ([`crate::vlm::stats::percentile`]; 0 for none).
 pub fn percentiles(v: &[usize], qs: &[f64]) -> Vec<usize> {
-    let mut s = v.to_vec();
-    s.sort_unstable();
-    qs.iter().map(|q| if s.is_empty() { 0 } else { s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1] }).collect()
+    let f: Vec<f64> = v.iter().map(|&x| x as f64).collect();
+    qs.iter().map(|&q| crate::vlm::stats::percentile(&f, q).map_or(0, |x| x as usize)).collect()
 }
 
 #[cfg(test)]

@@ -75,6 +75,14 @@ impl Simulator {
         self.state = BodyState { position: placed, yaw_rad, pitch_rad: 0.0 };
     }
 
+    /// Render a frame from any world camera pose with its own size and field of view (e.g. an IIN goal image),
+    /// leaving the body and its sensor untouched.
+    pub fn render_view(&self, pose: &Pose, width: u32, height: u32, hfov_deg: f32) -> Result<Frame, String> {
+        let spec = SensorSpec { width, height, hfov_deg, ..SensorSpec::default() };
+        let mut target = SensorTarget::new(&self.ctx, &spec).map_err(|e| e.to_string())?;
+        self.renderer.render(&self.ctx, &mut target, pose).map_err(|e| e.to_string())
+    }
+
     pub fn camera_pose(&self) -> Pose {
         self.state.camera_pose(&self.config.sensor)
     }

@@ -3,11 +3,9 @@
 use super::{Agent, AgentPose, GoalSpec, Observation, OracleInstance, OracleView, DebugOverlay, RgbImage, TaskKind};
 use crate::body::{Action, BodyState};
 use crate::nav::{DistanceField, NavMesh, NavMeshSettings};
-use crate::render::SensorTarget;
 use crate::scene::Scene;
-use crate::sensor::{Pose, SensorSpec};
+use crate::sensor::Pose;
 use crate::simulator::{SimConfig, Simulator};
-use crate::task::episode::{quat, v3};
 use crate::task::{Episode, Measures, Profile, TextGoal};
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
@@ -138,9 +136,7 @@ impl SceneWorld {
 
     /// Render an RGB image from a world camera pose with its own size and field of view (IIN goal images).
     pub fn render_view(&self, pose: &Pose, width: u32, height: u32, hfov_deg: f32) -> Result<RgbImage, String> {
-        let spec = SensorSpec { width, height, hfov_deg, ..SensorSpec::default() };
-        let mut target = SensorTarget::new(&self.sim.ctx, &spec).map_err(|e| e.to_string())?;
-        let f = self.sim.renderer.render(&self.sim.ctx, &mut target, pose).map_err(|e| e.to_string())?;
+        let f = self.sim.render_view(pose, width, height, hfov_deg)?;
         Ok(RgbImage { width, height, rgb: f.rgb })
     }
 }
@@ -497,11 +493,9 @@ fn goal_spec(world: &SceneWorld, ep: &Episode, profile: &Profile, run: &EpisodeR
     match profile.task {
         TaskKind::On => {}
         TaskKind::Iin => {
-            let goal = ep.goals.first().ok_or("IIN episode without a goal")?;
-            let ig = ep.goal_image_id.and_then(|i| goal.image_goals.get(i)).ok_or("IIN episode without goal_image_id")?;
-            let pose = Pose::new(v3(ig.position), quat(ig.rotation));
+            let ig = ep.image_goal().ok_or("IIN episode without a goal or a goal_image_id")?;
             let [h, w] = ig.image_dimensions;
-            g.image = Some(world.render_view(&pose, w, h, ig.hfov as f32)?);
+            g.image = Some(world.render_view(&ig.pose(), w, h, ig.hfov as f32)?);
             g.image_hfov_deg = Some(ig.hfov as f32);
         }
         TaskKind::Tn => {

@@ -118,7 +118,19 @@ pub struct Episode {
     pub goal_image_id: Option<usize>,
 }
 
+impl ImageGoal {
+    /// The camera pose the goal image is rendered from.
+    pub fn pose(&self) -> crate::sensor::Pose {
+        crate::sensor::Pose::new(v3(self.position), quat(self.rotation))
+    }
+}
+
 impl Episode {
+    /// An IIN episode's goal image camera: `goals[0].image_goals[goal_image_id]`.
+    pub fn image_goal(&self) -> Option<&ImageGoal> {
+        self.goals.first().zip(self.goal_image_id).and_then(|(g, i)| g.image_goals.get(i))
+    }
+
     /// Scene basename without `.glb`/`.basis` (habitat's key stem), e.g. `TEEsavR23oF`.
     pub fn scene_stem(&self) -> String {
         crate::scene::scene_name(std::path::Path::new(&self.scene_id))

@@ -8,8 +8,8 @@ use super::encode::{write_mp4, H264Encoder, FPS};
 use super::map::HarnessMap;
 use crate::harness::runner::{EpisodeFrame, EpisodeRecord, FrameSink, SceneWorld, StepFrame};
 use crate::harness::TaskKind;
-use crate::sensor::{Pose, SensorSpec};
-use crate::task::episode::{quat, v3};
+use crate::sensor::SensorSpec;
+use crate::task::episode::v3;
 use crate::task::{Episode, Profile, TextGoal};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -91,9 +91,9 @@ impl EpisodeVideo {
             TaskKind::On => ep.object_category.clone(),
         };
         let goal_image = if profile.task == TaskKind::Iin {
-            ep.goals.first().zip(ep.goal_image_id).and_then(|(g, i)| g.image_goals.get(i)).and_then(|ig| {
+            ep.image_goal().and_then(|ig| {
                 let [h, w] = ig.image_dimensions;
-                world.render_view(&Pose::new(v3(ig.position), quat(ig.rotation)), w, h, ig.hfov as f32).ok()
+                world.render_view(&ig.pose(), w, h, ig.hfov as f32).ok()
             })
         } else {
             None
