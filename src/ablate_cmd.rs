@@ -66,7 +66,7 @@ struct Row {
     spl: f64,
     paper_sr: f64,
     paper_spl: f64,
-    failure_reasons: std::collections::BTreeMap<String, usize>,
+    failure_modes: std::collections::BTreeMap<String, usize>,
 }
 
 pub fn ablate(a: AblateArgs) -> Result<()> {
@@ -92,7 +92,7 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             format!("agent.tau_rev={}", toml::Value::Float(e.tau.0)),
             format!("agent.tau_ree={}", toml::Value::Float(e.tau.1)),
         ]);
-        let args = EvalArgs { run, agent: "mcnav".into(), out: a.out.join(dir), shard: None, quiet: true, video: sim::video::VideoMode::None, scene_dataset: None };
+        let args = EvalArgs { run, agent: "mcnav".into(), out: a.out.join(dir), shard: None, quiet: true, video: video::VideoMode::None, scene_dataset: None };
         eprintln!("== ablation {} (Table {} row {}): cmap={} gr={} mgr={} bl={} dc={} tau_rev={} tau_ree={} → {}", e.id, e.table, e.row, c.cmap, c.gr, c.mgr, c.bl, c.dc, e.tau.0, e.tau.1, args.out.display());
         let s = run_eval(&args)?;
         if crate::eval_cmd::interrupted() {
@@ -115,7 +115,7 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             spl: 100.0 * s.overall.spl,
             paper_sr: e.paper.0,
             paper_spl: e.paper.1,
-            failure_reasons: s.failure_reasons.clone(),
+            failure_modes: s.failure_modes.clone(),
         });
     }
     let md = markdown(&a, &rows);
@@ -154,7 +154,7 @@ fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
     }
     let mut reasons: std::collections::BTreeSet<&str> = Default::default();
     for r in rows {
-        reasons.extend(r.failure_reasons.keys().map(String::as_str));
+        reasons.extend(r.failure_modes.keys().map(String::as_str));
     }
     if !reasons.is_empty() {
         md.push_str("\n## Failure reasons (episodes)\n\n| Exp |");
@@ -165,7 +165,7 @@ fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
         for r in rows {
             md.push_str(&format!("| {} |", r.id));
             for k in &reasons {
-                md.push_str(&format!(" {} |", r.failure_reasons.get(*k).copied().unwrap_or(0)));
+                md.push_str(&format!(" {} |", r.failure_modes.get(*k).copied().unwrap_or(0)));
             }
             md.push('\n');
         }

@@ -1,12 +1,13 @@
-//! `mcnav eval`, `mcnav merge`, `mcnav profiles`, `mcnav episodes generate`: glue over `sim::harness` and
-//! `sim::task`.
+//! `mcnav eval`, `mcnav merge`, `mcnav profiles`, `mcnav episodes generate`: glue over `bench::eval` and
+//! `bench::task`.
 
 use anyhow::{anyhow, bail, Result};
-use sim::harness::eval::{evaluate_with_video, merge, EvalOptions, Progress, RunConfig};
-use sim::harness::{Agent, TaskKind};
+use api::TaskKind;
+use bench::agents::EvalAgent;
+use bench::eval::{evaluate, merge, EvalOptions, Progress, RunConfig};
+use bench::task::generate::{find_scenes, generate, GenerateOptions};
+use bench::task::{profile, Profile};
 use sim::render::Backend;
-use sim::task::generate::{find_scenes, generate, GenerateOptions};
-use sim::task::{profile, Profile};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -58,7 +59,7 @@ pub struct EvalArgs {
     pub quiet: bool,
     /// Episode videos: none, failures (episodes that did not succeed) or all, to OUT/videos/<scene>_<episode>.mp4.
     #[arg(long, default_value = "none")]
-    pub video: sim::video::VideoMode,
+    pub video: video::VideoMode,
     /// habitat-sim scene-dataset config for every scene (e.g. HM3D's
     /// `hm3d_annotated_basis.scene_dataset_config.json`); an episode's `scene_dataset_config` overrides it.
     #[arg(long)]
@@ -75,21 +76,14 @@ fn parse_shard(s: &str) -> Result<[usize; 2], String> {
 }
 
 /// Build agents by name: the harness agents, or the MCNav agents from the `agent` crate.
-pub fn make_agent(name: &str, profile: &Profile) -> Result<Box<dyn Agent>, String> {
-    if let Some(a) = sim::harness::agents::by_name(name) {
-        return Ok(a);
-    }
-    crate::agents::make(name, profile).ok_or_else(|| {
-        let mut names: Vec<&str> = sim::harness::agents::NAMES.to_vec();
-        names.extend(crate::agents::NAMES);
-        format!("unknown agent '{name}' (known: {})", names.join(", "))
-    })?
+pub fn make_agent(name: &str, profile: &Profile) -> Result<EvalAgent, String> {
+    crate::agents::make(name, profile).ok_or_else(|| format!("unknown agent '{name}' (known: {})", crate::agents::names().join(", ")))?
 }
 
 pub fn eval(a: EvalArgs) -> Result<()> {
     let s = run_eval(&a)?;
     if !a.quiet {
-        print!("{}", sim::harness::eval::summary_markdown(&s));
+        print!("{}", bench::eval::summary_markdown(&s));
     }
     Ok(())
 }
@@ -100,21 +94,21 @@ pub fn interrupted() -> bool {
 }
 
 /// Run (or resume) one evaluation and return its summary.
-pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
+pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
     let mut overrides = a.run.overrides.clone();
     if !a.run.vlm.is_empty() && a.agent != "mcnav" {
         bail!("the --vlm… flags configure the full agent's VLM: they need --agent mcnav (got '{}')", a.agent);
     }
     overrides.extend(a.run.vlm.overrides());
     if a.agent == "shortest-path" {
-        // The follower is privileged: it reads the oracle sensor, and the saved config says so.
-        overrides.push("oracle.sensor=true".into());
+        // The follower is privileged: it reads the navmesh, and the saved config says so.
+        overrides.push("oracle.follower=true".into());
     }
     let profile = Profile::resolve(&a.run.profile, &overrides).map_err(|e| anyhow!(e))?;
     // Fail early on an unknown agent or a bad agent config.
     let probe = make_agent(&a.agent, &profile).map_err(|e| anyhow!(e))?;
     let mut backends = crate::agents::backends(&a.agent, &profile);
-    backends.insert("oracle_sensor".into(), profile.oracle.sensor.to_string());
+    backends.insert("oracle".into(), if profile.oracle.any() { format!("{} (upper bound)", profile.oracle.granted().join(", ")) } else { "none".into() });
     backends.insert("renderer_requested".into(), a.run.backend.as_str().into());
     drop(probe);
     let config = RunConfig {
@@ -134,7 +128,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
     }
     let (stats_agent, stats_profile) = (a.agent.clone(), profile.clone());
     let vlm_stats = move || crate::agents::vlm_stats(&stats_agent, &stats_profile);
-    let backend_stats: sim::harness::eval::BackendStatsFn = {
+    let backend_stats: bench::eval::BackendStatsFn = {
         let vlm_stats = vlm_stats.clone();
         std::sync::Arc::new(move || {
             let mut m = std::collections::BTreeMap::new();
@@ -178,7 +172,9 @@ pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
         );
     };
     let factory = |profile: &Profile| make_agent(&name, profile);
-    let s = evaluate_with_video(&opts, a.video, &|| factory(&profile), &INTERRUPT, &progress).map_err(|e| anyhow!(e))?;
+    let sinks = video::VideoSinks { mode: a.video, dir: a.out.join("videos") };
+    let sinks = (a.video != video::VideoMode::None).then_some(&sinks as &dyn bench::eval::SinkFactory);
+    let s = evaluate(&opts, &|| factory(&profile), sinks, &INTERRUPT, &progress).map_err(|e| anyhow!(e))?;
     if INTERRUPT.load(Ordering::SeqCst) {
         eprintln!("interrupted: rerun the same command to resume {}", a.out.display());
     }
@@ -187,7 +183,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<sim::harness::eval::Summary> {
 
 pub fn merge_cmd(runs: &[PathBuf], out: &PathBuf) -> Result<()> {
     let s = merge(runs, out).map_err(|e| anyhow!(e))?;
-    print!("{}", sim::harness::eval::summary_markdown(&s));
+    print!("{}", bench::eval::summary_markdown(&s));
     Ok(())
 }
 

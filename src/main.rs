@@ -1,7 +1,8 @@
-//! `mcnav`: command-line glue over the `sim` and `agent` crates.
+//! `mcnav`: command-line parsing and dispatch over the `sim`, `bench`, `video` and `agent` crates.
 
 mod ablate_cmd;
 mod agents;
+mod bench_cmd;
 mod cli_util;
 mod eval_cmd;
 mod vlm_cmd;
@@ -13,7 +14,7 @@ use clap::{Parser, Subcommand};
 use cli_util::{parse_vec3, write_frame_pngs};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
-use sim::body::Action;
+use api::Action;
 use sim::render::Backend;
 use sim::scene;
 use sim::sensor::SensorSpec;
@@ -190,7 +191,7 @@ enum ScenesCmd {
         #[arg(long)]
         name: Option<String>,
         /// Sweet Home 3D's jar, for classpath models and default OBJ materials.
-        #[arg(long, default_value = sim::scene::sh3d::DEFAULT_SH3D_JAR)]
+        #[arg(long, default_value = sim::authoring::sh3d::DEFAULT_SH3D_JAR)]
         sh3d_jar: PathBuf,
         /// Keep doors closed as modelled (by default doors and floor-level windows are opened).
         #[arg(long)]
@@ -292,23 +293,22 @@ enum BenchCmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Per-step time of mcnav-base's map update + frontier update + plan while it runs ObjectNav episodes in a
-    /// scene (rendering and detection excluded); last line `step_ms_median=<n>`.
+    /// Per-step time of mcnav-base's map update + frontier update + plan while the episode runner runs it on a
+    /// dataset's episodes (rendering and detection timed apart); last line `step_ms_median=<n>`.
     Agent {
-        #[arg(long, default_value = "scenes/synthetic_flat/synthetic_flat.obj")]
-        scene: PathBuf,
+        #[arg(long, default_value = "episodes/on/val")]
+        episodes: PathBuf,
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        #[arg(long, default_value = "mcnav-on")]
+        profile: String,
         #[arg(long, default_value_t = 300)]
         steps: u32,
-        /// Start position (floor contact point) X,Y,Z.
-        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, default_value = "2.5,0,3.5")]
-        start: Vec3,
-        #[arg(long, default_value_t = 90.0, allow_hyphen_values = true)]
-        yaw_deg: f32,
         /// Detector backend: oracle or nanodet.
         #[arg(long, default_value = "oracle")]
         perception: agent::config::PerceptionKind,
-        #[command(flatten)]
-        render: RenderOpts,
+        #[arg(long, default_value = "auto")]
+        backend: Backend,
     },
 }
 
@@ -379,8 +379,8 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Cmd::Scenes { cmd: ScenesCmd::Synth { out, triangles, seed } } => {
-            let s = scene::synth::furnished_flat(triangles, seed);
-            scene::export::write_obj(&s, &out)?;
+            let s = sim::authoring::synth::furnished_flat(triangles, seed);
+            sim::authoring::export::write_obj(&s, &out)?;
             println!("wrote {} ({} triangles, {} instances)", out.display(), s.triangle_count(), s.semantics.instances.len());
         }
         Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors } } => {
@@ -409,7 +409,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Eval(a) => eval_cmd::eval(a)?,
         Cmd::Ablate(a) => ablate_cmd::ablate(a)?,
         Cmd::Calibrate { cmd: CalibrateCmd::IinKeypoints { episodes, scenes, profile, views, max_fpr, max_fnr, json, backend } } => {
-            calibrate_iin(&episodes, &scenes, &profile, views, max_fpr, max_fnr, json.as_deref(), backend)?
+            bench_cmd::calibrate_iin(&episodes, &scenes, &profile, views, max_fpr, max_fnr, json.as_deref(), backend)?
         }
         Cmd::Merge { runs, out } => eval_cmd::merge_cmd(&runs, &out)?,
         Cmd::Profiles => eval_cmd::profiles(),
@@ -428,15 +428,8 @@ fn run(cli: Cli) -> Result<()> {
             }
             agent::bench::bench_fmm(&g, runs, order, write_field.as_deref()).map_err(anyhow::Error::msg)?;
         }
-        Cmd::Bench { cmd: BenchCmd::Agent { scene, steps, start, yaw_deg, perception, render } } => {
-            let mut config = agent::config::AgentConfig::default();
-            config.perception.kind = perception;
-            let sim = render.sim_config()?;
-            config.forward_step_m = sim.body.forward_step_m;
-            config.turn_deg = sim.body.turn_deg;
-            config.body_radius_m = sim.body.radius_m;
-            let b = agent::bench::AgentBench { scene: &scene, sim, start, start_yaw_rad: yaw_deg.to_radians(), steps, config };
-            agent::bench::bench_agent(b).map_err(anyhow::Error::msg)?;
+        Cmd::Bench { cmd: BenchCmd::Agent { episodes, scenes, profile, steps, perception, backend } } => {
+            bench_cmd::bench_agent(bench_cmd::AgentBench { episodes: &episodes, scenes: &scenes, profile: &profile, steps, perception, backend })?;
         }
         Cmd::Bench { cmd: BenchCmd::Memory { steps } } => {
             let r = agent::memory::bench::bench_memory(steps);
@@ -494,26 +487,3 @@ fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, render: &RenderOp
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn calibrate_iin(episodes: &std::path::Path, scenes: &std::path::Path, profile: &str, views: usize, max_fpr: f64, max_fnr: f64, json: Option<&std::path::Path>, backend: Backend) -> Result<()> {
-    use agent::calibrate::{calibrate_iin, percentiles, Options};
-    let profile = sim::task::Profile::resolve(profile, &[]).map_err(anyhow::Error::msg)?;
-    let cfg = agents::agent_config(&profile).map_err(anyhow::Error::msg)?;
-    let sim = sim::simulator::SimConfig { backend, navmesh_cache: cli_util::navmesh_cache_dir(), ..Default::default() };
-    let o = Options { profile: &profile, keypoints: cfg.goal.keypoints.clone(), views_per_instance: views.max(1), max_fpr, max_fnr, sim };
-    let c = calibrate_iin(episodes, scenes, &o, &|m| eprintln!("{m}")).map_err(anyhow::Error::msg)?;
-    let qs = [0.1, 0.25, 0.5, 0.75, 0.9, 1.0];
-    let pos: Vec<usize> = c.pairs.iter().filter(|p| p.positive).map(|p| p.inliers).collect();
-    let neg: Vec<usize> = c.pairs.iter().filter(|p| !p.positive).map(|p| p.inliers).collect();
-    println!("inliers            p10 p25 p50 p75 p90 max");
-    println!("positives ({:>4})  {:?}", c.positives, percentiles(&pos, &qs));
-    println!("negatives ({:>4})  {:?}", c.negatives, percentiles(&neg, &qs));
-    println!("AUC {:.3}", c.auc);
-    println!("accept_inliers={} (TPR {:.2}, FPR {:.2} at max_fpr {max_fpr})", c.accept_inliers, c.tpr_at_accept, c.fpr_at_accept);
-    println!("reject_inliers={} (positives below it: {:.2}, max_fnr {max_fnr})", c.reject_inliers, c.fnr_at_reject);
-    println!("current config: accept_inliers={} reject_inliers={}", cfg.goal.keypoints.accept_inliers, cfg.goal.keypoints.reject_inliers);
-    if let Some(p) = json {
-        std::fs::write(p, serde_json::to_string_pretty(&c)?)?;
-    }
-    Ok(())
-}

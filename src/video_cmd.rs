@@ -1,10 +1,10 @@
-//! `mcnav replay`, `mcnav report` and `mcnav bench video`: glue over `sim::video`.
+//! `mcnav replay`, `mcnav report` and `mcnav bench video`: glue over the `video` crate.
 
 use anyhow::{anyhow, bail, Result};
-use sim::harness::eval::{read_records, write_summary, RunConfig};
+use bench::agents::EvalAgent;
+use bench::eval::{read_records, write_summary, RunConfig};
 use sim::render::Backend;
-use sim::video::replay::{replay as replay_episode, ReplayOptions};
-use sim::harness::Agent;
+use video::replay::{replay as replay_episode, ReplayOptions};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -41,7 +41,7 @@ pub struct ReplayArgs {
 /// The run's agent, rebuilt from its saved config, for the replay to shadow. The VLM must not be asked again:
 /// an OpenAI backend answers from the run's response cache in offline mode (a miss is the agent's VLM failure,
 /// handled as in the run), the oracle VLM is a pure function of its seed.
-fn shadow_agent(cfg: &RunConfig, vlm_cache: Option<&PathBuf>) -> Result<Box<dyn Agent>, String> {
+fn shadow_agent(cfg: &RunConfig, vlm_cache: Option<&PathBuf>) -> Result<EvalAgent, String> {
     let mut profile = cfg.profile.clone();
     if let Some(toml::Value::Table(v)) = profile.agent.get_mut("vlm") {
         let openai = v.get("backend").and_then(|b| b.as_str()).is_some_and(|b| b.parse::<agent::vlm::BackendKind>() == Ok(agent::vlm::BackendKind::Openai));
@@ -110,7 +110,7 @@ pub fn report(run: &std::path::Path) -> Result<()> {
     if recs.is_empty() {
         bail!("{}: no episode records", run.display());
     }
-    for p in sim::video::report::write_plots(run, &recs).map_err(|e| anyhow!(e))? {
+    for p in video::report::write_plots(run, &recs).map_err(|e| anyhow!(e))? {
         println!("wrote {}", p.display());
     }
     write_summary(run, &cfg, &recs).map_err(|e| anyhow!(e))?;
@@ -119,7 +119,7 @@ pub fn report(run: &std::path::Path) -> Result<()> {
 }
 
 pub fn bench(scene: sim::scene::Scene, cfg: sim::simulator::SimConfig, steps: usize, seed: u64, out: &std::path::Path) -> Result<()> {
-    let b = sim::video::bench::bench_video(scene, cfg, steps, seed, out).map_err(|e| anyhow!(e))?;
+    let b = video::bench_video::bench_video(scene, cfg, steps, seed, out).map_err(|e| anyhow!(e))?;
     println!("renderer: {}", b.renderer);
     println!("observation: {}x{}  video frame: {}x{}  frames: {}", b.obs_size.0, b.obs_size.1, b.video_size.0, b.video_size.1, b.frames);
     println!("render_readback_ms_per_frame: {:.3}", b.render_ms);

@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 /// the profile's value (the oracle VLM by default).
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct VlmOpts {
-    /// `oracle` (scene ground truth with seeded noise; the offline default) or `openai` (any OpenAI-compatible
-    /// server: vLLM, SGLang, Ollama, llama.cpp).
+    /// `oracle` (answers from the prompt's images' ground truth and priors from other scenes, with seeded noise;
+    /// the offline default, needs `--set oracle.vlm=true`) or `openai` (any OpenAI-compatible server: vLLM,
+    /// SGLang, Ollama, llama.cpp).
     #[arg(long = "vlm", id = "vlm", value_name = "BACKEND")]
     pub backend: Option<BackendKind>,
     /// OpenAI server base URL (`http://host:port`, `…/v1`, or the full `…/chat/completions`).
@@ -139,10 +140,51 @@ pub enum VlmCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Count the oracle VLM's commonsense priors over a scene set: which categories share a room, and which
+    /// categories each kind of room holds, for all scenes and for each scene left out (the oracle answers in
+    /// scene S from the counts without S). The bundled priors are `mcnav vlm priors --scenes scenes --out
+    /// agent/data/priors.json`.
+    Priors {
+        /// Folder of scenes (`DIR/NAME/NAME.glb` or `.obj`, with their semantic annotations).
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The rooms of a scene with the categories of the instances annotated in them.
+fn rooms_of(name: &str, scene: &sim::scene::Scene) -> Vec<vlm::priors::RoomContents> {
+    let sem = &scene.semantics;
+    let mut rooms: std::collections::BTreeMap<u32, vlm::priors::RoomContents> = std::collections::BTreeMap::new();
+    for i in &sem.instances {
+        let Some(r) = i.region else { continue };
+        let room = sem.region(r).map(|x| x.name.clone()).unwrap_or_default();
+        rooms.entry(r).or_insert_with(|| vlm::priors::RoomContents { scene: name.to_string(), room, categories: Vec::new() }).categories.push(i.category.clone());
+    }
+    rooms.into_values().collect()
 }
 
 pub fn run(cmd: VlmCmd) -> Result<()> {
     match cmd {
+        VlmCmd::Priors { scenes, out } => {
+            let found = bench::task::generate::find_scenes(&scenes).map_err(anyhow::Error::msg)?;
+            if found.is_empty() {
+                bail!("{}: no scenes (expected NAME/NAME.glb or NAME/NAME.obj folders)", scenes.display());
+            }
+            let mut rooms = Vec::new();
+            for entry in &found {
+                let path = &entry.path;
+                let name = sim::scene::scene_name(path);
+                let scene = sim::scene::load(path).with_context(|| format!("cannot load {}", path.display()))?;
+                let r = rooms_of(&name, &scene);
+                eprintln!("{name}: {} rooms with annotated instances", r.len());
+                rooms.extend(r);
+            }
+            let set = vlm::priors::PriorSet::from_rooms(&rooms);
+            std::fs::write(&out, serde_json::to_string_pretty(&set)? + "\n").with_context(|| out.display().to_string())?;
+            println!("wrote {} ({} scenes, {} rooms, {} categories)", out.display(), set.all.scenes.len(), set.all.rooms, set.all.category_rooms.len());
+        }
         VlmCmd::Check { openai, image, scene, json } => {
             if openai.model.as_deref().unwrap_or("").is_empty() {
                 bail!("--vlm-model NAME is required");
@@ -154,7 +196,7 @@ pub fn run(cmd: VlmCmd) -> Result<()> {
                 None => render_default(&scene)?,
             };
             eprintln!("checking {} prompt kinds against {} ({}×{} image)…", vlm::PromptKind::ALL.len(), backend.info().label(), img.width, img.height);
-            let report = vlm::check::run_check(backend.as_ref(), img, None);
+            let report = vlm::check::run_check(backend.as_ref(), img);
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
@@ -169,17 +211,17 @@ pub fn run(cmd: VlmCmd) -> Result<()> {
     Ok(())
 }
 
-fn load_image(p: &Path) -> Result<sim::harness::RgbImage> {
+fn load_image(p: &Path) -> Result<api::RgbImage> {
     let img = image::open(p).with_context(|| format!("cannot read {}", p.display()))?.to_rgb8();
-    Ok(sim::harness::RgbImage { width: img.width(), height: img.height(), rgb: img.into_raw() })
+    Ok(api::RgbImage { width: img.width(), height: img.height(), rgb: img.into_raw() })
 }
 
 /// A 640×480 frame of `scene` from the README's render pose.
-fn render_default(scene: &Path) -> Result<sim::harness::RgbImage> {
+fn render_default(scene: &Path) -> Result<api::RgbImage> {
     let s = sim::scene::load(scene).with_context(|| format!("cannot load {} (pass --image PATH instead)", scene.display()))?;
     let cfg = sim::simulator::SimConfig { navmesh_cache: crate::cli_util::navmesh_cache_dir(), ..Default::default() };
     let mut sim = sim::simulator::Simulator::new(s, cfg).map_err(|e| anyhow::anyhow!("{e} (pass --image PATH instead)"))?;
     sim.set_state(glam::Vec3::new(2.5, 0.0, 3.5), 90f32.to_radians());
     let f = sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(sim::harness::RgbImage { width: f.width, height: f.height, rgb: f.rgb.clone() })
+    Ok(api::RgbImage { width: f.width, height: f.height, rgb: f.rgb.clone() })
 }

@@ -1,7 +1,7 @@
 //! Dataset readers on the real Habitat episode files in ../shared/data/habitat-episodes, round trips and errors.
 
-use sim::harness::TaskKind;
-use sim::task::{resolve_scene, Dataset, DistanceTo};
+use api::TaskKind;
+use bench::task::{resolve_scene, Dataset, DistanceTo};
 use std::path::{Path, PathBuf};
 
 fn shared(rel: &str) -> PathBuf {

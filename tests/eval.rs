@@ -1,12 +1,13 @@
 //! The evaluation runner end to end: determinism across thread counts, shards + merge, resume after SIGKILL,
 //! failing agents, and habitat-lab's step-limit rule.
 
-use sim::body::Action;
-use sim::harness::eval::{evaluate, read_records, EvalOptions, RunConfig};
-use sim::harness::{Agent, AgentError, GoalSpec, Observation, TaskKind};
+use api::Action;
+use bench::eval::{evaluate, read_records, EvalOptions, RunConfig};
+use api::{Agent, AgentError, GoalSpec, Observation, OracleView, TaskKind};
+use bench::agents::EvalAgent;
 use sim::render::Backend;
-use sim::task::generate::{generate, GenerateOptions, SceneEntry};
-use sim::task::Profile;
+use bench::task::generate::{generate, GenerateOptions, SceneEntry};
+use bench::task::Profile;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
@@ -56,7 +57,7 @@ fn shortest_path_is_near_perfect_and_threads_do_not_change_results() {
         assert!(o1.join(f).is_file());
     }
     let cfg = std::fs::read_to_string(o1.join("config.toml")).unwrap();
-    assert!(cfg.contains("sensor = true"), "the privileged follower's oracle sensor is recorded:\n{cfg}");
+    assert!(cfg.contains("follower = true"), "the privileged follower is recorded:\n{cfg}");
 }
 
 #[test]
@@ -113,27 +114,30 @@ fn resume_after_sigkill_finishes_every_episode_once() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("another configuration"));
 }
 
-/// Fails in three ways on different episodes, and otherwise follows the oracle's shortest path.
+/// Fails in three ways on different episodes, and otherwise replays the actions the harness's shortest-path
+/// follower took on the same episode (a policy gets no follower: it only sees observations).
 struct Flaky {
     n: usize,
     budget: Option<u32>,
+    /// The follower's actions per episode, in the order the runner gives the episodes (by key, one worker).
+    paths: Vec<Vec<Action>>,
 }
 
 impl Agent for Flaky {
     fn name(&self) -> &str {
         "flaky"
     }
-    fn reset(&mut self, _g: &GoalSpec) -> Result<(), AgentError> {
+    fn reset(&mut self, _g: &GoalSpec, _o: Option<&OracleView>) -> Result<(), AgentError> {
         self.n += 1;
         Ok(())
     }
-    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+    fn act(&mut self, obs: &Observation, _o: Option<&OracleView>) -> Result<Action, AgentError> {
         match (self.n, obs.step) {
             (1, 2) => return Err(AgentError("lost my map".into())),
             (2, 3) => panic!("index out of bounds"),
             _ => {}
         }
-        let a = obs.oracle.unwrap().follower.unwrap().next_action();
+        let a = self.paths[self.n - 1].get(obs.step as usize).copied().unwrap_or(Action::Stop);
         // With a step budget: STOP exactly on the last allowed step, wherever we are.
         if let Some(b) = self.budget {
             if obs.step + 1 == b {
@@ -144,11 +148,10 @@ impl Agent for Flaky {
     }
 }
 
-fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<sim::harness::runner::EpisodeRecord> {
-    let profile = Profile::resolve("mcnav-on", &["oracle.sensor=true".into(), "sensor.width=160".into(), "sensor.height=120".into(), format!("max_episode_steps={max_steps}")]).unwrap();
-    let config = RunConfig {
+fn run_config(agent: &str, profile: Profile) -> RunConfig {
+    RunConfig {
         profile_name: "mcnav-on".into(),
-        agent: "flaky".into(),
+        agent: agent.into(),
         episodes: dataset().display().to_string(),
         scenes: Path::new(ROOT).join("scenes").display().to_string(),
         scene_dataset: None,
@@ -157,10 +160,22 @@ fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<sim::h
         shard: None,
         backends: Default::default(),
         profile,
+    }
+}
+
+fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<bench::runner::EpisodeRecord> {
+    let profile = |extra: &[&str]| {
+        let mut o: Vec<String> = vec!["sensor.width=160".into(), "sensor.height=120".into(), format!("max_episode_steps={max_steps}")];
+        o.extend(extra.iter().map(|s| s.to_string()));
+        Profile::resolve("mcnav-on", &o).unwrap()
     };
-    let opts = EvalOptions { config, out_dir: out.to_path_buf(), jobs: 1, backend: Backend::Auto, navmesh_cache: None, backend_stats: None };
     let stop = AtomicBool::new(false);
-    evaluate(&opts, &|| Ok(Box::new(Flaky { n: 0, budget: agent_budget }) as Box<dyn Agent>), &stop, &|_| {}).unwrap();
+    // The follower's own run gives the paths to replay.
+    let sp = EvalOptions { config: run_config("shortest-path", profile(&["oracle.follower=true"])), out_dir: out.join("follower"), jobs: 1, backend: Backend::Auto, navmesh_cache: None, backend_stats: None };
+    evaluate(&sp, &|| Ok(EvalAgent::ShortestPath), None, &stop, &|_| {}).unwrap();
+    let paths: Vec<Vec<Action>> = read_records(&out.join("follower/episodes.jsonl")).unwrap().iter().map(|r| r.actions.bytes().map(|b| Action::from_id(b - b'0').unwrap()).collect()).collect();
+    let opts = EvalOptions { config: run_config("flaky", profile(&[])), out_dir: out.to_path_buf(), jobs: 1, backend: Backend::Auto, navmesh_cache: None, backend_stats: None };
+    evaluate(&opts, &|| Ok(EvalAgent::Policy(Box::new(Flaky { n: 0, budget: agent_budget, paths: paths.clone() }))), None, &stop, &|_| {}).unwrap();
     read_records(&out.join("episodes.jsonl")).unwrap()
 }
 
@@ -202,7 +217,7 @@ fn eval_with_a_dead_vlm_server_records_fallbacks_and_stats() {
     let out = tmp.path().join("dead");
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port(); // closed again
     let url = format!("http://127.0.0.1:{port}");
-    let extra = ["--limit", "2", "--set", "oracle.sensor=true", "--set", "max_episode_steps=40", "--vlm", "openai", "--vlm-url", &url, "--vlm-model", "qwen", "--set", "agent.vlm.openai.max_retries=0"];
+    let extra = ["--limit", "2", "--set", "oracle.perception=true", "--set", "max_episode_steps=40", "--vlm", "openai", "--vlm-url", &url, "--vlm-model", "qwen", "--set", "agent.vlm.openai.max_retries=0"];
     let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav", &extra));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -229,14 +244,14 @@ fn eval_offline_with_an_empty_cache_misses_without_network() {
     let ds = dataset().to_str().unwrap().to_string();
     let tmp = tempfile::tempdir().unwrap();
     let (out, cache) = (tmp.path().join("off"), tmp.path().join("cache"));
-    let extra = ["--limit", "1", "--set", "oracle.sensor=true", "--set", "max_episode_steps=20", "--vlm", "openai", "--vlm-url", "http://127.0.0.1:9", "--vlm-model", "m", "--vlm-cache", cache.to_str().unwrap(), "--vlm-offline"];
+    let extra = ["--limit", "1", "--set", "oracle.perception=true", "--set", "max_episode_steps=20", "--vlm", "openai", "--vlm-url", "http://127.0.0.1:9", "--vlm-model", "m", "--vlm-cache", cache.to_str().unwrap(), "--vlm-offline"];
     let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav", &extra));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let recs = read_records(&out.join("episodes.jsonl")).unwrap();
     let codes: std::collections::BTreeSet<String> = recs[0].events.iter().filter(|e| e["event"] == "vlm_error").map(|e| e["code"].as_str().unwrap().to_string()).collect();
     assert_eq!(codes.into_iter().collect::<Vec<_>>(), vec!["cache_miss".to_string()]);
     // The VLM flags are the full agent's: another agent is refused with a message.
-    let o = mcnav(&eval_args(&ds, tmp.path().join("x").to_str().unwrap(), "mcnav-base", &["--vlm", "oracle", "--set", "oracle.sensor=true"]));
+    let o = mcnav(&eval_args(&ds, tmp.path().join("x").to_str().unwrap(), "mcnav-base", &["--vlm", "oracle", "--set", "oracle.perception=true"]));
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("need --agent mcnav"), "{}", String::from_utf8_lossy(&o.stderr));
 }
@@ -250,7 +265,7 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
     let out = tmp.path().join("abl");
     let args = [
         "ablate", "--profile", "mcnav-on", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t2a,t2f,t3a,t3c", "--limit", "1",
-        "--set", "oracle.sensor=true", "--set", "max_episode_steps=30", "--set", "sensor.width=160", "--set", "sensor.height=120",
+        "--set", "oracle.perception=true", "--set", "oracle.vlm=true", "--set", "max_episode_steps=30", "--set", "sensor.width=160", "--set", "sensor.height=120",
     ];
     let o = mcnav(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -284,8 +299,24 @@ fn iin_keypoint_calibration_on_generated_episodes() {
     let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
     ds.save(&out).unwrap();
     let profile = Profile::resolve("mcnav-iin", &["sensor.width=320".into(), "sensor.height=240".into()]).unwrap();
-    let o = agent::calibrate::Options { profile: &profile, keypoints: Default::default(), views_per_instance: 2, max_fpr: 0.05, max_fnr: 0.2, sim: Default::default() };
-    let c = agent::calibrate::calibrate_iin(&out, &Path::new(ROOT).join("scenes"), &o, &|_| {}).unwrap();
+    // The harness labels the pairs from ground truth; the agent's matcher only scores them.
+    let kp = agent::config::KeypointConfig::default();
+    let po = bench::calibration::PairOptions { profile: &profile, views_per_instance: 2, sim: Default::default() };
+    let mut pairs = Vec::new();
+    bench::calibration::iin_view_pairs(
+        &out,
+        &Path::new(ROOT).join("scenes"),
+        &po,
+        &mut |p| {
+            let g = agent::calibrate::goal_features(p.goal_image, &kp);
+            let (matches, inliers) = agent::calibrate::score_pair(&g, p.view, p.region, &kp);
+            pairs.push(agent::calibrate::Pair { episode: p.episode.into(), goal_instance: p.goal_instance, view_instance: p.view_instance, positive: p.positive, distance_m: p.distance_m, coverage: p.coverage, matches, inliers });
+            Ok(())
+        },
+        &|_| {},
+    )
+    .unwrap();
+    let c = agent::calibrate::summarize(pairs, &agent::calibrate::Options { keypoints: kp, max_fpr: 0.05, max_fnr: 0.2 });
     assert!(c.positives > 0 && c.negatives > 0, "{} positives, {} negatives", c.positives, c.negatives);
     assert!(c.pairs.iter().all(|p| p.positive == (p.view_instance == p.goal_instance)));
     assert!(c.pairs.iter().all(|p| (0.5..=3.0).contains(&p.distance_m) && p.coverage >= 0.01 && p.inliers <= p.matches));

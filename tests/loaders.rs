@@ -88,10 +88,10 @@ fn specific_assimp_cases() {
 
 #[test]
 fn synthetic_flat_round_trips_through_obj_with_instances() {
-    let s = scene::synth::furnished_flat(5_000, 1);
+    let s = sim::authoring::synth::furnished_flat(5_000, 1);
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("flat.obj");
-    scene::export::write_obj(&s, &p).unwrap();
+    sim::authoring::export::write_obj(&s, &p).unwrap();
     let l = scene::load(&p).unwrap();
     assert_eq!(l.triangle_count(), s.triangle_count());
     assert_eq!(l.semantics, s.semantics);

@@ -7,7 +7,8 @@
 use glam::{Vec2, Vec3};
 use sim::nav::{NavMesh, NavMeshSettings};
 use sim::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
-use sim::scene::{self, sh3d, Material, Mesh, Scene, Texture};
+use sim::authoring::sh3d;
+use sim::scene::{self, Material, Mesh, Scene, Texture};
 use sim::sensor::{Frame, Pose, SensorSpec};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -195,7 +196,7 @@ fn every_room_floor_is_on_the_main_island() {
         let nm = NavMesh::for_scene(&s, &NavMeshSettings::default(), None).unwrap();
         let main = nm.main_island().expect("a navmesh");
         assert!(nm.area_m2(Some(main)) > 0.5 * nm.area_m2(None), "{name}: one main island");
-        let reach = sim::scene::validate::room_reachability(&rec.rooms, &nm);
+        let reach = bench::validate::room_reachability(&rec.rooms, &nm);
         assert_eq!(reach.len(), rec.rooms.iter().filter(|r| r.floor_visible).count());
         for r in reach {
             let excepted = UNREACHABLE_ROOMS.contains(&(name, r.name.as_str()));
@@ -219,7 +220,7 @@ fn validate_lists_objectnav_instances_and_fails_with_reasons() {
     // A scene without instances and a broken file: both fail, each with its reason.
     let dir = tempfile::tempdir().unwrap();
     let bare = scene::shapes::scene_from(vec![scene::shapes::floor_quad(0.0, 0.0, 4.0, 4.0, 0.0, 0)], &[[0.7, 0.7, 0.7, 1.0]]);
-    scene::export::write_glb(&bare, &dir.path().join("bare/bare.glb")).unwrap();
+    sim::authoring::export::write_glb(&bare, &dir.path().join("bare/bare.glb")).unwrap();
     std::fs::create_dir_all(dir.path().join("broken")).unwrap();
     std::fs::write(dir.path().join("broken/broken.glb"), b"glTF not really").unwrap();
     let o = mcnav(&["scenes", "validate", dir.path().to_str().unwrap()]);
@@ -381,7 +382,7 @@ fn sh3d_zip_with_textures_own_models_sloped_walls_and_openings() {
 
 #[test]
 fn glb_writer_round_trips_through_the_gltf_loader() {
-    let mut s = scene::synth::furnished_flat(3_000, 2);
+    let mut s = sim::authoring::synth::furnished_flat(3_000, 2);
     s.textures.push(Texture { width: 2, height: 2, rgba: vec![255, 0, 0, 255, 0, 255, 0, 255, 0, 0, 255, 255, 255, 255, 255, 128] });
     s.materials[0].base_color_texture = Some(0);
     for (k, uv) in s.meshes[0].uvs.iter_mut().enumerate() {
@@ -392,7 +393,7 @@ fn glb_writer_round_trips_through_the_gltf_loader() {
     }
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("flat.glb");
-    scene::export::write_glb(&s, &p).unwrap();
+    sim::authoring::export::write_glb(&s, &p).unwrap();
     let l = scene::load(&p).unwrap();
     assert_eq!(l.triangle_count(), s.triangle_count());
     assert_eq!(l.meshes.len(), s.meshes.len());
@@ -456,8 +457,8 @@ fn write_hm3d_fixture(dir: &Path) -> PathBuf {
         ..Default::default()
     };
     let glb = dir.join("fixture.glb");
-    scene::export::write_glb(&render, &glb).unwrap();
-    scene::export::write_glb(&semantic, &dir.join("fixture.semantic.glb")).unwrap();
+    sim::authoring::export::write_glb(&render, &glb).unwrap();
+    sim::authoring::export::write_glb(&semantic, &dir.join("fixture.semantic.glb")).unwrap();
     // write_glb also writes semantic.json files; HM3D has none.
     for f in ["fixture.semantic.json", "fixture.semantic.semantic.json"] {
         let _ = std::fs::remove_file(dir.join(f));
@@ -573,7 +574,7 @@ fn room_polygons_contain_their_centroid_probe() {
         &[[0.5; 4]],
     );
     let nm = NavMesh::for_scene(&floor, &NavMeshSettings { agent_radius_m: 0.1, ..Default::default() }, None).unwrap();
-    let reach = sim::scene::validate::room_reachability(&[r], &nm);
+    let reach = bench::validate::room_reachability(&[r], &nm);
     assert!(reach[0].on_main_island, "{:?}", reach[0]);
     let p = reach[0].probe.unwrap();
     assert!(p[0] < 1.0 || p[2] < 1.0, "probe inside the L: {p:?}");

@@ -2,14 +2,14 @@
 //! the final pose, 30 fps), decoding the first frame, replay determinism (raw frames hash to the run's), the
 //! `failures` selection, and `mcnav report`'s plots and summary links.
 
-use sim::harness::eval::read_records;
-use sim::harness::TaskKind;
+use bench::eval::read_records;
+use api::TaskKind;
 use sim::render::Backend;
-use sim::task::generate::{generate, GenerateOptions, SceneEntry};
-use sim::video::compose::Layout;
-use sim::video::encode::{decode_frames, probe, psnr};
-use sim::video::recorder::VideoSidecar;
-use sim::video::video_file_name;
+use bench::task::generate::{generate, GenerateOptions, SceneEntry};
+use video::compose::Layout;
+use video::encode::{decode_frames, probe, psnr};
+use video::recorder::VideoSidecar;
+use video::video_file_name;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -119,7 +119,7 @@ fn failures_mode_records_only_failures_and_report_writes_plots() {
     let o = mcnav(&["report", run.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(run.join("summary.md")).unwrap();
-    for (f, _) in sim::video::PLOTS {
+    for (f, _) in video::PLOTS {
         let img = image::open(run.join("plots").join(f)).unwrap();
         assert!(img.width() > 300 && img.height() > 100, "{f}");
         assert!(md.contains(&format!("(plots/{f})")), "summary.md links {f}");
@@ -135,7 +135,7 @@ fn failures_mode_records_only_failures_and_report_writes_plots() {
 fn replay_with_the_runs_agent_reproduces_its_map_and_overlays() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
-    eval(&run, "mcnav-base", &["--video", "all", "--limit", "1", "--set", "oracle.sensor=true", "--set", "max_episode_steps=80"]);
+    eval(&run, "mcnav-base", &["--video", "all", "--limit", "1", "--set", "oracle.perception=true", "--set", "max_episode_steps=80"]);
     let recs = read_records(&run.join("episodes.jsonl")).unwrap();
     assert_eq!(recs.len(), 1);
     let rec = &recs[0];
@@ -161,7 +161,7 @@ fn replay_with_the_runs_agent_reproduces_its_map_and_overlays() {
     assert!(count(agent::policy::map_colours::FRONTIER_CENTROID) > 0, "red frontier centroids on the agent map");
     assert!(count(agent::policy::map_colours::TRAJECTORY) > 0, "cyan trajectory on the agent map");
     // The agent gives its map's frame, so the truth is drawn on it and named in its legend.
-    assert!(count(sim::video::compose::TRUTH_VIEW) >= 49, "the goal view points' legend swatch on the agent map");
+    assert!(count(video::compose::TRUTH_VIEW) >= 49, "the goal view points' legend swatch on the agent map");
 
     let plain = tmp.path().join("plain.mp4");
     let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", plain.to_str().unwrap(), "--no-agent"]);

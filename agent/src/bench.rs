@@ -1,22 +1,14 @@
-//! Benchmarks behind `mcnav bench fmm` and `mcnav bench agent`.
+//! Benchmarks behind `mcnav bench fmm` (the agent's step timings behind `mcnav bench agent` come from
+//! [`crate::policy::McnavBase::timings`] while the one episode runner runs it).
 //!
 //! - [`fmm_grid`]: the benchmark's 720 × 720 masked grid (rooms with doors, seeded clutter, a goal disk); written
 //!   and read as binary PGM (0 obstacle, 255 free, 128 goal) so `agent/scripts/fmm_vs_skfmm.py` runs
 //!   scikit-fmm on the very same grid.
 //! - [`bench_fmm`]: median wall time of full-grid FMM solves from the goal.
-//! - [`bench_agent`]: per-step time of the navigation core (map update + frontier update + plan) while
-//!   `mcnav-base` runs episodes in a scene; rendering and detection are timed separately and excluded.
 
-use crate::config::AgentConfig;
-use crate::driver::EpisodeDriver;
 use crate::planning::fmm::Fmm;
-use crate::policy::McnavBase;
-use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim::body::Action;
-use sim::harness::{Agent, GoalSpec, TaskKind};
-use sim::simulator::{SimConfig, Simulator};
 use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
@@ -162,78 +154,6 @@ pub fn bench_fmm(grid: &BenchGrid, runs: usize, order: u8, write_field: Option<&
     println!("fmm: order {order}, bucket-queue narrow band, {} runs", times.len());
     println!("fmm_ms: min {:.2}  median {med:.2}  max {:.2}", percentile(&mut times, 0.0), percentile(&mut times, 1.0));
     println!("fmm_ms_median={med:.3}");
-    Ok(med)
-}
-
-/// Options of [`bench_agent`].
-pub struct AgentBench<'a> {
-    pub scene: &'a Path,
-    pub sim: SimConfig,
-    pub start: Vec3,
-    pub start_yaw_rad: f32,
-    pub steps: u32,
-    pub config: AgentConfig,
-}
-
-/// Run `mcnav-base` (ON episodes cycling through goal categories, each starting where the last ended) until
-/// `steps` agent steps are collected; print the per-stage medians; returns the median core step (ms).
-pub fn bench_agent(b: AgentBench) -> Result<f64, String> {
-    let scene = sim::scene::load(b.scene).map_err(|e| e.to_string())?;
-    let tris = scene.triangle_count();
-    let sim = Simulator::new(scene, b.sim.clone()).map_err(|e| e.to_string())?;
-    let renderer = sim.ctx.describe();
-    let cats = ["bed", "plant", "tv_monitor", "sofa", "chair", "toilet"];
-    let mut driver = EpisodeDriver::new(sim, b.start, b.start_yaw_rad, cats[0], true);
-    let mut agent = McnavBase::new(b.config.clone()).map_err(|e| e.0)?;
-    let (mut core, mut map, mut fr, mut plan, mut det, mut render) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut episodes = 0;
-    let mut total = 0u32;
-    while total < b.steps {
-        let cat = cats[episodes % cats.len()];
-        let pos = driver.sim.state.position;
-        let yaw = driver.sim.state.yaw_rad;
-        let sim = driver.sim;
-        driver = EpisodeDriver::new(sim, pos, yaw, cat, true);
-        agent.reset(&GoalSpec { task: Some(TaskKind::On), category: cat.into(), seed: episodes as u64, ..Default::default() }).map_err(|e| e.0)?;
-        episodes += 1;
-        let mut ep_steps = 0;
-        while total < b.steps && ep_steps < 500 {
-            let t = Instant::now();
-            driver.render().map_err(|e| e.0)?;
-            render.push(t.elapsed().as_secs_f64() * 1e3);
-            let a = agent.act(&driver.observation()).map_err(|e| e.0)?;
-            let s = *agent.timings().last().unwrap();
-            core.push(s.core_ms());
-            map.push(s.map_ms);
-            fr.push(s.frontier_ms);
-            plan.push(s.plan_ms);
-            det.push(s.detect_ms);
-            total += 1;
-            ep_steps += 1;
-            if a == Action::Stop {
-                break;
-            }
-            driver.apply(a);
-        }
-        agent.drain_events();
-    }
-    println!("scene: {} ({tris} triangles)", b.scene.display());
-    println!("renderer: {renderer}");
-    println!("sensor: {}x{}, perception: {}", b.sim.sensor.width, b.sim.sensor.height, b.config.perception.kind.as_str());
-    println!("steps: {total} in {episodes} episodes");
-    println!(
-        "median_ms: map {:.3}  frontier {:.3}  plan {:.3}  (detect {:.3}, render+readback {:.3}, excluded)",
-        median(&mut map),
-        median(&mut fr),
-        median(&mut plan),
-        median(&mut det),
-        median(&mut render)
-    );
-    let p90 = percentile(&mut core.clone(), 0.9);
-    let max = percentile(&mut core.clone(), 1.0);
-    let med = median(&mut core);
-    println!("core_step_ms: median {med:.3}  p90 {p90:.3}  max {max:.3}");
-    println!("step_ms_median={med:.3}");
     Ok(med)
 }
 

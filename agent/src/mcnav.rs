@@ -1,4 +1,4 @@
-//! [`Mcnav`]: the full MCNav agent (paper §4, Algorithm 1) as a [`sim::harness::Agent`]: the base navigation
+//! [`Mcnav`]: the full MCNav agent (paper §4, Algorithm 1) as a [`api::Agent`]: the base navigation
 //! system ([`McnavBase`]) + the dynamic cognitive map + memory-aware exploration + blacklist + double check, each
 //! switchable ([`McnavConfig`]: `cmap`, `gr`, `mgr`, `bl`, `dc`; thresholds `tau_rev`, `tau_ree`, `tau_t`) so the
 //! ablation rows of Tables 2 and 3 can be rerun.
@@ -7,8 +7,9 @@
 //! 1. the first step extracts G = {c, a_int, a_ext} and C_LLM with the VLM (ON: co-occurring objects; IIN:
 //!    attributes and key landmarks of the goal image; TN: attributes and objects named in the text), and
 //!    C_cog = C_base ∪ C_LLM becomes the extra detector vocabulary;
-//! 2. the base system perceives, maps and decides (its detector is wrapped so the memory layer sees every
-//!    detection of the step, C_cog included, while the base sees its own vocabulary);
+//! 2. the base system's stages run in turn ([`McnavBase::observe`], [`McnavBase::perceive`] with C_cog as extra
+//!    vocabulary, [`McnavBase::add_detections`], [`McnavBase::decide_action`]); the perception they return is
+//!    the memory layer's input;
 //! 3. the cognitive map fuses the step's detections (`cmap`);
 //! 4. double check before committing to a goal (`dc`): IIN when the base confirms a candidate by keypoints, TN
 //!    when the base starts pursuing a candidate (category match): the VLM's double_check on the current view,
@@ -29,24 +30,24 @@
 //!
 //! Events (besides the base's): `memory_init`, `node_confirmed`, `decision` (strategy, per-node s_spa/s_int/s_ext/
 //! ℓ_rev and ℓ_ree), `temp_goal` (started / arrived / abandoned / done / handed_over), `blacklist` (from, to,
-//! reason), `double_check` (kind, candidate, passed, confidence), `vlm_error`. [`failure_reason`] derives the
-//! failure reason of an episode from its record.
+//! reason), `double_check` (kind, candidate, passed, confidence), `vlm_error`. [`crate::reason`] derives the
+//! agent's own reason for a failed episode from them.
 
 use crate::config::AgentConfig;
 use crate::memory::{s_spa, select, Blacklist, CognitiveMap, MemoryConfig, Scored, SelectParams, Strategy};
-use crate::perception::{build_detector, Detection, Detector};
+use crate::perception::{build_detector, Detector};
 use crate::policy::McnavBase;
 use crate::vlm::{
     norm_name, AttributeExtractionRequest, CallContext, CooccurringObjectsRequest, DescriptionObjectsRequest, DoubleCheckRequest, Goal, KeyLandmarksRequest,
-    OracleScene, ReexplorationRequest, RevalidationRequest, Vlm, VlmError, VlmExt, VlmImage,
+    ReexplorationRequest, RevalidationRequest, Vlm, VlmError, VlmExt, VlmImage,
 };
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
-use sim::body::Action;
-use sim::harness::{Agent, AgentError, GoalSpec, Observation, TaskKind};
+use api::Action;
+use api::{Agent, AgentError, DebugViews, GoalSpec, Observation, OracleImage, OracleNeeds, OracleView, TaskKind};
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The full agent's configuration: the base system's, the cognitive map's, the module switches and thresholds.
@@ -180,43 +181,6 @@ impl McnavConfig {
     }
 }
 
-/// What the wrapped detector shares with the memory layer.
-#[derive(Default)]
-struct Shared {
-    extra_vocabulary: Vec<String>,
-    last: Vec<Detection>,
-}
-
-/// Runs the real detector on the base vocabulary ∪ C_cog, records everything, hands the base its own vocabulary.
-struct RecordingDetector {
-    inner: Box<dyn Detector>,
-    shared: Arc<Mutex<Shared>>,
-    name: String,
-}
-
-impl Detector for RecordingDetector {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn reset(&mut self, seed: u64) {
-        self.inner.reset(seed);
-    }
-    fn detect(&mut self, obs: &Observation, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
-        let mut sh = self.shared.lock().unwrap();
-        let mut full: Vec<String> = vocabulary.to_vec();
-        for c in &sh.extra_vocabulary {
-            if !full.iter().any(|v| norm_name(v) == norm_name(c)) {
-                full.push(c.clone());
-            }
-        }
-        let dets = self.inner.detect(obs, &full)?;
-        let base: BTreeSet<String> = vocabulary.iter().map(|v| norm_name(v)).collect();
-        let mine: Vec<Detection> = dets.iter().filter(|d| base.contains(&norm_name(&d.category))).cloned().collect();
-        sh.last = dets;
-        Ok(mine)
-    }
-}
-
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 enum TempKind {
@@ -252,8 +216,14 @@ struct RevScore {
 pub struct Mcnav {
     cfg: McnavConfig,
     base: McnavBase,
-    shared: Arc<Mutex<Shared>>,
     vlm: Arc<dyn Vlm>,
+    /// The detector's extra vocabulary this episode (C_cog when `cmap` is on).
+    extra_vocabulary: Vec<String>,
+    /// Whether the VLM is the oracle (it then gets each image's oracle view, when the run grants it).
+    vlm_is_oracle: bool,
+    /// This step's and the goal image's oracle views, for the oracle VLM's images.
+    frame_oracle: Option<Arc<OracleImage>>,
+    goal_oracle: Option<Arc<OracleImage>>,
     cogmap: CognitiveMap,
     blacklist: Blacklist,
     events: Vec<Value>,
@@ -262,7 +232,6 @@ pub struct Mcnav {
     goal_spec: GoalSpec,
     goal: Goal,
     c_llm: Vec<String>,
-    scene: Option<OracleScene>,
     initialised: bool,
     temp: Option<TempGoal>,
     last_decision: u32,
@@ -289,22 +258,23 @@ impl Mcnav {
     }
 
     pub fn with_detector(cfg: McnavConfig, vlm: Arc<dyn Vlm>, detector: Box<dyn Detector>) -> Mcnav {
-        let shared = Arc::new(Mutex::new(Shared::default()));
-        let name = format!("{}+memory", detector.name());
-        let wrapped = RecordingDetector { inner: detector, shared: shared.clone(), name };
-        let base = McnavBase::with_detector(cfg.base.clone(), Box::new(wrapped));
+        let mut base = McnavBase::with_detector(cfg.base.clone(), detector);
+        base.set_name("mcnav");
+        let vlm_is_oracle = vlm.info().backend == "oracle";
         Mcnav {
             cogmap: CognitiveMap::new(&cfg.memory),
             blacklist: Blacklist::new(cfg.bl_fail_limit, cfg.bl_lift_margin),
             base,
-            shared,
             vlm,
+            extra_vocabulary: Vec::new(),
+            vlm_is_oracle,
+            frame_oracle: None,
+            goal_oracle: None,
             events: Vec::new(),
             task: None,
             goal_spec: GoalSpec::default(),
             goal: Goal::default(),
             c_llm: Vec::new(),
-            scene: None,
             initialised: false,
             temp: None,
             last_decision: 0,
@@ -344,8 +314,13 @@ impl Mcnav {
         self.events.push(v);
     }
 
-    fn ctx(&self) -> CallContext<'_> {
-        CallContext { oracle: self.scene.as_ref(), anchor: None, seed: self.goal_spec.seed }
+    fn ctx(&self) -> CallContext {
+        CallContext::seeded(self.goal_spec.seed)
+    }
+
+    /// The current observation as a VLM image, with its oracle view when the oracle VLM was granted one.
+    fn obs_image(&self, obs: &Observation) -> VlmImage {
+        VlmImage { rgb: Arc::new(obs.rgb_image()), oracle: self.frame_oracle.clone() }
     }
 
     fn vlm_error(&mut self, prompt: &str, e: &Option<VlmError>) {
@@ -355,12 +330,11 @@ impl Mcnav {
         }
     }
 
-    /// G and C_LLM (first step: the oracle scene arrives with the first observation).
-    fn init_goal(&mut self, obs: &Observation) {
-        self.scene = obs.oracle.map(|o| OracleScene::from_view(&o));
+    /// G and C_LLM, on the first step.
+    fn init_goal(&mut self) {
         let c = self.goal_spec.category.clone();
         let vocab = Some(self.cfg.c_llm_vocabulary.clone());
-        let goal_img = self.goal_spec.image.clone().map(VlmImage::new);
+        let goal_img = self.goal_spec.image.clone().map(|img| VlmImage { rgb: Arc::new(img), oracle: self.goal_oracle.clone() });
         let text = self.goal_spec.text.clone();
         self.goal = Goal::category(&c);
         let need_vlm = self.cfg.cmap || self.cfg.dc;
@@ -404,7 +378,7 @@ impl Mcnav {
             }
         }
         self.cogmap.reset(&c_cog);
-        self.shared.lock().unwrap().extra_vocabulary = if self.cfg.cmap { c_cog.clone() } else { Vec::new() };
+        self.extra_vocabulary = if self.cfg.cmap { c_cog.clone() } else { Vec::new() };
         let step = self.step;
         self.emit(json!({"event": "memory_init", "step": step, "goal": self.goal, "c_llm": self.c_llm, "c_cog": c_cog,
             "switches": {"cmap": self.cfg.cmap, "gr": self.cfg.gr, "mgr": self.cfg.mgr, "bl": self.cfg.bl, "dc": self.cfg.dc},
@@ -469,7 +443,7 @@ impl Mcnav {
                     }
                     let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid);
                     let anchor = centroid.map(|c| Vec3::new(c.x, 0.5, c.y));
-                    if !self.vlm_double_check(VlmImage::from_observation(obs), anchor, json!({"candidate": id})) {
+                    if !self.vlm_double_check(self.obs_image(obs), anchor, json!({"candidate": id})) {
                         self.base.reject_candidate(id, "double_check_failed", json!({"tau_t": self.cfg.tau_t}));
                         rejected = true;
                     }
@@ -479,7 +453,7 @@ impl Mcnav {
                 if let Some(c) = self.base.pursued_candidate(agent) {
                     if c.status != "rejected" && self.dc_done.insert(c.id) {
                         let anchor = Some(Vec3::new(c.centroid.x, 0.5, c.centroid.y));
-                        if !self.vlm_double_check(VlmImage::from_observation(obs), anchor, json!({"candidate": c.id})) {
+                        if !self.vlm_double_check(self.obs_image(obs), anchor, json!({"candidate": c.id})) {
                             self.base.reject_candidate(c.id, "double_check_failed", json!({"tau_t": self.cfg.tau_t}));
                             rejected = true;
                         }
@@ -641,7 +615,7 @@ impl Mcnav {
                     Phase::Scanning { since, .. } => v.step >= since,
                     Phase::Going => true,
                 }).map(|v| v.image.clone()));
-                let img = view.unwrap_or_else(|| VlmImage::from_observation(obs));
+                let img = view.unwrap_or_else(|| self.obs_image(obs));
                 self.dc_done.insert(id);
                 if self.vlm_double_check(img, self.cogmap.node(t.node).map(|n| n.anchor()), json!({"node": t.node, "candidate": id})) {
                     self.base.confirm_candidate(id, "revalidation_double_check");
@@ -801,7 +775,7 @@ impl Mcnav {
     /// The cognitive map on the base's map image (videos): confirmed object nodes as green dots labelled with
     /// their category's first letter, unconfirmed objects as small pale-green dots, the temporary goal of a
     /// re-validation / re-exploration in the long-term goal's magenta.
-    fn video_marks(&self) -> (Vec<crate::policy::MapMark>, Vec<sim::harness::MapLabel>) {
+    fn video_marks(&self) -> (Vec<crate::policy::MapMark>, Vec<api::MapLabel>) {
         use crate::policy::{map_colours as k, MapMark};
         let (mut marks, mut labels) = (Vec::new(), Vec::new());
         for n in self.cogmap.candidates() {
@@ -809,7 +783,7 @@ impl Mcnav {
             marks.push(MapMark { xz: n.center, colour, radius_cells });
             if let (true, Some(xy)) = (n.confirmed, self.base.map_pixel(n.center)) {
                 let text = n.category.chars().next().map(|c| c.to_ascii_uppercase().to_string()).unwrap_or_default();
-                labels.push(sim::harness::MapLabel { xy, text, colour: k::NODE });
+                labels.push(api::MapLabel { xy, text, colour: k::NODE });
             }
         }
         if let Some(t) = &self.temp {
@@ -823,49 +797,27 @@ impl Agent for Mcnav {
     fn name(&self) -> &str {
         "mcnav"
     }
-
-    fn failure_reason(&self, events: &[Value], success: bool, goal_ids: &[u32]) -> Option<String> {
-        failure_reason(events, success, Some(goal_ids)).map(str::to_string)
+    fn oracle_needs(&self) -> OracleNeeds {
+        OracleNeeds { perception: self.base.oracle_needs().perception, vlm: self.vlm_is_oracle && (self.cfg.cmap || self.cfg.dc) }
     }
-    fn debug_map(&self) -> Option<sim::harness::RgbImage> {
-        Some(self.base.map_image_marked(&self.video_marks().0))
+    fn agent_reason(&self, events: &[Value]) -> Option<String> {
+        crate::reason::agent_reason(events, false).map(str::to_string)
     }
-
-    /// The base's detections, map legend and map frame (its image is the base's, marked), plus the cognitive
-    /// map's node labels; while a temporary goal
-    /// (re-validation / re-exploration) overrides the base, it is the target and no detection box is.
-    fn debug_overlay(&self) -> Option<sim::harness::DebugOverlay> {
-        let mut o = self.base.overlay();
-        o.map_labels = self.video_marks().1;
-        o.map_legend.push((crate::policy::map_colours::NODE, "map node (letter: category)".into()));
-        o.map_legend.push((crate::policy::map_colours::NODE_CANDIDATE, "unconfirmed object".into()));
-        if let Some(t) = &self.temp {
-            for b in &mut o.boxes {
-                b.target = false;
-            }
-            let cat = self.cogmap.node(t.node).map(|n| n.category.as_str()).unwrap_or("?");
-            let kind = match t.kind {
-                TempKind::Revalidation => "re-validating",
-                TempKind::Reexploration => "re-exploring around",
-            };
-            let phase = match t.phase {
-                Phase::Going => "going",
-                Phase::Scanning { .. } => "scanning",
-            };
-            o.text = Some(format!("{kind} node {} ({cat}) at ({:.1}, {:.1}) m: {phase}", t.node, t.target.x, t.target.y));
-        }
-        Some(o)
+    fn debug_views(&self) -> Option<&dyn DebugViews> {
+        Some(self)
     }
 
-    fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
-        self.base.reset(goal)?;
+    fn reset(&mut self, goal: &GoalSpec, goal_oracle: Option<&OracleView>) -> Result<(), AgentError> {
+        self.base.start_episode(goal)?;
+        self.goal_oracle = goal_oracle.filter(|_| self.vlm_is_oracle).map(|v| Arc::new(v.to_owned_image()));
+        self.frame_oracle = None;
+        self.extra_vocabulary.clear();
         self.events.clear();
         self.events.extend(self.base.drain_events());
         self.task = goal.task;
         self.goal_spec = goal.clone();
         self.goal = Goal::category(&goal.category);
         self.c_llm.clear();
-        self.scene = None;
         self.initialised = false;
         self.temp = None;
         self.last_decision = 0;
@@ -878,26 +830,34 @@ impl Agent for Mcnav {
         self.last_pursued = None;
         self.blacklist = Blacklist::new(self.cfg.bl_fail_limit, self.cfg.bl_lift_margin);
         self.cogmap.reset(&self.cfg.c_base);
-        self.shared.lock().unwrap().extra_vocabulary.clear();
         self.step = 0;
         self.memory_ms.clear();
         Ok(())
     }
 
-    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+    fn act(&mut self, obs: &Observation, oracle: Option<&OracleView>) -> Result<Action, AgentError> {
         self.step = obs.step;
+        self.frame_oracle = oracle.filter(|_| self.vlm_is_oracle).map(|v| Arc::new(v.to_owned_image()));
         if !self.initialised {
             self.initialised = true;
-            self.init_goal(obs);
+            self.init_goal();
         }
-        self.shared.lock().unwrap().last.clear();
-        let base_action = self.base.act(obs)?;
+        // The base's stages, with the detector asked for C_cog as well: its detections feed the cognitive map.
+        self.base.observe(obs)?;
+        let dets = if self.base.detects_at(obs.step) {
+            let p = self.base.perceive(obs, oracle, &self.extra_vocabulary)?;
+            self.base.add_detections(obs, &p);
+            p.detections
+        } else {
+            Vec::new()
+        };
+        let base_action = self.base.decide_action(obs);
         let base_events = self.base.drain_events();
         self.events.extend(base_events.iter().cloned());
         let t0 = Instant::now();
-        let dets = std::mem::take(&mut self.shared.lock().unwrap().last);
         if self.cfg.cmap && !dets.is_empty() {
-            let mut make = || VlmImage::from_observation(obs);
+            let frame_oracle = self.frame_oracle.clone();
+            let mut make = || VlmImage { rgb: Arc::new(obs.rgb_image()), oracle: frame_oracle.clone() };
             let rep = self.cogmap.update(&dets, obs.depth, obs.sensor, &obs.pose, obs.step, &mut make);
             for id in &rep.confirmed {
                 let n = self.cogmap.node(*id).unwrap();
@@ -922,71 +882,36 @@ impl Agent for Mcnav {
     }
 }
 
-/// The failure reason of an episode from its events (None on success). `goal_ids` (the episode's goal instances,
-/// known to the evaluator) make "saw the goal" and "wrong instance" exact when the detections name their source
-/// instance (oracle perception); without them, or with a real detector, they fall back on the agent's own view.
-///
-/// Reasons: `never_saw_goal`, `matched_wrong_instance`, `stopped_near_goal_outside_radius`,
-/// `rejected_by_double_check`, `saw_but_failed_to_match`, `timed_out_while_revalidating`,
-/// `timed_out_while_reexploring`, `exploration_exhausted`, `timed_out_exploring`, `stopped_otherwise`.
-pub fn failure_reason(events: &[Value], success: bool, goal_ids: Option<&[u32]>) -> Option<&'static str> {
-    if success {
-        return None;
+impl DebugViews for Mcnav {
+    fn debug_map(&self) -> Option<api::RgbImage> {
+        Some(self.base.map_image_marked(&self.video_marks().0))
     }
-    // A real detector (NanoDet) does not know which instance it saw: then judge by the agent's own view.
-    let attributed = events.iter().any(|e| e["event"] == "goal_detection" && e["source_instance"].is_u64());
-    let goal_ids = goal_ids.filter(|_| attributed);
-    let is_goal = |v: &Value| match (goal_ids, v.as_u64()) {
-        (Some(g), Some(id)) => g.contains(&(id as u32)),
-        (Some(_), None) => false,
-        (None, _) => true,
-    };
-    // Candidate → detections of the goal instance / of others.
-    let mut cand_goal: BTreeMap<u64, (u32, u32)> = BTreeMap::new();
-    let mut saw_goal = false;
-    for e in events.iter().filter(|e| e["event"] == "goal_detection") {
-        let g = is_goal(&e["source_instance"]);
-        saw_goal |= g;
-        if let Some(c) = e["candidate"].as_u64() {
-            let x = cand_goal.entry(c).or_default();
-            if g {
-                x.0 += 1;
-            } else {
-                x.1 += 1;
+
+    /// The base's detections, map legend and map frame (its image is the base's, marked), plus the cognitive
+    /// map's node labels; while a temporary goal
+    /// (re-validation / re-exploration) overrides the base, it is the target and no detection box is.
+    fn debug_overlay(&self) -> Option<api::DebugOverlay> {
+        let mut o = self.base.overlay();
+        o.map_labels = self.video_marks().1;
+        o.map_legend.push((crate::policy::map_colours::NODE, "map node (letter: category)".into()));
+        o.map_legend.push((crate::policy::map_colours::NODE_CANDIDATE, "unconfirmed object".into()));
+        if let Some(t) = &self.temp {
+            for b in &mut o.boxes {
+                b.target = false;
             }
+            let cat = self.cogmap.node(t.node).map(|n| n.category.as_str()).unwrap_or("?");
+            let kind = match t.kind {
+                TempKind::Revalidation => "re-validating",
+                TempKind::Reexploration => "re-exploring around",
+            };
+            let phase = match t.phase {
+                Phase::Going => "going",
+                Phase::Scanning { .. } => "scanning",
+            };
+            o.text = Some(format!("{kind} node {} ({cat}) at ({:.1}, {:.1}) m: {phase}", t.node, t.target.x, t.target.y));
         }
+        Some(o)
     }
-    let goal_cand = |c: u64| cand_goal.get(&c).is_some_and(|x| x.0 > x.1);
-    let stop = events.iter().rev().find(|e| e["event"] == "stop");
-    let overridden_after = |s: &Value| events.iter().any(|e| e["event"] == "stop_overridden" && e["step"].as_u64() >= s["step"].as_u64());
-    let stop = stop.filter(|s| !overridden_after(s));
-    if !saw_goal {
-        return Some("never_saw_goal");
-    }
-    if let Some(s) = stop {
-        let reason = s["reason"].as_str().unwrap_or("");
-        if let Some(c) = s["detail"]["candidate"].as_u64() {
-            return Some(if goal_cand(c) { "stopped_near_goal_outside_radius" } else { "matched_wrong_instance" });
-        }
-        if reason == "exploration_done" {
-            return Some("exploration_exhausted");
-        }
-    }
-    let rejected_goal: Vec<&Value> = events.iter().filter(|e| e["event"] == "candidate_rejected" && e["candidate"].as_u64().is_some_and(goal_cand)).collect();
-    if stop.is_none() {
-        // Timed out: what was the agent doing at the end?
-        let last_temp = events.iter().rev().find(|e| e["event"] == "temp_goal");
-        if let Some(t) = last_temp.filter(|t| t["phase"] == "started" || t["phase"] == "arrived") {
-            return Some(if t["kind"] == "revalidation" { "timed_out_while_revalidating" } else { "timed_out_while_reexploring" });
-        }
-    }
-    if rejected_goal.iter().any(|e| e["reason"] == "double_check_failed") {
-        return Some("rejected_by_double_check");
-    }
-    if !rejected_goal.is_empty() {
-        return Some("saw_but_failed_to_match");
-    }
-    Some(if stop.is_none() { "timed_out_exploring" } else { "stopped_otherwise" })
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! [`McnavBase`]: the paper's base navigation system (§IV-B; ablation row a) as a [`sim::harness::Agent`].
+//! [`McnavBase`]: the paper's base navigation system (§IV-B; ablation row a) as a [`api::Agent`].
 //!
 //! Per step: collision bookkeeping → depth integration into the semantic occupancy map → incremental
 //! frontier update → detection (every `detect_every` steps) with the masks projected into the semantic
@@ -26,19 +26,19 @@
 //! `stop` (with its `reason`: `goal_reached`, `goal_close_unreachable`, `best_candidate_after_exploration`,
 //! `exploration_done`).
 
-use crate::config::{AgentConfig, PerceptionKind};
+use crate::config::AgentConfig;
 use crate::mapping::frontier::Frontiers;
 use crate::mapping::SemanticMap;
 use crate::perception::keypoints::{self, Features, Gray};
 use crate::perception::{build_detector, Detection, Detector};
 use crate::planning::{action_toward, wrap_angle, yaw_of, Planner};
 use glam::Vec2;
-use sim::harness::{DebugOverlay, MapFrame, OverlayBox};
+use api::{DebugOverlay, MapFrame, OverlayBox};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
-use sim::body::Action;
-use sim::harness::{Agent, AgentError, AgentPose, GoalSpec, Observation, TaskKind};
+use api::Action;
+use api::{Agent, AgentError, AgentPose, DebugViews, GoalSpec, Observation, OracleNeeds, OracleView, TaskKind};
 use std::time::Instant;
 
 /// Per-step wall time of the agent's stages (milliseconds).
@@ -124,6 +124,8 @@ pub struct McnavBase {
     frame_dets: Vec<([u32; 4], String, f32, Option<usize>)>,
     /// The candidate the last decision pursued (None: exploring, recovering or looking around).
     pursued: Option<usize>,
+    /// The name its events and results carry (`mcnav-base`, or `mcnav` inside the full agent).
+    name: &'static str,
 }
 
 fn fnv1a(bytes: impl IntoIterator<Item = u8>, mut h: u64) -> u64 {
@@ -172,12 +174,17 @@ impl McnavBase {
             timings: Vec::new(),
             frame_dets: Vec::new(),
             pursued: None,
+            name: "mcnav-base",
             cfg,
         }
     }
 
     pub fn config(&self) -> &AgentConfig {
         &self.cfg
+    }
+    /// The name its reset event carries (the full agent sets `mcnav`).
+    pub fn set_name(&mut self, name: &'static str) {
+        self.name = name;
     }
     pub fn map(&self) -> &SemanticMap {
         &self.map
@@ -291,7 +298,7 @@ impl McnavBase {
         }
         self.emit(json!({
             "event": "goal_detection", "step": step, "candidate": cid, "score": det.score, "distance_m": near,
-            "inliers": inliers, "source_instance": det.source_instance,
+            "inliers": inliers,
         }));
         // IIN verification.
         if self.task == Some(TaskKind::Iin) {
@@ -640,17 +647,18 @@ impl McnavBase {
     }
 }
 
-impl Agent for McnavBase {
-    fn name(&self) -> &str {
-        "mcnav-base"
-    }
-    /// The same derivation as the full agent's ([`crate::mcnav::failure_reason`]): the base emits the same
-    /// detection, rejection and stop events.
-    fn failure_reason(&self, events: &[Value], success: bool, goal_ids: &[u32]) -> Option<String> {
-        crate::mcnav::failure_reason(events, success, Some(goal_ids)).map(str::to_string)
-    }
+/// What [`McnavBase::perceive`] saw on a detection step.
+#[derive(Clone, Debug, Default)]
+pub struct Perception {
+    /// Every detection, of the base vocabulary and of the extra vocabulary asked for.
+    pub detections: Vec<Detection>,
+}
 
-    fn reset(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
+/// The base system's stages, in the order [`Agent::act`] runs them; the full agent ([`crate::mcnav::Mcnav`])
+/// runs the same stages and adds its memory between them.
+impl McnavBase {
+    /// Start an episode (the [`Agent::reset`] of `mcnav-base`).
+    pub fn start_episode(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
         let base = self.cfg.map.semantic_categories.clone();
         self.map.reset(&base, Some(&goal.category));
         self.frontiers.reset();
@@ -685,14 +693,16 @@ impl Agent for McnavBase {
         self.pursued = None;
         let kp = self.goal_features.as_ref().map(|f| f.keypoints.len());
         self.emit(json!({
-            "event": "reset", "agent": "mcnav-base", "task": goal.task.map(|t| t.as_str()), "category": goal.category,
+            "event": "reset", "agent": self.name, "task": goal.task.map(|t| t.as_str()), "category": goal.category,
             "perception": self.cfg.perception.kind.as_str(), "goal_image_keypoints": kp,
             "semantic_channels": self.map.categories,
         }));
         Ok(())
     }
 
-    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
+
+    /// Stage 1, every step: check the buffers, collision bookkeeping, depth into the map, frontier update.
+    pub fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
         let n = (obs.width * obs.height) as usize;
         if obs.depth.len() != n || obs.rgb.len() != 3 * n {
             return Err(AgentError(format!("observation buffers do not match {}x{}", obs.width, obs.height)));
@@ -726,14 +736,43 @@ impl Agent for McnavBase {
         self.frontiers.update(&self.map, changed, &self.cfg.frontier);
         let t2 = Instant::now();
         t.frontier_ms = (t2 - t1).as_secs_f64() * 1e3;
-        // Detection.
-        if obs.step % self.cfg.perception.detect_every == 0 {
-            let vocab = self.map.categories.clone();
-            let dets = self.detector.detect(obs, &vocab)?;
-            let t3 = Instant::now();
-            t.detect_ms = (t3 - t2).as_secs_f64() * 1e3;
+        self.timings.push(t);
+        Ok(())
+    }
+
+    /// Whether this step runs the detector (every `detect_every` steps).
+    pub fn detects_at(&self, step: u32) -> bool {
+        step % self.cfg.perception.detect_every == 0
+    }
+
+    /// Stage 2, on detection steps: run the detector on the base vocabulary ∪ `extra` (the full agent's C_cog).
+    /// `oracle` reaches the detector only if it is the oracle detector.
+    pub fn perceive(&mut self, obs: &Observation, oracle: Option<&OracleView>, extra: &[String]) -> Result<Perception, AgentError> {
+        let t = Instant::now();
+        let mut vocab = self.map.categories.clone();
+        for c in extra {
+            if !vocab.iter().any(|v| crate::vlm::norm_name(v) == crate::vlm::norm_name(c)) {
+                vocab.push(c.clone());
+            }
+        }
+        let oracle = oracle.filter(|_| self.detector.needs_oracle());
+        let detections = self.detector.detect(obs, oracle, &vocab)?;
+        if let Some(last) = self.timings.last_mut() {
+            last.detect_ms = t.elapsed().as_secs_f64() * 1e3;
+        }
+        Ok(Perception { detections })
+    }
+
+    /// Stage 3: the base vocabulary's detections into the semantic map and the goal candidates (IIN: keypoint
+    /// matching against the goal image).
+    pub fn add_detections(&mut self, obs: &Observation, p: &Perception) {
+        let pose = obs.pose;
+        let base: std::collections::BTreeSet<String> = self.map.categories.iter().map(|c| crate::vlm::norm_name(c)).collect();
+        let dets: Vec<&Detection> = p.detections.iter().filter(|d| base.contains(&crate::vlm::norm_name(&d.category))).collect();
+        let mut match_ms = 0.0;
+        {
             let mut view_feats: Option<Features> = None;
-            for det in &dets {
+            for det in dets {
                 self.frame_dets.push((det.bbox, det.category.clone(), det.score, None));
                 let pts = self.map.integrate_detection(&det.mask, &det.category, obs.depth, obs.sensor, &pose, &self.cfg.map, 2);
                 if det.category != self.category || self.category.is_empty() {
@@ -761,7 +800,7 @@ impl Agent for McnavBase {
                         let b = det.bbox;
                         let region = [b[0].saturating_sub(pad), b[1].saturating_sub(pad), (b[2] + pad).min(obs.width), (b[3] + pad).min(obs.height)];
                         let (_, inl) = keypoints::match_score(gf, vf, Some(region), &self.cfg.goal.keypoints);
-                        t.match_ms += tm.elapsed().as_secs_f64() * 1e3;
+                        match_ms += tm.elapsed().as_secs_f64() * 1e3;
                         Some(inl)
                     }
                     None => None,
@@ -772,21 +811,61 @@ impl Agent for McnavBase {
                 }
             }
         }
-        // Decide and plan.
+        if let Some(last) = self.timings.last_mut() {
+            last.match_ms = match_ms;
+        }
+    }
+
+    /// Stage 4: decide and plan one action (look-around, goal candidate, stuck recovery, exploration).
+    pub fn decide_action(&mut self, obs: &Observation) -> Action {
+        let pose = obs.pose;
         let t4 = Instant::now();
         let action = self.decide(&pose);
-        t.plan_ms = t4.elapsed().as_secs_f64() * 1e3;
-        self.timings.push(t);
+        if let Some(last) = self.timings.last_mut() {
+            last.plan_ms = t4.elapsed().as_secs_f64() * 1e3;
+        }
         self.last_action = Some(action);
         self.last_pose = Some(pose);
-        Ok(action)
+        action
+    }
+
+}
+
+impl Agent for McnavBase {
+    fn name(&self) -> &str {
+        self.name
+    }
+    fn oracle_needs(&self) -> OracleNeeds {
+        OracleNeeds { perception: self.detector.needs_oracle(), vlm: false }
+    }
+    fn agent_reason(&self, events: &[Value]) -> Option<String> {
+        crate::reason::agent_reason(events, false).map(str::to_string)
+    }
+
+    fn reset(&mut self, goal: &GoalSpec, _goal_oracle: Option<&OracleView>) -> Result<(), AgentError> {
+        self.start_episode(goal)
+    }
+
+    fn act(&mut self, obs: &Observation, oracle: Option<&OracleView>) -> Result<Action, AgentError> {
+        self.observe(obs)?;
+        if self.detects_at(obs.step) {
+            let p = self.perceive(obs, oracle, &[])?;
+            self.add_detections(obs, &p);
+        }
+        Ok(self.decide_action(obs))
     }
 
     fn drain_events(&mut self) -> Vec<Value> {
         std::mem::take(&mut self.events)
     }
 
-    fn debug_map(&self) -> Option<sim::harness::RgbImage> {
+    fn debug_views(&self) -> Option<&dyn DebugViews> {
+        Some(self)
+    }
+}
+
+impl DebugViews for McnavBase {
+    fn debug_map(&self) -> Option<api::RgbImage> {
         Some(self.map_image())
     }
 
@@ -850,13 +929,13 @@ impl McnavBase {
     /// grey, free white, obstacles black, collision cells brown, frontier cells blue, frontier cluster centroids
     /// red dots, trajectory cyan, the agent yellow, goal-candidate cells orange (rejected: purple), the long-term
     /// goal a magenta ring.
-    pub fn map_image(&self) -> sim::harness::RgbImage {
+    pub fn map_image(&self) -> api::RgbImage {
         self.map_image_marked(&[])
     }
 
     /// [`map_image`](Self::map_image) with extra dots (e.g. the full agent's cognitive-map nodes, green), drawn
     /// last.
-    pub fn map_image_marked(&self, marks: &[MapMark]) -> sim::harness::RgbImage {
+    pub fn map_image_marked(&self, marks: &[MapMark]) -> api::RgbImage {
         use map_colours as k;
         let b = self.map_box();
         let (h, w) = (b.rows(), b.cols());
@@ -927,7 +1006,7 @@ impl McnavBase {
             disc((m.xz.y / self.res() + h2, m.xz.x / self.res() + h2), m.radius_cells, m.colour);
         }
         // Rows are +z downward already (row = z), so −z (the start's forward) is up.
-        sim::harness::RgbImage { width: w as u32, height: h as u32, rgb }
+        api::RgbImage { width: w as u32, height: h as u32, rgb }
     }
 
     /// The legend of [`map_image`](Self::map_image)'s colours, for the video.
@@ -979,11 +1058,6 @@ impl McnavBase {
         };
         DebugOverlay { boxes, text: Some(text), map_labels: Vec::new(), map_legend: Self::map_legend(), map_frame: Some(self.map_frame()) }
     }
-}
-
-/// Whether a config's perception needs the oracle sensor (for the harness to check before running).
-pub fn needs_oracle(cfg: &AgentConfig) -> bool {
-    cfg.perception.kind == PerceptionKind::Oracle
 }
 
 /// Wrap an angle difference (re-exported for callers that turn toward things).
@@ -1100,7 +1174,7 @@ impl McnavBase {
 #[cfg(test)]
 mod overlay_tests {
     use super::*;
-    use sim::sensor::SensorSpec;
+    use api::SensorSpec;
 
     /// Reports one `chair` over the central block of every frame.
     struct FixedChair;
@@ -1109,10 +1183,10 @@ mod overlay_tests {
             "fixed-chair"
         }
         fn reset(&mut self, _seed: u64) {}
-        fn detect(&mut self, obs: &Observation, _vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
+        fn detect(&mut self, obs: &Observation, _oracle: Option<&OracleView>, _vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
             let (x0, y0, x1, y1) = (obs.width * 2 / 5, obs.height * 2 / 5, obs.width * 3 / 5, obs.height * 3 / 5);
             let mask = (y0..y1).flat_map(|y| (x0..x1).map(move |x| y * obs.width + x)).collect();
-            Ok(vec![Detection { category: "chair".into(), score: 0.8, bbox: [x0, y0, x1, y1], mask, source_instance: None }])
+            Ok(vec![Detection { category: "chair".into(), score: 0.8, bbox: [x0, y0, x1, y1], mask }])
         }
     }
 
@@ -1120,12 +1194,12 @@ mod overlay_tests {
     fn agent_in_front_of_a_wall(steps: u32) -> McnavBase {
         let cfg = AgentConfig { initial_spin_steps: 0, ..AgentConfig::default() };
         let mut a = McnavBase::with_detector(cfg, Box::new(FixedChair));
-        a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() }).unwrap();
+        a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() }, None).unwrap();
         let sensor = SensorSpec { width: 64, height: 48, ..SensorSpec::default() };
         let (rgb, depth) = (vec![100u8; 64 * 48 * 3], vec![2.0f32; 64 * 48]);
         for step in 0..steps {
-            let obs = Observation { step, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose: AgentPose::default(), collided: false, oracle: None };
-            a.act(&obs).unwrap();
+            let obs = Observation { step, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose: AgentPose::default(), collided: false };
+            a.act(&obs, None).unwrap();
         }
         a
     }

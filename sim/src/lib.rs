@@ -1,18 +1,19 @@
-//! `sim`: the world and the benchmark for mcnav.
+//! `sim`: the world for mcnav, and nothing else.
 //!
 //! Scene loading and semantics ([`scene`]), offscreen RGB-D + instance rendering ([`render`]), body collision
-//! ([`physics`], [`body`]), navmesh and geodesics ([`nav`]). It never names the agent.
+//! ([`physics`], [`body`]), navmesh and geodesics ([`nav`]), and the [`simulator::Simulator`] that bundles them.
+//! It knows nothing of tasks, measures or agents: those live in `bench` and `agent`, above it. Making scenes
+//! (the Sweet Home 3D importer, synthetic scenes, GLB export) is [`authoring`], behind the `authoring` feature.
 
+#[cfg(feature = "authoring")]
+pub mod authoring;
 pub mod body;
-pub mod harness;
 pub mod nav;
 pub mod physics;
 pub mod render;
 pub mod scene;
 pub mod sensor;
 pub mod simulator;
-pub mod task;
-pub mod video;
 
 /// Re-exports of the math and engine crates that appear in this crate's API.
 pub mod external {

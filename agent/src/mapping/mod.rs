@@ -16,8 +16,8 @@ pub mod frontier;
 
 use crate::config::MapConfig;
 use glam::{Quat, Vec2, Vec3};
-use sim::harness::AgentPose;
-use sim::sensor::SensorSpec;
+use api::AgentPose;
+use api::SensorSpec;
 
 /// An inclusive cell rectangle (rows `r0..=r1`, columns `c0..=c1`); empty when `r0 > r1`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -7,8 +7,8 @@ use super::synth::{detections, look_at, render, SynthBox};
 use super::{s_spa, select, CognitiveMap, MemoryConfig, Scored, SelectParams};
 use crate::vlm::VlmImage;
 use glam::Vec3;
-use sim::harness::RgbImage;
-use sim::sensor::SensorSpec;
+use api::RgbImage;
+use api::SensorSpec;
 use std::time::Instant;
 
 #[derive(Clone, Debug)]

@@ -9,8 +9,8 @@
 
 use crate::mapping::camera_pose;
 use glam::Vec3;
-use sim::harness::AgentPose;
-use sim::sensor::SensorSpec;
+use api::AgentPose;
+use api::SensorSpec;
 use std::collections::HashMap;
 
 pub type VoxelKey = (i32, i32, i32);

@@ -19,8 +19,8 @@ use crate::perception::Detection;
 use crate::vlm::{norm_name, VlmImage};
 use glam::{Vec2, Vec3};
 use serde::Serialize;
-use sim::harness::AgentPose;
-use sim::sensor::SensorSpec;
+use api::AgentPose;
+use api::SensorSpec;
 use std::collections::{BTreeMap, BTreeSet, HashSet};
 
 /// One stored view of an object.

@@ -5,8 +5,8 @@
 use crate::mapping::camera_pose;
 use crate::perception::Detection;
 use glam::Vec3;
-use sim::harness::AgentPose;
-use sim::sensor::SensorSpec;
+use api::AgentPose;
+use api::SensorSpec;
 
 #[derive(Clone, Debug)]
 pub struct SynthBox {
@@ -85,7 +85,7 @@ pub fn detections(boxes: &[SynthBox], ids: &[u32], width: u32, min_pixels: usize
             x1 = x1.max(x + 1);
             y1 = y1.max(y + 1);
         }
-        out.push(Detection { category: b.category.clone(), score, bbox: [x0, y0, x1, y1], mask, source_instance: Some(b.id) });
+        out.push(Detection { category: b.category.clone(), score, bbox: [x0, y0, x1, y1], mask });
     }
     out
 }

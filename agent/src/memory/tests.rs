@@ -4,8 +4,8 @@ use super::synth::{detections, look_at, render, SynthBox};
 use super::*;
 use crate::vlm::VlmImage;
 use glam::{Vec2, Vec3};
-use sim::harness::RgbImage;
-use sim::sensor::SensorSpec;
+use api::RgbImage;
+use api::SensorSpec;
 use std::collections::BTreeSet;
 
 fn sensor() -> SensorSpec {

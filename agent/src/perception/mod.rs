@@ -1,5 +1,5 @@
 //! Object detection behind one [`Detector`] trait, with two backends: [`oracle::OracleDetector`] (the
-//! simulator's instance sensor degraded by a seeded noise model) and [`nanodet::NanodetDetector`] (a real COCO
+//! runner's oracle view of the observation degraded by a seeded noise model) and [`nanodet::NanodetDetector`] (a real COCO
 //! detector run with tract-onnx); and IIN goal matching by keypoints ([`keypoints`]).
 
 pub mod keypoints;
@@ -7,7 +7,7 @@ pub mod nanodet;
 pub mod oracle;
 
 use crate::config::{PerceptionConfig, PerceptionKind};
-use sim::harness::{AgentError, Observation};
+use api::{AgentError, Observation, OracleView};
 
 /// One detected object in the current view.
 #[derive(Clone, Debug, PartialEq)]
@@ -19,9 +19,6 @@ pub struct Detection {
     pub bbox: [u32; 4],
     /// Pixel indices (`y · width + x`) of the mask, ascending.
     pub mask: Vec<u32>,
-    /// Oracle only: the true instance the detection came from (for diagnostics in events; policies must not
-    /// use it to decide).
-    pub source_instance: Option<u32>,
 }
 
 /// A detector backend.
@@ -29,8 +26,14 @@ pub trait Detector: Send {
     fn name(&self) -> &str;
     /// New episode (`seed` drives any randomness).
     fn reset(&mut self, seed: u64);
-    /// `vocabulary`: the project categories to report.
-    fn detect(&mut self, obs: &Observation, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError>;
+    /// Whether it reads ground truth (the oracle detector): the policy hands it the runner's [`OracleView`]
+    /// and declares the need ([`api::Agent::oracle_needs`]); other detectors never receive one.
+    fn needs_oracle(&self) -> bool {
+        false
+    }
+    /// `vocabulary`: the project categories to report. `oracle`: the observation's ground truth, given only to
+    /// a detector that [needs it](Detector::needs_oracle).
+    fn detect(&mut self, obs: &Observation, oracle: Option<&OracleView>, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError>;
 }
 
 /// The detector named by the config.

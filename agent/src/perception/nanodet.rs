@@ -10,7 +10,7 @@
 
 use super::{mask_from_box, Detection, Detector};
 use crate::config::NanodetConfig;
-use sim::harness::{AgentError, Observation};
+use api::{AgentError, Observation, OracleView};
 use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
 
@@ -204,7 +204,7 @@ impl Detector for NanodetDetector {
 
     fn reset(&mut self, _seed: u64) {}
 
-    fn detect(&mut self, obs: &Observation, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
+    fn detect(&mut self, obs: &Observation, _oracle: Option<&OracleView>, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
         let classes: Vec<usize> = COCO_TO_PROJECT.iter().filter(|(_, c)| vocabulary.iter().any(|v| v == c)).map(|(i, _)| *i).collect();
         if classes.is_empty() {
             return Ok(Vec::new());
@@ -228,7 +228,7 @@ impl Detector for NanodetDetector {
             if mask.is_empty() {
                 continue;
             }
-            out.push(Detection { category, score: b.score, bbox, mask, source_instance: None });
+            out.push(Detection { category, score: b.score, bbox, mask });
         }
         Ok(out)
     }

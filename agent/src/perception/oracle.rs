@@ -9,7 +9,7 @@ use crate::mapping::camera_pose;
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim::harness::{AgentError, Observation};
+use api::{AgentError, Observation, OracleView};
 use std::collections::BTreeMap;
 
 pub struct OracleDetector {
@@ -83,9 +83,13 @@ impl Detector for OracleDetector {
         self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6f72_6163_6c65);
     }
 
-    fn detect(&mut self, obs: &Observation, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
-        let oracle = obs.oracle.ok_or_else(|| {
-            AgentError("perception 'oracle' needs the simulator's oracle (instance) sensor; enable it in the profile or use --perception nanodet".into())
+    fn needs_oracle(&self) -> bool {
+        true
+    }
+
+    fn detect(&mut self, obs: &Observation, oracle: Option<&OracleView>, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
+        let oracle = oracle.ok_or_else(|| {
+            AgentError("perception 'oracle' needs the runner's oracle view: set oracle.perception = true in the profile, or use agent.perception.kind = nanodet".into())
         })?;
         let (w, h) = (obs.width, obs.height);
         let ids = oracle.instance_ids;
@@ -153,12 +157,12 @@ impl Detector for OracleDetector {
                 continue;
             }
             let score = (p * (0.85 + 0.15 * self.rng.random::<f32>())).clamp(0.05, 1.0);
-            dets.push(Detection { category, score, bbox: [acc.x0, acc.y0, acc.x1, acc.y1], mask, source_instance: Some(id) });
+            dets.push(Detection { category, score, bbox: [acc.x0, acc.y0, acc.x1, acc.y1], mask });
         }
         // False positive: a vocabulary label on another visible object, or on a random box.
         if self.rng.random::<f32>() < c.p_false_positive && !vocabulary.is_empty() {
             let host = if hosts.is_empty() { None } else { Some(hosts[self.rng.random_range(0..hosts.len())].clone()) };
-            let (bbox, mask, own, src) = match host {
+            let (bbox, mask, own, _src) = match host {
                 Some((id, acc, cat)) => {
                     let mask: Vec<u32> = (acc.y0..acc.y1).flat_map(|y| (acc.x0..acc.x1).map(move |x| y * w + x)).filter(|&i| ids[i as usize] == id).collect();
                     ([acc.x0, acc.y0, acc.x1, acc.y1], mask, cat, Some(id))
@@ -176,7 +180,7 @@ impl Detector for OracleDetector {
             if !mask.is_empty() && !cands.is_empty() {
                 let category = cands[self.rng.random_range(0..cands.len())].clone();
                 let score = self.rng.random_range(0.3..0.6);
-                dets.push(Detection { category, score, bbox, mask, source_instance: src });
+                dets.push(Detection { category, score, bbox, mask });
             }
         }
         Ok(dets)
@@ -186,11 +190,11 @@ impl Detector for OracleDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sim::harness::{AgentPose, OracleInstance, OracleView};
-    use sim::sensor::SensorSpec;
+    use api::{AgentPose, OracleView, VisibleInstance};
+    use api::SensorSpec;
 
     /// A 64×48 view: a chair (id 1) as a 16×16 block whose depth is `d`, background (wall, id 2) at 4.9 m.
-    fn view(d: f32) -> (SensorSpec, Vec<u8>, Vec<f32>, Vec<u32>, Vec<OracleInstance>) {
+    fn view(d: f32) -> (SensorSpec, Vec<u8>, Vec<f32>, Vec<u32>, Vec<VisibleInstance>) {
         let sensor = SensorSpec { width: 64, height: 48, ..SensorSpec::default() };
         let mut depth = vec![4.9f32; 64 * 48];
         let mut ids = vec![2u32; 64 * 48];
@@ -202,13 +206,26 @@ mod tests {
         }
         // The chair's AABB projects to about its visible block (a cube facing the camera, 0.5 m at distance d).
         let half = 8.0 / sensor.intrinsics().fx * d;
-        let inst = |id: u32, cat: &str, min: Vec3, max: Vec3| OracleInstance { id, category: cat.into(), name: format!("{cat}_{id}"), room: None, aabb_min: min, aabb_max: max, attributes: Default::default() };
+        let inst = |id: u32, cat: &str, min: Vec3, max: Vec3| VisibleInstance { id, category: cat.into(), room: None, aabb_min: min, aabb_max: max, attributes: Default::default(), pixels: ids.iter().filter(|&&i| i == id).count() as u32 };
         let cam_y = 0.88;
         let instances = vec![
             inst(1, "chair", Vec3::new(-half, cam_y - half, -d - 2.0 * half), Vec3::new(half, cam_y + half, -d)),
             inst(2, "wall", Vec3::new(-9.0, 0.0, -5.0), Vec3::new(9.0, 3.0, -4.9)),
         ];
         (sensor, vec![0; 64 * 48 * 3], depth, ids, instances)
+    }
+
+    /// Whether a detection's mask lies on the chair (instance 1).
+    fn on_chair(d: &Detection, ids: &[u32]) -> bool {
+        !d.mask.is_empty() && d.mask.iter().all(|&i| ids[i as usize] == 1)
+    }
+
+    #[test]
+    fn without_an_oracle_view_it_says_which_key_to_set() {
+        let (sensor, rgb, depth, _, _) = view(1.0);
+        let obs = Observation { step: 0, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose: AgentPose::default(), collided: false };
+        let e = OracleDetector::new(OracleNoise::default()).detect(&obs, None, &["chair".to_string()]).unwrap_err();
+        assert!(e.0.contains("oracle.perception"), "{}", e.0);
     }
 
     fn detect_rate(cfg: &OracleNoise, d: f32, trials: u64) -> (f32, Vec<Detection>) {
@@ -222,16 +239,16 @@ mod tests {
             depth: &depth,
             pose: AgentPose::default(),
             collided: false,
-            oracle: Some(OracleView { instance_ids: &ids, instances: &instances, goal_ids: &[1], follower: None }),
         };
+        let oracle = OracleView { scene: "test", width: 64, height: 48, instance_ids: &ids, visible: &instances };
         let vocab = vec!["chair".to_string(), "sofa".to_string(), "bed".to_string()];
         let mut det = OracleDetector::new(cfg.clone());
         let mut hits = 0;
         let mut last = Vec::new();
         for s in 0..trials {
             det.reset(s);
-            let d = det.detect(&obs, &vocab).unwrap();
-            if d.iter().any(|x| x.source_instance == Some(1) && x.category == "chair") {
+            let d = det.detect(&obs, Some(&oracle), &vocab).unwrap();
+            if d.iter().any(|x| on_chair(x, &ids) && x.category == "chair") {
                 hits += 1;
             }
             last = d;
@@ -257,7 +274,8 @@ mod tests {
         assert!(near > 0.8 && near < 1.0, "near detection rate {near}");
         assert!(far < near - 0.3, "far {far} vs near {near}");
         // Erosion by 2 px: a 16×16 block keeps 12×12.
-        if let Some(d) = dets.iter().find(|d| d.source_instance == Some(1) && d.category == "chair") {
+        let ids = view(1.0).3;
+        if let Some(d) = dets.iter().find(|d| on_chair(d, &ids) && d.category == "chair") {
             assert_eq!(d.mask.len(), 144);
         }
     }
@@ -271,6 +289,7 @@ mod tests {
         let cfg = OracleNoise { p_detect_near: 0.0, p_false_positive: 1.0, min_pixels: 10, ..Default::default() };
         let (_, dets) = detect_rate(&cfg, 1.0, 1);
         assert_eq!(dets.len(), 1, "one false positive per frame");
-        assert_ne!((dets[0].category.as_str(), dets[0].source_instance), ("chair", Some(1)));
+        let ids = view(1.0).3;
+        assert_ne!((dets[0].category.as_str(), on_chair(&dets[0], &ids)), ("chair", true));
     }
 }

@@ -16,8 +16,8 @@ use crate::config::PlannerConfig;
 use crate::mapping::{CellBox, SemanticMap};
 use fmm::{Fmm, StopAt};
 use glam::Vec2;
-use sim::body::Action;
-use sim::harness::AgentPose;
+use api::Action;
+use api::AgentPose;
 
 /// Wrap an angle into (−π, π].
 pub fn wrap_angle(a: f32) -> f32 {

@@ -1,20 +1,19 @@
-//! End-to-end tests in rendered scenes (software Vulkan/GL renderer, as the sim crate's render tests use).
+//! End-to-end tests in rendered scenes (software Vulkan/GL renderer), through the one episode runner
+//! ([`crate::testing::TestWorld`]), and detector tests on single rendered frames.
 
 use super::*;
 use crate::config::{AgentConfig, PerceptionKind};
-use crate::driver::EpisodeDriver;
 use crate::perception::nanodet::NanodetDetector;
+use crate::testing::TestWorld;
 use glam::Vec3;
-use sim::render::Backend;
-use sim::scene::{Instance, SemanticScene};
 use sim::scene::shapes::{box_mesh, floor_quad, scene_from};
 use sim::scene::{Aabb, Scene};
-use sim::sensor::SensorSpec;
-use sim::simulator::{SimConfig, Simulator};
+use sim::scene::{Instance, SemanticScene};
 use std::path::Path;
 
-fn sim_config(width: u32, height: u32) -> SimConfig {
-    SimConfig { sensor: SensorSpec { width, height, ..SensorSpec::default() }, backend: Backend::Auto, ..SimConfig::default() }
+/// The recorded actions of an episode.
+fn actions_of(rec: &bench::runner::EpisodeRecord) -> Vec<Action> {
+    rec.actions.bytes().map(|b| Action::from_id(b - b'0').unwrap()).collect()
 }
 
 /// A 1.5 m wide, 10 m long corridor along −Z with a chair (instance 1) at its far end.
@@ -45,15 +44,13 @@ fn aabb_distance_2d(b: &Aabb, p: Vec3) -> f32 {
 #[test]
 fn policy_reaches_a_goal_in_a_corridor() {
     let (scene, chair) = corridor();
-    let sim = Simulator::new(scene, sim_config(320, 240)).expect("renderer (lavapipe or llvmpipe) must be available");
-    let mut driver = EpisodeDriver::new(sim, Vec3::new(0.0, 0.0, 0.0), 0.0, "chair", true);
+    let mut w = TestWorld::new(scene, 320, 240);
     let mut cfg = AgentConfig::default();
     cfg.perception.kind = PerceptionKind::Oracle;
-    let mut agent = McnavBase::new(cfg).unwrap();
-    let goal = GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() };
-    let actions = driver.run(&mut agent, &goal, 200).unwrap();
-    let events = agent.drain_events();
-    let end = driver.sim.state.position;
+    let ep = w.episode(TaskKind::On, Vec3::ZERO, 0.0, "chair", None, None);
+    let (rec, agent) = w.run(McnavBase::new(cfg).unwrap(), &ep, TaskKind::On, 200, 0);
+    let (actions, events) = (actions_of(&rec), rec.events.clone());
+    let end = w.world.sim.state.position;
     let d = aabb_distance_2d(&chair, end);
     let stop = events.iter().find(|e| e["event"] == "stop").cloned();
     assert_eq!(actions.last(), Some(&Action::Stop), "never stopped; {} actions, end {end:?}", actions.len());
@@ -74,18 +71,18 @@ fn exploration_ends_when_no_frontier_is_left() {
     let (mut scene, _) = corridor();
     scene.meshes.pop();
     scene.semantics.instances.clear();
-    let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
-    let mut driver = EpisodeDriver::new(sim, Vec3::ZERO, 0.0, "chair", true);
-    let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
-    let goal = GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() };
-    let actions = driver.run(&mut agent, &goal, 300).unwrap();
-    let events = agent.drain_events();
+    // A goal the agent cannot see: a point behind the far wall's corner of the corridor (no chair instance).
+    scene.semantics.instances.push(Instance { id: 9, category: "chair".into(), raw_category: "chair".into(), name: "hidden".into(), region: None, aabb: Aabb { min: Vec3::new(-0.1, 0.0, 0.9), max: Vec3::new(0.1, 0.1, 1.1) }, attributes: Default::default() });
+    let mut w = TestWorld::new(scene, 320, 240);
+    let ep = w.episode(TaskKind::On, Vec3::ZERO, 0.0, "chair", None, None);
+    let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 300, 0);
+    let (actions, events) = (actions_of(&rec), rec.events.clone());
     let stop = events.iter().find(|e| e["event"] == "stop").expect("stops");
     assert_eq!(stop["reason"], "exploration_done", "{stop}");
     assert!(!events.iter().any(|e| e["event"] == "goal_seen"));
     assert!(actions.len() < 300);
     // It went down the corridor before concluding.
-    assert!(driver.sim.state.position.z < -4.0, "{:?}", driver.sim.state.position);
+    assert!(w.world.sim.state.position.z < -4.0, "{:?}", w.world.sim.state.position);
 }
 
 fn flat_path() -> &'static Path {
@@ -95,14 +92,11 @@ fn flat_path() -> &'static Path {
 /// Render the bundled flat from a pose and run NanoDet on it: (category, score, box, instance at the box
 /// centre, IoU of the box with that instance's pixel box).
 fn nanodet_on_flat(det: &mut NanodetDetector, position: Vec3, yaw_deg: f32) -> Vec<(String, f32, [u32; 4], Option<u32>, f32)> {
-    let scene = sim::scene::load(flat_path()).unwrap();
-    let sim = Simulator::new(scene, sim_config(640, 480)).unwrap();
-    let mut driver = EpisodeDriver::new(sim, position, yaw_deg.to_radians(), "chair", true);
-    driver.render().unwrap();
-    let obs = driver.observation();
+    let mut w = TestWorld::new(sim::scene::load(flat_path()).unwrap(), 640, 480);
+    let (rgb, depth, ids) = w.observe(position, yaw_deg.to_radians());
+    let obs = Observation { step: 0, sensor: &w.profile.sensor, width: 640, height: 480, rgb: &rgb, depth: &depth, pose: Default::default(), collided: false };
     let vocab: Vec<String> = AgentConfig::default().map.semantic_categories;
-    let dets = det.detect(&obs, &vocab).unwrap();
-    let ids = obs.oracle.unwrap().instance_ids;
+    let dets = det.detect(&obs, None, &vocab).unwrap();
     dets.into_iter()
         .map(|d| {
             // The instance most of the box's centre region shows.
@@ -157,26 +151,21 @@ const FLAT_VIEWS: &[([f32; 3], f32)] = &[([2.7, 0.0, 3.8], 0.0), ([3.0, 0.0, 2.5
 /// noise: prints each episode's outcome; asserts most succeed (stop within 1 m of an instance of the category).
 #[test]
 fn objectnav_in_the_bundled_flat() {
-    let scene = sim::scene::load(flat_path()).unwrap();
-    let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
-    let mut driver = Some(sim);
+    let mut w = TestWorld::new(sim::scene::load(flat_path()).unwrap(), 320, 240);
     let mut ok = 0;
     let mut n = 0;
     for start in [Vec3::new(2.5, 0.0, 3.5), Vec3::new(7.0, 0.0, 2.0)] {
         for cat in ["chair", "sofa", "plant", "bed", "tv_monitor"] {
-            let mut d = EpisodeDriver::new(driver.take().unwrap(), start, 1.0, cat, true);
-            let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
-            let goal = GoalSpec { task: Some(TaskKind::On), category: cat.into(), seed: n, ..Default::default() };
-            let actions = d.run(&mut agent, &goal, 500).unwrap();
-            let end = d.sim.state.position;
-            let dist = d.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
-            let events = agent.drain_events();
-            let stop = events.iter().find(|e| e["event"] == "stop").map(|e| e["reason"].clone());
+            let ep = w.episode(TaskKind::On, start, 1.0, cat, None, None);
+            let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 500, n);
+            let actions = actions_of(&rec);
+            let end = w.world.sim.state.position;
+            let dist = w.world.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
+            let stop = rec.events.iter().find(|e| e["event"] == "stop").map(|e| e["reason"].clone());
             let success = actions.last() == Some(&Action::Stop) && dist < 1.0;
-            eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, stop {stop:?}, success {success}", actions.len());
+            eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, stop {stop:?}, success {success}, failure mode {:?}", actions.len(), rec.failure_mode);
             ok += success as u64;
             n += 1;
-            driver = Some(d.sim);
         }
     }
     eprintln!("flat ObjectNav: {ok}/{n}");
@@ -188,30 +177,24 @@ fn objectnav_in_the_bundled_flat() {
 /// inliers of every chair detection (the calibration data for `KeypointConfig`).
 #[test]
 fn iin_in_the_bundled_flat_prints_match_scores() {
-    let scene = sim::scene::load(flat_path()).unwrap();
-    let mut sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
-    // Goal camera: 1.6 m in +z of chair 9's centre, facing it (−Z).
-    sim.set_state(Vec3::new(6.22, 0.0, 0.73 + 1.6), 0.0);
-    let frame = sim.observe().unwrap().clone();
-    let image = sim::harness::RgbImage { width: frame.width, height: frame.height, rgb: frame.rgb.clone() };
+    let mut w = TestWorld::new(sim::scene::load(flat_path()).unwrap(), 320, 240);
+    // Goal camera: 1.6 m in +z of chair 9's centre at the sensor's height, facing it (−Z).
+    let eye = Vec3::new(6.22, 0.88, 0.73 + 1.6);
     let mut results = Vec::new();
-    let mut sim = Some(sim);
     for (k, start) in [Vec3::new(2.5, 0.0, 3.5), Vec3::new(3.5, 0.0, 4.0)].into_iter().enumerate() {
-        let mut d = EpisodeDriver::new(sim.take().unwrap(), start, 1.0, "chair", true);
-        let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
-        let goal = GoalSpec { task: Some(TaskKind::Iin), category: "chair".into(), image: Some(image.clone()), image_hfov_deg: Some(79.0), seed: k as u64, ..Default::default() };
-        let actions = d.run(&mut agent, &goal, 500).unwrap();
-        let end = d.sim.state.position;
-        let goal_inst = d.sim.scene.semantics.instance(9).unwrap().aabb;
+        let ep = w.episode(TaskKind::Iin, start, 1.0, "chair", Some(9), Some((eye, 0.0)));
+        let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::Iin, 500, k as u64);
+        let actions = actions_of(&rec);
+        let end = w.world.sim.state.position;
+        let goal_inst = w.world.sim.scene.semantics.instance(9).unwrap().aabb;
         let dist = aabb_distance_2d(&goal_inst, end);
-        let events = agent.drain_events();
+        let events = rec.events.clone();
         for e in events.iter().filter(|e| e["event"] == "goal_detection" || e["event"].as_str().unwrap_or("").starts_with("candidate")) {
             eprintln!("  {e}");
         }
         let stop = events.iter().find(|e| e["event"] == "stop").cloned();
         eprintln!("IIN from {start}: {} steps, {dist:.2} m from the goal chair; stop {stop:?}", actions.len());
         results.push(dist < 1.0 && actions.last() == Some(&Action::Stop));
-        sim = Some(d.sim);
     }
     eprintln!("IIN flat: {results:?}");
 }
@@ -238,10 +221,9 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
         .filter(|i| ["chair", "bed", "plant", "sofa"].contains(&i.category.as_str()))
         .map(|i| (i.id, i.category.clone(), i.aabb.center()))
         .collect();
-    let sim = Simulator::new(scene, sim_config(640, 480)).unwrap();
+    let mut w = TestWorld::new(scene, 640, 480);
     let mut det = NanodetDetector::load(&Default::default()).unwrap();
     let vocab: Vec<String> = AgentConfig::default().map.semantic_categories;
-    let mut driver = Some(sim);
     let (mut views, mut found) = (0, Vec::new());
     'targets: for (id, cat, c) in targets {
         for k in 0..16 {
@@ -249,10 +231,8 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
             let r = if k < 8 { 1.8 } else { 2.6 };
             let p = Vec3::new(c.x + r * th.cos(), 0.0, c.z + r * th.sin());
             let yaw = crate::planning::yaw_of(c.x - p.x, c.z - p.z);
-            let mut d = EpisodeDriver::new(driver.take().unwrap(), p, yaw, &cat, true);
-            d.render().unwrap();
-            let obs = d.observation();
-            let ids = obs.oracle.unwrap().instance_ids;
+            let (rgb, depth, ids) = w.observe(p, yaw);
+            let obs = Observation { step: 0, sensor: &w.profile.sensor, width: 640, height: 480, rgb: &rgb, depth: &depth, pose: Default::default(), collided: false };
             let px = ids.iter().filter(|&&v| v == id).count();
             if (px as f32) > 0.015 * ids.len() as f32 {
                 views += 1;
@@ -261,7 +241,7 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
                     let (x, y) = (i as u32 % obs.width, i as u32 / obs.width);
                     (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
                 }
-                for dd in det.detect(&obs, &vocab).unwrap() {
+                for dd in det.detect(&obs, None, &vocab).unwrap() {
                     let b = dd.bbox;
                     let iw = (b[2].min(x1) as f32 - b[0].max(x0) as f32).max(0.0);
                     let ih = (b[3].min(y1) as f32 - b[1].max(y0) as f32).max(0.0);
@@ -271,13 +251,11 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
                         found.push((cat.clone(), id, dd.score, iou));
                     }
                 }
-                driver = Some(d.sim);
                 if views >= 12 {
                     break 'targets;
                 }
                 continue 'targets;
             }
-            driver = Some(d.sim);
         }
     }
     eprintln!("nanodet on {}: {views} views, true detections (category, instance, score, IoU): {found:?}", path.display());
@@ -292,26 +270,22 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
 #[ignore = "slow (about a minute): a 12-episode ObjectNav run in a Sweet Home 3D home; run with --ignored"]
 fn objectnav_in_a_sweet_home_3d_home() {
     let path = home_path();
-    let scene = sim::scene::load(&path).unwrap();
-    let sim = Simulator::new(scene, sim_config(320, 240)).unwrap();
-    let mut driver = Some(sim);
+    let mut w = TestWorld::new(sim::scene::load(&path).unwrap(), 320, 240);
     let (mut ok, mut n) = (0u32, 0u32);
     for start in [Vec3::new(8.5, 0.0, 3.0), Vec3::new(2.6, 0.0, 5.3)] {
         for cat in ["chair", "sofa", "plant", "bed", "tv_monitor", "toilet"] {
-            let mut d = EpisodeDriver::new(driver.take().unwrap(), start, 0.5, cat, true);
-            let mut agent = McnavBase::new(AgentConfig::default()).unwrap();
-            let goal = GoalSpec { task: Some(TaskKind::On), category: cat.into(), seed: n as u64, ..Default::default() };
-            let actions = d.run(&mut agent, &goal, 500).unwrap();
-            let end = d.sim.state.position;
-            let dist = d.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
-            let events = agent.drain_events();
+            let ep = w.episode(TaskKind::On, start, 0.5, cat, None, None);
+            let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 500, n as u64);
+            let actions = actions_of(&rec);
+            let end = w.world.sim.state.position;
+            let dist = w.world.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
+            let events = rec.events.clone();
             let stop = events.iter().find(|e| e["event"] == "stop").map(|e| (e["reason"].clone(), e["detail"]["candidate"].clone()));
             let seen = events.iter().any(|e| e["event"] == "goal_seen");
             let success = actions.last() == Some(&Action::Stop) && dist < 1.0;
             eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, goal seen {seen}, stop {stop:?}, success {success}", actions.len());
             ok += success as u32;
             n += 1;
-            driver = Some(d.sim);
         }
     }
     eprintln!("home ObjectNav: {ok}/{n}");

@@ -115,7 +115,7 @@ impl Vlm for ChatVlm {
         }
     }
 
-    fn call(&self, req: Request<'_>, _ctx: &CallContext<'_>) -> Result<Answer, VlmError> {
+    fn call(&self, req: Request<'_>, _ctx: &CallContext) -> Result<Answer, VlmError> {
         let mut rec = CallRecord::default();
         let out = self.call_inner(req, &mut rec);
         rec.error = out.as_ref().err().map(VlmError::code);

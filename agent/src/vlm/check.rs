@@ -45,13 +45,17 @@ impl CheckReport {
 }
 
 /// Sends one request of every [`PromptKind`] (the image stands in for every view, goal image included).
-pub fn run_check(vlm: &dyn Vlm, image: RgbImage, oracle: Option<&OracleScene>) -> CheckReport {
-    let img = VlmImage::new(image);
+pub fn run_check(vlm: &dyn Vlm, image: RgbImage) -> CheckReport {
+    run_check_image(vlm, VlmImage::new(image))
+}
+
+/// [`run_check`] with a prepared image (e.g. one carrying an oracle view).
+pub fn run_check_image(vlm: &dyn Vlm, img: VlmImage) -> CheckReport {
     let rooms = default_rooms();
     let goal = Goal { category: "chair".into(), intrinsic: Some("a brown wooden chair".into()), extrinsic: Some("in the living room, next to a table".into()) };
     let text = "a brown wooden chair next to the dining table, near a plant and a sofa";
     let cands: Vec<String> = ["chair", "sofa", "table", "bed", "plant", "tv_monitor", "toilet"].iter().map(|s| s.to_string()).collect();
-    let ctx = CallContext { oracle, anchor: None, seed: 0 };
+    let ctx = CallContext::seeded(0);
     let mut entries = Vec::new();
     let mut run = |kind: PromptKind, f: &mut dyn FnMut() -> Result<serde_json::Value, VlmError>| {
         let t = Instant::now();

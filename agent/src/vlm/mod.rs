@@ -7,16 +7,18 @@
 //!   then validated strictly (scores in `[0, 1]`, names from the allowed lists).
 //! * [`Vlm`]: the object-safe trait the agent calls; [`VlmExt::ask`] is the typed entry point and
 //!   [`VlmExt::ask_or_fallback`] applies each prompt's documented fallback ([`Prompt::fallback`]) when a call fails.
-//! * Backends: [`oracle::OracleVlm`] (ground truth through `sim::harness::OracleView`, seeded noise; the offline
-//!   default) and [`chat::ChatVlm`] over [`openai::OpenAiClient`] (any OpenAI-compatible server).
+//! * Backends: [`oracle::OracleVlm`] (answers from the ground truth of the prompt's own images, each image's
+//!   `api::OracleView`, plus [`priors`] learned from other scenes, with seeded noise; the offline default) and
+//!   [`chat::ChatVlm`] over [`openai::OpenAiClient`] (any OpenAI-compatible server).
 //! * [`cache::ResponseCache`] (`--vlm-cache DIR`) and [`stats`] (calls, cache hits, failures, latency p50/p95).
 //!
 //! ```no_run
 //! use agent::vlm::{self, CallContext, ObservationRoomRequest, VlmExt, VlmImage};
 //! let backend = vlm::build(&vlm::VlmConfig::default()).unwrap(); // the oracle
-//! # let (rgb, scene) = (sim::harness::RgbImage::default(), vlm::OracleScene::default());
-//! let req = ObservationRoomRequest { image: VlmImage::new(rgb), rooms: vlm::default_rooms() };
-//! let asked = backend.ask_or_fallback(&req, &CallContext::with_oracle(&scene, 0));
+//! # let (rgb, view) = (api::RgbImage::default(), api::OracleImage::default());
+//! // The image with its oracle view, as the runner grants it to the oracle VLM (`oracle.vlm = true`).
+//! let req = ObservationRoomRequest { image: VlmImage::new(rgb).with_oracle(Some(&view.view())), rooms: vlm::default_rooms() };
+//! let asked = backend.ask_or_fallback(&req, &CallContext::seeded(0));
 //! println!("{:?} (error: {:?})", asked.answer.room, asked.error);
 //! ```
 
@@ -26,6 +28,7 @@ pub mod check;
 pub mod json;
 pub mod openai;
 pub mod oracle;
+pub mod priors;
 pub mod prompts;
 pub mod stats;
 
@@ -37,38 +40,30 @@ pub use stats::{KindSummary, StatsSnapshot};
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
-use sim::harness::{Observation, OracleInstance, OracleView, RgbImage};
+use api::{OracleImage, OracleView, RgbImage};
 use std::path::PathBuf;
 use std::sync::Arc;
 
 /// An image given to the VLM (shared, so a cognitive-map view can be sent many times without copying), with the
-/// instance-id buffer of the same view when the oracle sensor is on. Only the oracle backend reads the ids; the
-/// others never see them.
+/// ground truth of that image ([`OracleImage`]) only when the run granted the VLM an oracle view. Only the oracle
+/// backend reads it; the others never see it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VlmImage {
     pub rgb: Arc<RgbImage>,
-    /// Instance id per pixel (0 = none), `width × height`, as [`OracleView::instance_ids`].
-    pub instance_ids: Option<Arc<[u32]>>,
+    pub oracle: Option<Arc<OracleImage>>,
 }
 
 impl VlmImage {
     pub fn new(rgb: RgbImage) -> Self {
-        VlmImage { rgb: Arc::new(rgb), instance_ids: None }
+        VlmImage { rgb: Arc::new(rgb), oracle: None }
     }
     pub fn from_arc(rgb: Arc<RgbImage>) -> Self {
-        VlmImage { rgb, instance_ids: None }
+        VlmImage { rgb, oracle: None }
     }
-    pub fn with_instance_ids(mut self, ids: impl Into<Arc<[u32]>>) -> Self {
-        self.instance_ids = Some(ids.into());
+    /// Attach the image's oracle view (for the oracle backend).
+    pub fn with_oracle(mut self, view: Option<&OracleView>) -> Self {
+        self.oracle = view.map(|v| Arc::new(v.to_owned_image()));
         self
-    }
-    /// The observation's RGB, plus its instance ids when the observation carries an oracle view.
-    pub fn from_observation(obs: &Observation) -> Self {
-        let img = VlmImage::new(RgbImage { width: obs.width, height: obs.height, rgb: obs.rgb.to_vec() });
-        match obs.oracle {
-            Some(o) => img.with_instance_ids(o.instance_ids),
-            None => img,
-        }
     }
     /// Checks the buffer sizes.
     pub fn validate(&self) -> Result<(), VlmError> {
@@ -76,58 +71,30 @@ impl VlmImage {
         if n == 0 || self.rgb.rgb.len() != n * 3 {
             return Err(VlmError::InvalidRequest(format!("image {}×{} has {} bytes, expected {}", self.rgb.width, self.rgb.height, self.rgb.rgb.len(), n * 3)));
         }
-        if let Some(ids) = &self.instance_ids {
-            if ids.len() != n {
-                return Err(VlmError::InvalidRequest(format!("instance-id buffer has {} entries for a {}×{} image", ids.len(), self.rgb.width, self.rgb.height)));
+        if let Some(o) = &self.oracle {
+            if o.instance_ids.len() != n {
+                return Err(VlmError::InvalidRequest(format!("oracle view has {} instance ids for a {}×{} image", o.instance_ids.len(), self.rgb.width, self.rgb.height)));
             }
         }
         Ok(())
     }
 }
 
-/// Episode-level ground truth for the oracle VLM: the scene's instances (episode frame) and the goal ids. Build
-/// it once per episode from the first observation's [`OracleView`].
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct OracleScene {
-    /// Sorted by id.
-    pub instances: Vec<OracleInstance>,
-    pub goal_ids: Vec<u32>,
-}
-
-impl OracleScene {
-    pub fn from_view(v: &OracleView) -> Self {
-        let mut instances = v.instances.to_vec();
-        instances.sort_by_key(|i| i.id);
-        OracleScene { instances, goal_ids: v.goal_ids.to_vec() }
-    }
-    pub fn instance(&self, id: u32) -> Option<&OracleInstance> {
-        match self.instances.binary_search_by_key(&id, |i| i.id) {
-            Ok(k) => Some(&self.instances[k]),
-            // Not sorted after all (built by hand): look it up linearly.
-            Err(_) => self.instances.iter().find(|i| i.id == id),
-        }
-    }
-}
-
 /// Per-call context. Backends other than the oracle ignore it entirely (it is not part of the prompt or the
 /// cache key).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct CallContext<'a> {
-    /// Ground truth for the oracle backend.
-    pub oracle: Option<&'a OracleScene>,
+pub struct CallContext {
     /// The episode-frame position the question is about (e.g. the cognitive-map node's centre for re-validation
-    /// and re-exploration). The oracle uses it to pick the candidate instance and to measure distance to the goal;
-    /// without it, it uses the instances visible in the request's images.
+    /// and re-exploration). The oracle uses it to pick the candidate among the instances its images show.
     pub anchor: Option<Vec3>,
     /// Mixed into the oracle's noise draws; set it to the episode's `GoalSpec::seed` so that episodes (and runs
     /// with different `--seed`) draw independently. Ignored by other backends.
     pub seed: u64,
 }
 
-impl<'a> CallContext<'a> {
-    /// Context carrying ground truth for the oracle.
-    pub fn with_oracle(scene: &'a OracleScene, seed: u64) -> Self {
-        CallContext { oracle: Some(scene), anchor: None, seed }
+impl CallContext {
+    pub fn seeded(seed: u64) -> Self {
+        CallContext { anchor: None, seed }
     }
     pub fn at(mut self, anchor: Vec3) -> Self {
         self.anchor = Some(anchor);
@@ -212,7 +179,7 @@ impl VlmInfo {
     /// `oracle (ground truth, seed 0)` / `openai qwen2.5-vl-7b @ http://…`.
     pub fn label(&self) -> String {
         match (&self.oracle, &self.url) {
-            (Some(o), _) => format!("oracle (ground truth, seed {})", o.seed),
+            (Some(o), _) => o.describe(),
             (None, Some(u)) => format!("{} {} @ {u}", self.backend, self.model),
             (None, None) => format!("{} {}", self.backend, self.model),
         }
@@ -224,7 +191,7 @@ impl VlmInfo {
 /// Call it through [`VlmExt::ask`] with a typed request; `call` is the object-safe form.
 pub trait Vlm: Send + Sync {
     fn info(&self) -> VlmInfo;
-    fn call(&self, req: Request<'_>, ctx: &CallContext<'_>) -> Result<Answer, VlmError>;
+    fn call(&self, req: Request<'_>, ctx: &CallContext) -> Result<Answer, VlmError>;
     fn stats(&self) -> StatsSnapshot;
 }
 
@@ -245,12 +212,12 @@ impl<T> Asked<T> {
 /// Typed calls on any [`Vlm`].
 pub trait VlmExt: Vlm {
     /// Sends one typed prompt and returns its validated answer.
-    fn ask<P: Prompt>(&self, req: &P, ctx: &CallContext<'_>) -> Result<P::Answer, VlmError> {
+    fn ask<P: Prompt>(&self, req: &P, ctx: &CallContext) -> Result<P::Answer, VlmError> {
         let ans = self.call(req.request(), ctx)?;
         Ok(P::from_answer(ans).expect("a backend answered with the wrong answer type"))
     }
     /// As [`ask`](VlmExt::ask), but on failure returns the prompt's documented fallback with the error.
-    fn ask_or_fallback<P: Prompt>(&self, req: &P, ctx: &CallContext<'_>) -> Asked<P::Answer> {
+    fn ask_or_fallback<P: Prompt>(&self, req: &P, ctx: &CallContext) -> Asked<P::Answer> {
         match self.ask(req, ctx) {
             Ok(answer) => Asked { answer, error: None },
             Err(e) => {
@@ -318,6 +285,13 @@ impl VlmConfig {
     fn defaults() -> Self {
         VlmConfig::default()
     }
+    /// What runs record as the VLM: the oracle's seed, noise and priors, or the server's model and URL.
+    pub fn describe(&self) -> String {
+        match self.backend {
+            BackendKind::Oracle => self.oracle.describe(),
+            BackendKind::Openai => format!("openai {} @ {}", self.openai.model, self.openai.url),
+        }
+    }
 }
 
 impl Default for VlmConfig {
@@ -339,7 +313,7 @@ impl Default for VlmConfig {
 pub fn build(cfg: &VlmConfig) -> Result<Arc<dyn Vlm>, VlmError> {
     let max_images = if cfg.max_images == 0 { 4 } else { cfg.max_images };
     match cfg.backend {
-        BackendKind::Oracle => Ok(Arc::new(oracle::OracleVlm::new(cfg.oracle.clone()))),
+        BackendKind::Oracle => Ok(Arc::new(oracle::OracleVlm::new(cfg.oracle.clone())?)),
         BackendKind::Openai => {
             let cache = match &cfg.cache_dir {
                 Some(d) => Some(cache::ResponseCache::open(d)?),

@@ -409,7 +409,7 @@ fn completion_text(body: &str) -> Result<String, VlmError> {
 }
 
 /// `data:image/png;base64,…` for an RGB image.
-pub fn data_url(img: &sim::harness::RgbImage, format: ImageFormat) -> Result<String, VlmError> {
+pub fn data_url(img: &api::RgbImage, format: ImageFormat) -> Result<String, VlmError> {
     use base64::Engine;
     use image::ImageEncoder;
     let mut buf = Vec::new();

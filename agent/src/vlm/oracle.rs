@@ -1,58 +1,76 @@
-//! The oracle VLM (`--vlm oracle`, the offline default): answers every typed prompt from the scene's ground truth
-//! with seeded noise, so that memory and double checking matter. It is named `oracle` in every result.
+//! The oracle VLM (`--vlm oracle`, the offline default): a stand-in for *a perfect eye with commonsense*. It
+//! answers every typed prompt from what that prompt shows and says, and nothing else:
 //!
-//! **Ground truth.** The request's [`CallContext::oracle`] gives the episode's instances (category, room, AABB,
-//! attributes in the episode frame) and goal ids; each [`VlmImage`] may carry the instance-id buffer of its view.
-//! An instance is *visible* in an image when it covers at least `min_visible_frac` of its pixels.
-//! [`CallContext::anchor`] (a node's centre) picks the candidate instance and the place a presence question is
-//! about. Without the oracle context every call is [`VlmError::Unanswerable`] (the agent then uses the fallback).
+//! - the **images in the prompt**, through the [`OracleImage`] each carries when the runner granted the VLM
+//!   ground truth (`oracle.vlm = true`): the instance id of every pixel and the annotated attributes (category,
+//!   colour, material, room) and box of the instances visible in that image;
+//! - the **prompt's text** (the goal description, the goal's extracted attributes G, the room list, the
+//!   vocabulary);
+//! - **commonsense priors learned from other scenes** ([`super::priors`]): room-level category co-occurrence and
+//!   room-type statistics, counted leave-one-scene-out, so an answer in scene S uses no statistics of S.
 //!
-//! **Noise.** Every answer is a pure function of (seed, [`CallContext::seed`], prompt kind, rendered prompt, images and their id
-//! buffers, goal ids, anchor): the draws come from a ChaCha8 stream seeded with a SHA-256 of these, so runs are
-//! reproducible whatever the episode order or parallelism, while a new view (a double check from another pose)
-//! is an independent draw. See [`OracleConfig`] for the rates. Oracle answers are rendered as text in the
-//! prompt's answer format and go through the same parsing and validation as a real model's.
+//! It never knows the episode's goal, the scene's instance table or anything out of view: two scenes that differ
+//! only in where the goal stands out of view get the same answers. A prompt it cannot answer from these (an image
+//! without an oracle view, a prior-based question with no priors loaded) is [`VlmError::Unanswerable`], and the
+//! agent uses the prompt's fallback.
+//!
+//! An instance is *visible* when it covers at least `min_visible_frac` of an image. The goal image's *target* is
+//! the visible non-structural instance under the image centre (else the largest). A view's *candidate* for a
+//! category is the visible instance of it nearest [`CallContext::anchor`] (else the largest).
+//!
+//! **Noise.** Every answer is a pure function of (seed, [`CallContext::seed`], prompt kind, rendered prompt, images
+//! and their id buffers, anchor): draws come from a ChaCha8 stream seeded with a SHA-256 of these, so runs are
+//! reproducible whatever the episode order or parallelism. Answers are rendered as text in the prompt's answer
+//! format and go through the same parsing and validation as a real model's.
 //!
 //! | prompt | oracle answer |
 //! |---|---|
-//! | goal_room | rooms of the goal instances (share of instances), probability + N(0, σ); with `room_error` a wrong room first |
-//! | observation_room | room of the visible instances (by pixel count); with `room_error` another listed room |
-//! | instance_verification, double_check | goal instance visible → true w.p. `tp_rate`; else another instance of the goal category visible → true w.p. `fp_rate`; else true w.p. `fp_rate_other`. Double-check confidence 0.9 (match) or 0.2, + N(0, σ) |
-//! | object_detection | candidates of a visible category, each missed w.p. `detection_miss`; others added w.p. `fp_rate_other`; the target always |
-//! | key_landmarks | categories visible in the image by area (or, for a goal image without ids, the goal's neighbours within `near_radius_m`), each dropped w.p. `attribute_dropout` |
-//! | attribute_extraction | intrinsic: the goal's annotated attributes; extrinsic: its room and neighbours; each item dropped w.p. `attribute_dropout` |
-//! | candidate_similarity, revalidation | candidate = visible instance of the goal category (nearest the anchor, else largest). Goal: s_int 0.9, s_ext 0.85; another instance: s_int 0.15 + 0.45·(attribute agreement), s_ext 0.1 + 0.45·Jaccard(neighbour categories) + 0.15·(same room); none: 0.05; each + N(0, σ) |
-//! | presence_inference, reexploration | d = distance from the anchor (else the visible instances) to the nearest goal AABB (floor plane); exp(−d / `presence_length_m`), × `room_penalty` in another room, + N(0, σ) |
-//! | cooccurring_objects | categories within `near_radius_m` of the scene's instances of the category, most frequent first, each dropped w.p. `attribute_dropout` |
-//! | description_objects | the vocabulary's names (else the scene's categories) that occur in the text, each missed w.p. `detection_miss` |
+//! | goal_room | goal image: the target's room; text: a listed room the text names; else P(category in room) from the priors, normalised over the listed rooms; + N(0, σ), with `room_error` a wrong room first |
+//! | observation_room | room of the visible instances (by pixels); with `room_error` another listed room |
+//! | instance_verification | the goal image's target visible in the view → true w.p. `tp_rate`; another instance of its category → w.p. `fp_rate` + (`tp_rate` − `fp_rate`)·½·(attribute agreement); else `fp_rate_other` |
+//! | double_check | candidate of G's category: score s = 0.6·intrinsic match + 0.4·extrinsic match of G's text against what the view shows; confidence 0.2 + 0.7·s + N(0, σ), match iff ≥ 0.5; no candidate: match w.p. `fp_rate_other` |
+//! | object_detection | candidates of a visible category, each missed w.p. `detection_miss`; others added w.p. `fp_rate_other` |
+//! | key_landmarks | categories visible in the image by area (minus the target), each dropped w.p. `attribute_dropout` |
+//! | attribute_extraction | image: the target's annotated attributes (intrinsic) and its room and the other visible categories (extrinsic); text: the description itself; items dropped w.p. `attribute_dropout` |
+//! | candidate_similarity, revalidation | candidate of the category in the views: s_int = 0.1 + 0.8·intrinsic match, s_ext = 0.1 + 0.8·extrinsic match of the goal text; none: 0.05; each + N(0, σ) |
+//! | presence_inference, reexploration | the goal category visible → 0.9; else the strongest prior evidence in the views: max over visible categories c of P(goal ∣ c in the room) and over their rooms of P(goal ∣ room) (the base rate when the views show nothing the priors know); + N(0, σ) |
+//! | cooccurring_objects | the priors' categories most often in a room with the category |
+//! | description_objects | the vocabulary's names (else the priors' categories) that occur in the text, each missed w.p. `detection_miss` |
+//!
+//! *Intrinsic match*: the share of the candidate's annotated attribute values (colour, material, …) that G's
+//! intrinsic text names (0.5 when it names no colour, material or visible instance's value). *Extrinsic match*: the share of the
+//! rooms and categories G's extrinsic text names (from the priors' and the view's vocabularies) that the views
+//! show (0.5 when it names none).
 
-use super::prompts::{match_allowed, norm_name, Rendered, BACKGROUND};
+use super::priors::{room_type, PriorSet, Priors};
+use super::prompts::{match_allowed, norm_name, Goal, Rendered, BACKGROUND};
 use super::stats::{CallRecord, Stats};
-use super::{Answer, CallContext, OracleScene, Request, StatsSnapshot, Vlm, VlmError, VlmImage, VlmInfo};
+use super::{Answer, CallContext, Request, StatsSnapshot, Vlm, VlmError, VlmImage, VlmInfo};
+use api::VisibleInstance;
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use sha2::{Digest, Sha256};
-use sim::harness::OracleInstance;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
 use std::time::Instant;
 
-/// Seed and noise of the oracle VLM. Defaults make it good but fallible.
+/// Seed, noise and priors of the oracle VLM. Defaults make it good but fallible.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct OracleConfig {
     pub seed: u64,
-    /// P(match = true | the goal instance is visible).
+    /// P(match = true | the goal image's target is visible).
     pub tp_rate: f64,
-    /// P(match = true | the goal is not visible but another instance of its category is).
+    /// P(match = true | another instance of the target's category, with no attribute in common, is visible).
     pub fp_rate: f64,
-    /// P(match = true | no instance of the goal category is visible); also the per-candidate false-detection rate.
+    /// P(match = true | no instance of the category is visible); also the per-candidate false-detection rate.
     pub fp_rate_other: f64,
     /// σ of the Gaussian noise added to every score and probability (then clamped to [0, 1]).
     pub score_noise: f64,
-    /// P(an attribute, a neighbour, a landmark or a co-occurring object is left out).
+    /// P(an attribute, a neighbour or a landmark is left out).
     pub attribute_dropout: f64,
     /// P(a visible candidate object, or an object named in a description, is missed).
     pub detection_miss: f64,
@@ -60,12 +78,8 @@ pub struct OracleConfig {
     pub room_error: f64,
     /// An instance is visible when it covers at least this fraction of the image.
     pub min_visible_frac: f64,
-    /// "Nearby" for extrinsic attributes, landmarks and co-occurrence (gap between AABBs on the floor plane, m).
-    pub near_radius_m: f64,
-    /// Presence likelihood = exp(−d / presence_length_m).
-    pub presence_length_m: f64,
-    /// Factor on the presence likelihood when the evidence is in another room than the goal.
-    pub room_penalty: f64,
+    /// The priors file (`mcnav vlm priors`); `None`: the bundled priors of the bundled homes.
+    pub priors: Option<PathBuf>,
 }
 
 impl Default for OracleConfig {
@@ -80,28 +94,51 @@ impl Default for OracleConfig {
             detection_miss: 0.1,
             room_error: 0.1,
             min_visible_frac: 0.002,
-            near_radius_m: 1.5,
-            presence_length_m: 3.0,
-            room_penalty: 0.5,
+            priors: None,
         }
     }
 }
 
+impl OracleConfig {
+    /// `oracle (image-grounded, seed 0, noise tp 0.9 fp 0.1 σ 0.1, priors bundled)`, as runs record it.
+    pub fn describe(&self) -> String {
+        let priors = self.priors.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "bundled".into());
+        format!(
+            "oracle (image-grounded, seed {}, noise tp {} fp {} fp_other {} σ {} dropout {} miss {} room_error {}, priors {priors})",
+            self.seed, self.tp_rate, self.fp_rate, self.fp_rate_other, self.score_noise, self.attribute_dropout, self.detection_miss, self.room_error
+        )
+    }
+}
+
+/// The priors bundled with the binary: counted over `scenes/` by `mcnav vlm priors` (leave-one-scene-out).
+pub const BUNDLED_PRIORS: &str = include_str!("../../data/priors.json");
+
 pub struct OracleVlm {
     cfg: OracleConfig,
+    priors: PriorSet,
     stats: Stats,
 }
 
 impl OracleVlm {
-    pub fn new(cfg: OracleConfig) -> Self {
-        OracleVlm { cfg, stats: Stats::default() }
+    /// Build with the configured priors (the bundled ones when none is named).
+    pub fn new(cfg: OracleConfig) -> Result<Self, VlmError> {
+        let priors = match &cfg.priors {
+            Some(p) => PriorSet::load(p).map_err(VlmError::Config)?,
+            None => serde_json::from_str(BUNDLED_PRIORS).map_err(|e| VlmError::Config(format!("bundled priors: {e}")))?,
+        };
+        Ok(OracleVlm { cfg, priors, stats: Stats::default() })
+    }
+
+    /// Build with these priors.
+    pub fn with_priors(cfg: OracleConfig, priors: PriorSet) -> Self {
+        OracleVlm { cfg, priors, stats: Stats::default() }
     }
 
     pub fn config(&self) -> &OracleConfig {
         &self.cfg
     }
 
-    fn rng(&self, req: Request<'_>, r: &Rendered<'_>, scene: &OracleScene, ctx: &CallContext<'_>) -> ChaCha8Rng {
+    fn rng(&self, req: Request<'_>, r: &Rendered<'_>, ctx: &CallContext) -> ChaCha8Rng {
         let mut h = Sha256::new();
         h.update(self.cfg.seed.to_le_bytes());
         h.update(ctx.seed.to_le_bytes());
@@ -111,12 +148,9 @@ impl OracleVlm {
         for img in &r.images {
             h.update([img.rgb.width, img.rgb.height].map(u32::to_le_bytes).concat());
             h.update(&img.rgb.rgb);
-            if let Some(ids) = &img.instance_ids {
-                h.update(ids.iter().flat_map(|i| i.to_le_bytes()).collect::<Vec<u8>>());
+            if let Some(o) = &img.oracle {
+                h.update(o.instance_ids.iter().flat_map(|i| i.to_le_bytes()).collect::<Vec<u8>>());
             }
-        }
-        for g in &scene.goal_ids {
-            h.update(g.to_le_bytes());
         }
         if let Some(a) = ctx.anchor {
             for c in a.to_array() {
@@ -126,60 +160,179 @@ impl OracleVlm {
         ChaCha8Rng::from_seed(h.finalize().into())
     }
 
-    /// Visible instances of an image, most pixels first.
-    fn visible(&self, imgs: &[&VlmImage]) -> Vec<(u32, usize)> {
-        let mut counts: BTreeMap<u32, usize> = BTreeMap::new();
+    /// The priors for the scene the prompt's images come from (leave-one-scene-out).
+    fn priors_for(&self, imgs: &[&VlmImage]) -> &Priors {
+        match imgs.iter().find_map(|i| i.oracle.as_ref()) {
+            Some(o) => self.priors.for_scene(&o.scene),
+            None => &self.priors.all,
+        }
+    }
+
+    /// Visible instances of the images (pooled), most pixels first.
+    fn visible<'a>(&self, imgs: &[&'a VlmImage]) -> Vec<(&'a VisibleInstance, u32)> {
+        let mut out: BTreeMap<u32, (&VisibleInstance, u32)> = BTreeMap::new();
         for img in imgs {
-            let Some(ids) = &img.instance_ids else { continue };
-            let mut c: BTreeMap<u32, usize> = BTreeMap::new();
-            for &id in ids.iter() {
-                if id != 0 {
-                    *c.entry(id).or_default() += 1;
-                }
-            }
-            let min_px = ((self.cfg.min_visible_frac * ids.len() as f64).ceil() as usize).max(1);
-            for (id, n) in c {
-                if n >= min_px {
-                    *counts.entry(id).or_default() += n;
-                }
+            let Some(o) = &img.oracle else { continue };
+            let min_px = ((self.cfg.min_visible_frac * o.instance_ids.len() as f64).ceil() as u32).max(1);
+            for v in o.visible.iter().filter(|v| v.pixels >= min_px) {
+                out.entry(v.id).or_insert((v, 0)).1 += v.pixels;
             }
         }
-        let mut v: Vec<(u32, usize)> = counts.into_iter().collect();
-        v.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        let mut v: Vec<(&VisibleInstance, u32)> = out.into_values().collect();
+        v.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.id.cmp(&b.0.id)));
         v
     }
 
-    fn answer(&self, req: Request<'_>, ctx: &CallContext<'_>) -> Result<Answer, VlmError> {
-        let scene = ctx.oracle.ok_or_else(|| VlmError::Unanswerable("no ground truth given (CallContext::oracle is None)".into()))?;
-        let rendered = req.render()?;
-        let mut rng = self.rng(req, &rendered, scene, ctx);
-        let c = &self.cfg;
-        let o = Oracle { cfg: c, scene };
-        let text: String = match req {
-            Request::GoalRoom(r) => {
-                let goals = o.goals();
-                if goals.is_empty() {
-                    return Err(VlmError::Unanswerable("the episode has no goal instance".into()));
+    fn need_oracle(imgs: &[&VlmImage]) -> Result<(), VlmError> {
+        if imgs.iter().any(|i| i.oracle.is_some()) {
+            Ok(())
+        } else {
+            Err(VlmError::Unanswerable("no image carries an oracle view (the run grants the VLM no ground truth)".into()))
+        }
+    }
+
+    /// The goal image's target: the visible non-structural instance under the centre pixel (of `category` when
+    /// given), else the largest.
+    fn target<'a>(&self, img: &'a VlmImage, category: Option<&str>) -> Option<&'a VisibleInstance> {
+        let o = img.oracle.as_ref()?;
+        let ok = |v: &VisibleInstance| !is_background(&v.category) && !structural(&v.category) && category.is_none_or(|c| c.is_empty() || same_name(&v.category, c));
+        let centre = o.instance_ids.get((o.height / 2 * o.width + o.width / 2) as usize).copied().unwrap_or(0);
+        o.visible.iter().find(|v| v.id == centre && ok(v)).or_else(|| o.visible.iter().filter(|v| ok(v)).max_by_key(|v| (v.pixels, std::cmp::Reverse(v.id))))
+    }
+
+    /// The candidate of `category` in the views: nearest the anchor, else the largest.
+    fn candidate<'a>(&self, vis: &[(&'a VisibleInstance, u32)], category: &str, anchor: Option<Vec3>) -> Option<&'a VisibleInstance> {
+        let c: Vec<&VisibleInstance> = vis.iter().map(|(v, _)| *v).filter(|v| same_name(&v.category, category)).collect();
+        match anchor {
+            Some(a) => c.into_iter().min_by(|x, y| point_box_dist(a, x).total_cmp(&point_box_dist(a, y))),
+            None => c.into_iter().next(),
+        }
+    }
+
+    /// How well a goal text's intrinsic part fits the candidate's annotated attributes, in [0, 1].
+    fn intrinsic_match(text: Option<&str>, cand: &VisibleInstance, vis: &[(&VisibleInstance, u32)]) -> f64 {
+        let Some(t) = text.filter(|t| !t.trim().is_empty() && t.trim() != "unknown") else { return 0.5 };
+        let w = words(t);
+        let vals: Vec<BTreeSet<String>> = cand.attributes.values().map(|v| words(v)).filter(|v| !v.is_empty()).collect();
+        // Attribute words: common colours and materials, and every value a visible instance has. The text
+        // "names an attribute" only if it names one of those.
+        let known: BTreeSet<String> = ATTRIBUTE_WORDS.iter().map(|w| w.to_string()).chain(vis.iter().flat_map(|(v, _)| v.attributes.values().flat_map(|x| words(x)))).collect();
+        if vals.is_empty() || !w.iter().any(|x| known.contains(x)) {
+            return 0.5;
+        }
+        vals.iter().filter(|v| v.iter().all(|x| w.contains(x))).count() as f64 / vals.len() as f64
+    }
+
+    /// How much of what a goal text's extrinsic part names (rooms, categories) the views show, in [0, 1].
+    fn extrinsic_match(text: Option<&str>, vis: &[(&VisibleInstance, u32)], priors: &Priors, category: &str) -> f64 {
+        let Some(t) = text.filter(|t| !t.trim().is_empty() && t.trim() != "unknown") else { return 0.5 };
+        let nt = norm_text(t);
+        let shown_cats: BTreeSet<String> = vis.iter().map(|(v, _)| norm_name(&v.category)).collect();
+        let shown_rooms: BTreeSet<String> = vis.iter().filter_map(|(v, _)| v.room.as_deref().map(room_type)).collect();
+        let mut vocab: BTreeSet<String> = priors.categories().into_iter().chain(shown_cats.iter().cloned()).collect();
+        vocab.remove(&norm_name(category));
+        vocab.retain(|c| !is_background(c) && !structural(c));
+        let rooms: BTreeSet<String> = priors.room_types.keys().cloned().chain(shown_rooms.iter().cloned()).collect();
+        let named_cats: Vec<&String> = vocab.iter().filter(|c| mentions(&nt, c)).collect();
+        let named_rooms: Vec<&String> = rooms.iter().filter(|r| mentions(&nt, r)).collect();
+        let named = named_cats.len() + named_rooms.len();
+        if named == 0 {
+            return 0.5;
+        }
+        let hit = named_cats.iter().filter(|c| shown_cats.contains(**c)).count() + named_rooms.iter().filter(|r| shown_rooms.contains(**r)).count();
+        hit as f64 / named as f64
+    }
+
+    fn similarity(&self, rng: &mut ChaCha8Rng, imgs: &[&VlmImage], category: &str, intrinsic: Option<&str>, extrinsic: Option<&str>, anchor: Option<Vec3>) -> Result<String, VlmError> {
+        Self::need_oracle(imgs)?;
+        let vis = self.visible(imgs);
+        let priors = self.priors_for(imgs);
+        let (s_int, s_ext, why) = match self.candidate(&vis, category, anchor) {
+            Some(c) => {
+                let i = Self::intrinsic_match(intrinsic, c, &vis);
+                let e = Self::extrinsic_match(extrinsic, &vis, priors, category);
+                (0.1 + 0.8 * i, 0.1 + 0.8 * e, format!("a {category} in view: intrinsic match {i:.2}, extrinsic match {e:.2}"))
+            }
+            None => (0.05, 0.05, format!("no {category} in the views")),
+        };
+        let s_int = noisy(rng, s_int, self.cfg.score_noise);
+        let s_ext = noisy(rng, s_ext, self.cfg.score_noise);
+        Ok(json!({"s_int": round3(s_int), "s_ext": round3(s_ext), "reason": format!("oracle: {why}")}).to_string())
+    }
+
+    fn presence(&self, rng: &mut ChaCha8Rng, imgs: &[&VlmImage], goal: &Goal) -> Result<String, VlmError> {
+        Self::need_oracle(imgs)?;
+        let vis = self.visible(imgs);
+        let priors = self.priors_for(imgs);
+        if priors.rooms == 0 {
+            return Err(VlmError::Unanswerable("no priors counted (empty priors file)".into()));
+        }
+        let (l, why) = if vis.iter().any(|(v, _)| same_name(&v.category, &goal.category)) {
+            (0.9, format!("a {} is in view", goal.category))
+        } else {
+            // The strongest evidence the views give; the base rate only when they show nothing the priors know.
+            let mut best = (-1.0f64, String::new());
+            for (v, _) in &vis {
+                if is_background(&v.category) || structural(&v.category) {
+                    continue;
                 }
-                let mut counts: BTreeMap<&String, usize> = BTreeMap::new();
-                for g in &goals {
-                    if let Some(room) = g.room.as_deref().and_then(|rm| match_allowed(rm, &r.rooms)) {
-                        *counts.entry(room).or_default() += 1;
+                if let Some(p) = priors.p_with(&goal.category, &v.category) {
+                    if p > best.0 {
+                        best = (p, format!("{} in view", v.category));
                     }
                 }
-                let total: usize = counts.values().sum();
-                if total == 0 {
-                    return Err(VlmError::Unanswerable(format!("the goal's room ({:?}) is not in the room list", goals[0].room)));
+                if let Some(p) = v.room.as_deref().and_then(|r| priors.p_in_room(&goal.category, r)) {
+                    if p > best.0 {
+                        best = (p, format!("in a {}", v.room.as_deref().unwrap_or_default()));
+                    }
+                }
+            }
+            if best.0 < 0.0 {
+                best = (priors.p_any(&goal.category), "base rate".to_string());
+            }
+            best
+        };
+        let l = noisy(rng, l, self.cfg.score_noise);
+        Ok(json!({"likelihood": round3(l), "reason": format!("oracle: {why}")}).to_string())
+    }
+
+    fn answer(&self, req: Request<'_>, ctx: &CallContext) -> Result<Answer, VlmError> {
+        let rendered = req.render()?;
+        let mut rng = self.rng(req, &rendered, ctx);
+        let c = &self.cfg;
+        let text: String = match req {
+            Request::GoalRoom(r) => {
+                let mut probs: BTreeMap<&String, f64> = BTreeMap::new();
+                if let Some(t) = r.image.as_ref().and_then(|i| self.target(i, Some(&r.category))) {
+                    if let Some(room) = t.room.as_deref().and_then(|rm| match_allowed(rm, &r.rooms)) {
+                        probs.insert(room, 0.95);
+                    }
+                } else if let Some(t) = &r.text {
+                    let nt = norm_text(t);
+                    for room in r.rooms.iter().filter(|rm| mentions(&nt, rm)) {
+                        probs.insert(room, 0.9);
+                    }
+                }
+                if probs.is_empty() {
+                    let priors = self.priors_for(&r.image.iter().collect::<Vec<_>>());
+                    let p: Vec<(&String, f64)> = r.rooms.iter().filter_map(|rm| priors.p_in_room(&r.category, rm).map(|p| (rm, p))).collect();
+                    let total: f64 = p.iter().map(|x| x.1).sum();
+                    if total <= 0.0 {
+                        return Err(VlmError::Unanswerable(format!("no listed room is in the priors for {}", r.category)));
+                    }
+                    for (rm, x) in p {
+                        probs.insert(rm, 0.95 * x / total);
+                    }
                 }
                 let mut list: Vec<serde_json::Value> = Vec::new();
                 let mut best = 0.0f64;
-                for (room, n) in &counts {
-                    let p = noisy(&mut rng, 0.95 * *n as f64 / total as f64, c.score_noise).max(0.05);
+                for (room, p) in &probs {
+                    let p = noisy(&mut rng, *p, c.score_noise).max(0.05);
                     best = best.max(p);
                     list.push(json!({"room": room, "probability": round3(p)}));
                 }
                 if rng.random_bool(c.room_error.clamp(0.0, 1.0)) {
-                    let others: Vec<&String> = r.rooms.iter().filter(|x| !counts.contains_key(x)).collect();
+                    let others: Vec<&String> = r.rooms.iter().filter(|x| !probs.contains_key(x)).collect();
                     if !others.is_empty() {
                         let wrong = others[rng.random_range(0..others.len())];
                         list.push(json!({"room": wrong, "probability": round3((best + 0.05).min(1.0))}));
@@ -188,9 +341,10 @@ impl OracleVlm {
                 serde_json::Value::Array(list).to_string()
             }
             Request::ObservationRoom(r) => {
-                let mut by_room: BTreeMap<&String, usize> = BTreeMap::new();
-                for (id, px) in self.visible(&[&r.image]) {
-                    if let Some(room) = scene.instance(id).and_then(|i| i.room.as_deref()).and_then(|rm| match_allowed(rm, &r.rooms)) {
+                Self::need_oracle(&[&r.image])?;
+                let mut by_room: BTreeMap<&String, u32> = BTreeMap::new();
+                for (v, px) in self.visible(&[&r.image]) {
+                    if let Some(room) = v.room.as_deref().and_then(|rm| match_allowed(rm, &r.rooms)) {
                         *by_room.entry(room).or_default() += px;
                     }
                 }
@@ -205,16 +359,38 @@ impl OracleVlm {
                 }
             }
             Request::InstanceVerification(r) => {
-                let m = o.verify(&mut rng, &self.visible(&[&r.observation]), &r.category);
-                json!({"is_match": m}).to_string()
+                Self::need_oracle(&[&r.goal_image, &r.observation])?;
+                let target = self.target(&r.goal_image, Some(&r.category)).ok_or_else(|| VlmError::Unanswerable("the goal image shows no target instance".into()))?;
+                let vis = self.visible(&[&r.observation]);
+                let p = if vis.iter().any(|(v, _)| v.id == target.id) {
+                    c.tp_rate
+                } else if let Some(other) = vis.iter().map(|(v, _)| *v).find(|v| same_name(&v.category, &target.category)) {
+                    c.fp_rate + (c.tp_rate - c.fp_rate) * 0.5 * attr_agreement(other, target)
+                } else {
+                    c.fp_rate_other
+                };
+                json!({"is_match": rng.random_bool(p.clamp(0.0, 1.0))}).to_string()
             }
             Request::DoubleCheck(r) => {
-                let m = o.verify(&mut rng, &self.visible(&[&r.observation]), &r.goal.category);
-                let conf = noisy(&mut rng, if m { 0.9 } else { 0.2 }, c.score_noise);
+                Self::need_oracle(&[&r.observation])?;
+                let vis = self.visible(&[&r.observation]);
+                let (m, conf) = match self.candidate(&vis, &r.goal.category, ctx.anchor) {
+                    Some(cand) => {
+                        let i = Self::intrinsic_match(r.goal.intrinsic.as_deref(), cand, &vis);
+                        let e = Self::extrinsic_match(r.goal.extrinsic.as_deref(), &vis, self.priors_for(&[&r.observation]), &r.goal.category);
+                        let conf = noisy(&mut rng, 0.2 + 0.7 * (0.6 * i + 0.4 * e), c.score_noise);
+                        (conf >= 0.5, conf)
+                    }
+                    None => {
+                        let m = rng.random_bool(c.fp_rate_other.clamp(0.0, 1.0));
+                        (m, noisy(&mut rng, if m { 0.6 } else { 0.1 }, c.score_noise))
+                    }
+                };
                 json!({"is_match": m, "confidence": round3(conf)}).to_string()
             }
             Request::ObjectDetection(r) => {
-                let vis_cats: Vec<String> = self.visible(&[&r.image]).iter().filter_map(|(id, _)| scene.instance(*id)).map(|i| norm_name(&i.category)).collect();
+                Self::need_oracle(&[&r.image])?;
+                let vis_cats: Vec<String> = self.visible(&[&r.image]).iter().map(|(v, _)| norm_name(&v.category)).collect();
                 let mut objects = Vec::new();
                 for cand in &r.candidates {
                     let seen = vis_cats.iter().any(|v| match_allowed(v, std::slice::from_ref(cand)).is_some());
@@ -226,70 +402,66 @@ impl OracleVlm {
                 json!({"objects": objects}).to_string()
             }
             Request::KeyLandmarks(r) => {
-                let vis = self.visible(&[&r.image]);
-                let mut cats: Vec<String> = if r.image.instance_ids.is_some() {
-                    vis.iter().filter_map(|(id, _)| scene.instance(*id)).map(|i| i.category.clone()).collect()
-                } else {
-                    let g = o.goal_for(ctx.anchor).ok_or_else(|| VlmError::Unanswerable("no instance ids and no goal instance".into()))?;
-                    o.neighbours(g).into_iter().map(|i| i.category.clone()).collect()
-                };
+                Self::need_oracle(&[&r.image])?;
+                let target = self.target(&r.image, r.target.as_deref()).map(|t| t.id);
+                let mut cats: Vec<String> = self.visible(&[&r.image]).iter().filter(|(v, _)| Some(v.id) != target).map(|(v, _)| v.category.clone()).collect();
                 if let Some(t) = &r.target {
                     cats.retain(|x| norm_name(x) != norm_name(t));
                 }
-                cats.retain(|x| !is_background(x));
+                cats.retain(|x| !is_background(x) && !structural(x));
+                if let Some(vocab) = &r.vocabulary {
+                    cats.retain(|x| match_allowed(x, vocab).is_some());
+                }
                 dedup(&mut cats);
                 let kept = drop_some(&mut rng, cats, c.attribute_dropout, true);
                 json!({"key_objects": kept.into_iter().take(super::prompts::MAX_KEY_LANDMARKS).collect::<Vec<_>>()}).to_string()
             }
-            Request::AttributeExtraction(r) => {
-                let vis = r.image.as_ref().map(|i| self.visible(&[i])).unwrap_or_default();
-                let g = vis
-                    .iter()
-                    .filter_map(|(id, _)| scene.instance(*id))
-                    .find(|i| scene.goal_ids.contains(&i.id))
-                    .or_else(|| o.goal_for(ctx.anchor))
-                    .ok_or_else(|| VlmError::Unanswerable("the episode has no goal instance".into()))?;
-                let attrs: Vec<String> = g.attributes.iter().map(|(k, v)| format!("{k}: {v}")).collect();
-                let attrs = drop_some(&mut rng, attrs, c.attribute_dropout, false);
-                let intrinsic = if attrs.is_empty() { "unknown".to_string() } else { format!("{} ({})", attrs.join(", "), g.category.replace('_', " ")) };
-                let mut parts = Vec::new();
-                if let Some(room) = &g.room {
-                    if !rng.random_bool(c.attribute_dropout.clamp(0.0, 1.0)) {
-                        parts.push(format!("in the {room}"));
+            Request::AttributeExtraction(r) => match (&r.image, &r.text) {
+                (Some(img), _) => {
+                    Self::need_oracle(&[img])?;
+                    let g = self.target(img, Some(&r.target)).ok_or_else(|| VlmError::Unanswerable("the goal image shows no target instance".into()))?;
+                    let attrs: Vec<String> = g.attributes.iter().map(|(k, v)| format!("{k}: {v}")).collect();
+                    let attrs = drop_some(&mut rng, attrs, c.attribute_dropout, false);
+                    let intrinsic = if attrs.is_empty() { "unknown".to_string() } else { format!("{} ({})", attrs.join(", "), g.category.replace('_', " ")) };
+                    let mut parts = Vec::new();
+                    if let Some(room) = &g.room {
+                        if !rng.random_bool(c.attribute_dropout.clamp(0.0, 1.0)) {
+                            parts.push(format!("in the {room}"));
+                        }
                     }
+                    let mut near: Vec<String> = self.visible(&[img]).iter().map(|(v, _)| *v).filter(|v| v.id != g.id && !is_background(&v.category) && !structural(&v.category)).map(|v| v.category.replace('_', " ")).collect();
+                    dedup(&mut near);
+                    let near = drop_some(&mut rng, near, c.attribute_dropout, false);
+                    if !near.is_empty() {
+                        parts.push(format!("near {}", near.into_iter().take(4).collect::<Vec<_>>().join(", ")));
+                    }
+                    let extrinsic = if parts.is_empty() { "unknown".to_string() } else { parts.join("; ") };
+                    json!({"intrinsic_attributes": intrinsic, "extrinsic_attributes": extrinsic}).to_string()
                 }
-                let mut near: Vec<String> = o.neighbours(g).into_iter().map(|i| i.category.replace('_', " ")).collect();
-                dedup(&mut near);
-                let near = drop_some(&mut rng, near, c.attribute_dropout, false);
-                if !near.is_empty() {
-                    parts.push(format!("near {}", near.into_iter().take(4).collect::<Vec<_>>().join(", ")));
-                }
-                let extrinsic = if parts.is_empty() { "unknown".to_string() } else { parts.join("; ") };
-                json!({"intrinsic_attributes": intrinsic, "extrinsic_attributes": extrinsic}).to_string()
+                (None, Some(t)) => json!({"intrinsic_attributes": t, "extrinsic_attributes": t}).to_string(),
+                (None, None) => return Err(VlmError::InvalidRequest("attribute extraction needs an image or a text".into())),
+            },
+            Request::CandidateSimilarity(r) => {
+                let imgs: Vec<&VlmImage> = r.views.iter().collect();
+                self.similarity(&mut rng, &imgs, &r.category, Some(&r.goal_text), Some(&r.goal_text), ctx.anchor)?
             }
-            Request::CandidateSimilarity(r) => o.similarity(&mut rng, &self.visible(&r.views.iter().collect::<Vec<_>>()), &r.category, ctx.anchor),
-            Request::Revalidation(r) => o.similarity(&mut rng, &self.visible(&r.views.iter().collect::<Vec<_>>()), &r.goal.category, ctx.anchor),
-            Request::PresenceInference(r) => o.presence(&mut rng, &self.visible(&r.views.iter().collect::<Vec<_>>()), ctx.anchor)?,
-            Request::Reexploration(r) => o.presence(&mut rng, &self.visible(&r.views.iter().collect::<Vec<_>>()), ctx.anchor)?,
+            Request::Revalidation(r) => {
+                let imgs: Vec<&VlmImage> = r.views.iter().collect();
+                self.similarity(&mut rng, &imgs, &r.goal.category, r.goal.intrinsic.as_deref(), r.goal.extrinsic.as_deref(), ctx.anchor)?
+            }
+            Request::PresenceInference(r) => self.presence(&mut rng, &r.views.iter().collect::<Vec<_>>(), &r.goal)?,
+            Request::Reexploration(r) => self.presence(&mut rng, &r.views.iter().collect::<Vec<_>>(), &r.goal)?,
             Request::CooccurringObjects(r) => {
-                let mut freq: BTreeMap<String, usize> = BTreeMap::new();
-                for i in scene.instances.iter().filter(|i| same_name(&i.category, &r.category)) {
-                    let mut cats: Vec<String> = o.neighbours(i).into_iter().map(|n| n.category.clone()).filter(|x| !same_name(x, &r.category) && !is_background(x)).collect();
-                    dedup(&mut cats);
-                    for x in cats {
-                        *freq.entry(x).or_default() += 1;
-                    }
+                let names = self.priors.all.cooccurring(&r.category, r.vocabulary.as_deref());
+                if names.is_empty() {
+                    return Err(VlmError::Unanswerable(format!("the priors have no room with a {}", r.category)));
                 }
-                let mut ranked: Vec<(String, usize)> = freq.into_iter().collect();
-                ranked.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-                let names: Vec<String> = ranked.into_iter().map(|(n, _)| n).collect();
-                let kept = drop_some(&mut rng, names, c.attribute_dropout, false);
-                json!({"objects": kept}).to_string()
+                let names: Vec<String> = names.into_iter().filter(|n| !is_background(n) && !structural(n)).collect();
+                json!({"objects": names.into_iter().take(r.max_objects.max(1)).collect::<Vec<_>>()}).to_string()
             }
             Request::DescriptionObjects(r) => {
-                let hay = format!(" {} ", norm_name(&r.text.replace(|ch: char| !ch.is_alphanumeric() && ch != '_' && ch != '-', " ")));
-                // The allowed names when a vocabulary is given, else the scene's categories.
-                let mut names: Vec<String> = r.vocabulary.clone().unwrap_or_else(|| scene.instances.iter().map(|i| i.category.clone()).collect());
+                let hay = norm_text(&r.text);
+                let mut names: Vec<String> = r.vocabulary.clone().unwrap_or_else(|| self.priors.all.categories());
                 dedup(&mut names);
                 let mut found: Vec<(usize, String)> = names
                     .into_iter()
@@ -312,9 +484,9 @@ impl OracleVlm {
 
 impl Vlm for OracleVlm {
     fn info(&self) -> VlmInfo {
-        VlmInfo { backend: "oracle".into(), model: "ground-truth".into(), url: None, oracle: Some(self.cfg.clone()), cache_dir: None, offline: false }
+        VlmInfo { backend: "oracle".into(), model: "image-grounded".into(), url: None, oracle: Some(self.cfg.clone()), cache_dir: None, offline: false }
     }
-    fn call(&self, req: Request<'_>, ctx: &CallContext<'_>) -> Result<Answer, VlmError> {
+    fn call(&self, req: Request<'_>, ctx: &CallContext) -> Result<Answer, VlmError> {
         let t = Instant::now();
         let out = self.answer(req, ctx);
         self.stats.record(req.kind(), CallRecord { latency: t.elapsed(), error: out.as_ref().err().map(VlmError::code), ..Default::default() });
@@ -325,119 +497,25 @@ impl Vlm for OracleVlm {
     }
 }
 
-struct Oracle<'a> {
-    cfg: &'a OracleConfig,
-    scene: &'a OracleScene,
+/// Colour and material words a reader recognises as attributes in a goal description.
+const ATTRIBUTE_WORDS: &[&str] = &[
+    "red", "green", "blue", "yellow", "white", "black", "grey", "gray", "brown", "beige", "orange", "pink", "purple", "silver", "gold",
+    "golden", "cream", "dark", "light", "wood", "wooden", "metal", "metallic", "fabric", "leather", "glass", "plastic", "stone", "marble",
+    "velvet", "wicker", "steel", "chrome", "ceramic", "cotton",
+];
+
+/// Building elements, never a goal, landmark or context object.
+fn structural(category: &str) -> bool {
+    ["wall", "floor", "ceiling", "door", "window", "stair", "railing", "beam", "column"].iter().any(|s| norm_name(category).contains(s))
 }
 
-impl<'a> Oracle<'a> {
-    fn goals(&self) -> Vec<&'a OracleInstance> {
-        self.scene.goal_ids.iter().filter_map(|id| self.scene.instance(*id)).collect()
+/// Share of the target's annotated attributes the other instance has with the same value (0.5 when it has none).
+fn attr_agreement(c: &VisibleInstance, g: &VisibleInstance) -> f64 {
+    if g.attributes.is_empty() {
+        return 0.5;
     }
-
-    /// The goal instance nearest the anchor (or the first).
-    fn goal_for(&self, anchor: Option<Vec3>) -> Option<&'a OracleInstance> {
-        let goals = self.goals();
-        match anchor {
-            Some(a) => goals.into_iter().min_by(|x, y| point_box_dist(a, x).total_cmp(&point_box_dist(a, y))),
-            None => goals.into_iter().next(),
-        }
-    }
-
-    /// Other instances within `near_radius_m` of `inst`, nearest first.
-    fn neighbours(&self, inst: &OracleInstance) -> Vec<&'a OracleInstance> {
-        let mut v: Vec<(f32, &OracleInstance)> =
-            self.scene.instances.iter().filter(|o| o.id != inst.id).map(|o| (box_gap(inst, o), o)).filter(|(d, _)| *d as f64 <= self.cfg.near_radius_m).collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
-        v.into_iter().map(|(_, o)| o).collect()
-    }
-
-    fn verify(&self, rng: &mut ChaCha8Rng, vis: &[(u32, usize)], category: &str) -> bool {
-        let goal_cat = self.goals().first().map(|g| g.category.clone()).unwrap_or_else(|| category.to_string());
-        let goal_visible = vis.iter().any(|(id, _)| self.scene.goal_ids.contains(id));
-        let same_cat_visible = vis.iter().filter_map(|(id, _)| self.scene.instance(*id)).any(|i| same_name(&i.category, &goal_cat));
-        let p = if goal_visible {
-            self.cfg.tp_rate
-        } else if same_cat_visible {
-            self.cfg.fp_rate
-        } else {
-            self.cfg.fp_rate_other
-        };
-        rng.random_bool(p.clamp(0.0, 1.0))
-    }
-
-    fn similarity(&self, rng: &mut ChaCha8Rng, vis: &[(u32, usize)], category: &str, anchor: Option<Vec3>) -> String {
-        let cands: Vec<&OracleInstance> = vis.iter().filter_map(|(id, _)| self.scene.instance(*id)).filter(|i| same_name(&i.category, category)).collect();
-        let cand = match anchor {
-            Some(a) => cands.iter().copied().min_by(|x, y| point_box_dist(a, x).total_cmp(&point_box_dist(a, y))).or_else(|| {
-                self.scene
-                    .instances
-                    .iter()
-                    .filter(|i| same_name(&i.category, category))
-                    .map(|i| (point_box_dist(a, i), i))
-                    .filter(|(d, _)| *d <= 1.5)
-                    .min_by(|x, y| x.0.total_cmp(&y.0))
-                    .map(|(_, i)| i)
-            }),
-            None => cands.first().copied(),
-        };
-        let (s_int, s_ext, why) = match cand {
-            Some(c) if self.scene.goal_ids.contains(&c.id) => (0.9, 0.85, "the candidate is the goal instance".to_string()),
-            Some(c) => {
-                let g = self.goal_for(Some(center(c)));
-                let (agree, jac, same_room) = match g {
-                    Some(g) => (attr_agreement(c, g), jaccard(&self.neighbour_cats(c), &self.neighbour_cats(g)), (c.room.is_some() && c.room == g.room) as u8 as f64),
-                    None => (0.0, 0.0, 0.0),
-                };
-                (0.15 + 0.45 * agree, 0.1 + 0.45 * jac + 0.15 * same_room, format!("another {category}: attribute agreement {agree:.2}, context overlap {jac:.2}"))
-            }
-            None => (0.05, 0.05, format!("no {category} in the views")),
-        };
-        let s_int = noisy(rng, s_int, self.cfg.score_noise);
-        let s_ext = noisy(rng, s_ext, self.cfg.score_noise);
-        json!({"s_int": round3(s_int), "s_ext": round3(s_ext), "reason": format!("oracle: {why}")}).to_string()
-    }
-
-    fn neighbour_cats(&self, i: &OracleInstance) -> Vec<String> {
-        let mut v: Vec<String> = self.neighbours(i).into_iter().map(|n| norm_name(&n.category)).filter(|c| !is_background(c)).collect();
-        dedup(&mut v);
-        v
-    }
-
-    fn presence(&self, rng: &mut ChaCha8Rng, vis: &[(u32, usize)], anchor: Option<Vec3>) -> Result<String, VlmError> {
-        let goals = self.goals();
-        if goals.is_empty() {
-            return Err(VlmError::Unanswerable("the episode has no goal instance".into()));
-        }
-        // Evidence: the anchor (with the room of the instance nearest it) or the visible instances.
-        let evidence: Vec<(Vec3, Option<&String>)> = match anchor {
-            Some(a) => {
-                let room = self.scene.instances.iter().min_by(|x, y| point_box_dist(a, x).total_cmp(&point_box_dist(a, y))).and_then(|i| i.room.as_ref());
-                vec![(a, room)]
-            }
-            None => vis.iter().filter_map(|(id, _)| self.scene.instance(*id)).filter(|i| !is_background(&i.category)).map(|i| (center(i), i.room.as_ref())).collect(),
-        };
-        if evidence.is_empty() {
-            return Err(VlmError::Unanswerable("presence needs CallContext::anchor or views with instance ids".into()));
-        }
-        let len = self.cfg.presence_length_m.max(1e-6);
-        let (mut l, mut dist) = (0.0f64, f32::INFINITY);
-        for (p, room) in &evidence {
-            for g in &goals {
-                let d = point_box_dist(*p, g);
-                let factor = match (room, &g.room) {
-                    (Some(a), Some(b)) if a.as_str() != b.as_str() => self.cfg.room_penalty,
-                    _ => 1.0,
-                };
-                let score = (-(d as f64) / len).exp() * factor;
-                if score > l {
-                    (l, dist) = (score, d);
-                }
-            }
-        }
-        let l = noisy(rng, l, self.cfg.score_noise);
-        Ok(json!({"likelihood": round3(l), "reason": format!("oracle: goal {dist:.1} m away")}).to_string())
-    }
+    let same = g.attributes.iter().filter(|(k, v)| c.attributes.get(*k).is_some_and(|cv| norm_name(cv) == norm_name(v))).count();
+    same as f64 / g.attributes.len() as f64
 }
 
 fn noisy(rng: &mut ChaCha8Rng, x: f64, sigma: f64) -> f64 {
@@ -479,38 +557,28 @@ fn drop_some(rng: &mut ChaCha8Rng, items: Vec<String>, p: f64, keep_one: bool) -
     }
 }
 
-fn center(i: &OracleInstance) -> Vec3 {
-    (i.aabb_min + i.aabb_max) * 0.5
-}
-
-/// Distance on the floor plane (x, z) from a point to an AABB (0 inside).
-fn point_box_dist(p: Vec3, i: &OracleInstance) -> f32 {
+/// Distance on the floor plane (x, z) from a point to an instance's box (0 inside).
+fn point_box_dist(p: Vec3, i: &VisibleInstance) -> f32 {
     let dx = (i.aabb_min.x - p.x).max(p.x - i.aabb_max.x).max(0.0);
     let dz = (i.aabb_min.z - p.z).max(p.z - i.aabb_max.z).max(0.0);
     (dx * dx + dz * dz).sqrt()
 }
 
-/// Gap between two AABBs on the floor plane (0 when they overlap).
-fn box_gap(a: &OracleInstance, b: &OracleInstance) -> f32 {
-    let dx = (a.aabb_min.x - b.aabb_max.x).max(b.aabb_min.x - a.aabb_max.x).max(0.0);
-    let dz = (a.aabb_min.z - b.aabb_max.z).max(b.aabb_min.z - a.aabb_max.z).max(0.0);
-    (dx * dx + dz * dz).sqrt()
+/// Lower-case words of a text (letters, digits, `_`).
+fn words(text: &str) -> BTreeSet<String> {
+    text.to_lowercase().split(|c: char| !c.is_alphanumeric() && c != '_').filter(|w| !w.is_empty()).map(String::from).collect()
 }
 
-/// Share of the goal's annotated attributes the candidate has with the same value (0.5 when the goal has none).
-fn attr_agreement(c: &OracleInstance, g: &OracleInstance) -> f64 {
-    if g.attributes.is_empty() {
-        return 0.5;
+/// Whether a text names `name` (a category or room, `_` read as a space; plural `s`/`es` accepted).
+fn mentions(text_norm: &str, name: &str) -> bool {
+    let k = norm_name(name);
+    if k.is_empty() {
+        return false;
     }
-    let same = g.attributes.iter().filter(|(k, v)| c.attributes.get(*k).is_some_and(|cv| norm_name(cv) == norm_name(v))).count();
-    same as f64 / g.attributes.len() as f64
+    [format!(" {k} "), format!(" {k}s "), format!(" {k}es ")].iter().any(|p| text_norm.contains(p.as_str()))
 }
 
-fn jaccard(a: &[String], b: &[String]) -> f64 {
-    if a.is_empty() && b.is_empty() {
-        return 0.0;
-    }
-    let inter = a.iter().filter(|x| b.contains(x)).count();
-    let union = a.len() + b.len() - inter;
-    inter as f64 / union as f64
+/// A text normalised for [`mentions`]: lower case, separators as single spaces, padded.
+fn norm_text(text: &str) -> String {
+    format!(" {} ", norm_name(&text.replace(|ch: char| !ch.is_alphanumeric() && ch != '_' && ch != '-', " ")))
 }

@@ -7,7 +7,7 @@ use super::openai::{Limiter, OpenAiClient, OpenAiConfig};
 use super::oracle::{OracleConfig, OracleVlm};
 use super::*;
 use serde_json::{json, Value};
-use sim::harness::OracleInstance;
+use api::VisibleInstance;
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -183,7 +183,7 @@ fn reval_request() -> RevalidationRequest {
     }
 }
 
-const NO_CTX: CallContext<'static> = CallContext { oracle: None, anchor: None, seed: 0 };
+const NO_CTX: CallContext = CallContext { anchor: None, seed: 0 };
 
 // -------------------------------------------------------------------------------------------------------------
 // Client tests
@@ -418,89 +418,105 @@ fn vlm_cache_rerun_without_server_is_identical() {
 // -------------------------------------------------------------------------------------------------------------
 // Oracle
 
-fn inst(id: u32, category: &str, room: &str, min: [f32; 3], max: [f32; 3], color: &str) -> OracleInstance {
+fn vis(id: u32, category: &str, room: &str, min: [f32; 3], max: [f32; 3], color: &str) -> VisibleInstance {
     let mut attributes = BTreeMap::new();
     attributes.insert("color".to_string(), color.to_string());
-    OracleInstance {
-        id,
-        category: category.into(),
-        name: format!("{category}_{id}"),
-        room: Some(room.into()),
-        aabb_min: Vec3::from_array(min),
-        aabb_max: Vec3::from_array(max),
-        attributes,
-    }
+    VisibleInstance { id, category: category.into(), room: Some(room.into()), attributes, aabb_min: Vec3::from_array(min), aabb_max: Vec3::from_array(max), pixels: 0 }
 }
 
-/// Goal chair 1 by table 3 in the living room; chair 2 (red) across the room; bed 4 and nightstand 5 in the
-/// bedroom 8 m away.
-fn scene() -> OracleScene {
-    OracleScene {
-        instances: vec![
-            inst(1, "chair", "living room", [0.0, 0.0, -3.0], [0.5, 0.9, -2.5], "brown"),
-            inst(2, "chair", "living room", [3.0, 0.0, -3.0], [3.5, 0.9, -2.5], "red"),
-            inst(3, "table", "living room", [0.6, 0.0, -3.2], [1.6, 0.75, -2.4], "brown"),
-            inst(4, "bed", "bedroom", [8.0, 0.0, -3.0], [10.0, 0.6, -1.0], "white"),
-            inst(5, "nightstand", "bedroom", [7.4, 0.0, -3.0], [7.9, 0.5, -2.5], "white"),
-        ],
-        goal_ids: vec![1],
-    }
+/// Brown chair 1 by brown table 3 in the living room; red chair 2; white bed 4 and nightstand 5 in the bedroom.
+fn instances() -> Vec<VisibleInstance> {
+    vec![
+        vis(1, "chair", "living room", [0.0, 0.0, -3.0], [0.5, 0.9, -2.5], "brown"),
+        vis(2, "chair", "living room", [3.0, 0.0, -3.0], [3.5, 0.9, -2.5], "red"),
+        vis(3, "table", "living room", [0.6, 0.0, -3.2], [1.6, 0.75, -2.4], "brown"),
+        vis(4, "bed", "bedroom", [8.0, 0.0, -3.0], [10.0, 0.6, -1.0], "white"),
+        vis(5, "nightstand", "bedroom", [7.4, 0.0, -3.0], [7.9, 0.5, -2.5], "white"),
+    ]
 }
 
-/// A 40×30 view in which the listed instances each fill a band of columns.
+/// A 40×30 view in which the listed instances each fill a band of columns (the first one the centre), with
+/// the oracle view the runner would attach: the ids and the visible instances.
 fn view(ids: &[u32], seed: u8) -> VlmImage {
     let (w, h) = (40u32, 30u32);
     let mut buf = vec![0u32; (w * h) as usize];
+    let bands = [15u32, 0, 30, 8, 23];
     for (k, id) in ids.iter().enumerate() {
         for y in 0..h {
-            for x in (k as u32 * 10)..(k as u32 * 10 + 8) {
+            for x in bands[k]..(bands[k] + 7).min(w) {
                 buf[(y * w + x) as usize] = *id;
             }
         }
     }
-    VlmImage::new(image(w, h, seed)).with_instance_ids(buf)
+    let visible: Vec<VisibleInstance> = instances()
+        .into_iter()
+        .filter(|i| ids.contains(&i.id))
+        .map(|mut i| {
+            i.pixels = buf.iter().filter(|&&v| v == i.id).count() as u32;
+            i
+        })
+        .collect();
+    let o = api::OracleImage { scene: "test".into(), width: w, height: h, instance_ids: buf, visible };
+    VlmImage::new(image(w, h, seed)).with_oracle(Some(&o.view()))
+}
+
+/// Priors in which chairs share rooms with tables and beds with nightstands.
+fn priors() -> priors::PriorSet {
+    use priors::RoomContents;
+    let r = |scene: &str, room: &str, c: &[&str]| RoomContents { scene: scene.into(), room: room.into(), categories: c.iter().map(|x| x.to_string()).collect() };
+    priors::PriorSet::from_rooms(&[
+        r("a", "living room", &["chair", "table", "sofa"]),
+        r("a", "bedroom", &["bed", "nightstand"]),
+        r("b", "dining room", &["chair", "table"]),
+        r("b", "bedroom", &["bed", "nightstand", "lamp"]),
+        r("c", "living room", &["sofa", "tv_monitor", "table", "chair"]),
+    ])
+}
+
+fn oracle(cfg: OracleConfig) -> OracleVlm {
+    OracleVlm::with_priors(cfg, priors())
 }
 
 #[test]
 fn vlm_oracle_verification_rates() {
-    let sc = scene();
-    let ctx = CallContext::with_oracle(&sc, 0);
-    let goal_img = VlmImage::new(image(40, 30, 0));
+    let ctx = CallContext::seeded(0);
+    let goal_img = view(&[1, 3], 0);
     let trials = 2000;
     let cfg = OracleConfig::default();
     let (mut tp, mut fp, mut dc_tp, mut dc_fp) = (0, 0, 0, 0);
     let mut conf = [0.0f64; 2]; // summed double-check confidence of (no match, match) answers
+    let goal = Goal { category: "chair".into(), intrinsic: Some("color: brown (chair)".into()), extrinsic: Some("in the living room; near table".into()) };
     for seed in 0..trials {
-        let vlm = OracleVlm::new(OracleConfig { seed, ..cfg.clone() });
+        let vlm = oracle(OracleConfig { seed, ..cfg.clone() });
         let with_goal = InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[1, 3], 1) };
         let with_other = InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[2], 2) };
         tp += vlm.ask(&with_goal, &ctx).unwrap().is_match as u32;
         fp += vlm.ask(&with_other, &ctx).unwrap().is_match as u32;
-        let goal = Goal { category: "chair".into(), intrinsic: Some("brown".into()), extrinsic: None };
         let a = vlm.ask(&DoubleCheckRequest { goal: goal.clone(), observation: view(&[1, 3], 1) }, &ctx).unwrap();
         dc_tp += a.is_match as u32;
         conf[a.is_match as usize] += a.confidence.unwrap();
-        dc_fp += vlm.ask(&DoubleCheckRequest { goal, observation: view(&[2], 2) }, &ctx).unwrap().is_match as u32;
+        dc_fp += vlm.ask(&DoubleCheckRequest { goal: goal.clone(), observation: view(&[2], 2) }, &ctx).unwrap().is_match as u32;
     }
     let rate = |n: u32| n as f64 / trials as f64;
-    // Binomial σ at n = 2000 and p = 0.9 is 0.0067: allow 4σ.
+    // Binomial σ at n = 2000 and p = 0.9 is 0.0067: allow 4σ. The red chair shares no attribute with the brown
+    // goal chair, so it is confused at fp_rate.
     assert!((rate(tp) - cfg.tp_rate).abs() < 0.03, "TP rate {}", rate(tp));
     assert!((rate(fp) - cfg.fp_rate).abs() < 0.03, "FP rate {}", rate(fp));
-    assert!((rate(dc_tp) - cfg.tp_rate).abs() < 0.03, "double-check TP rate {}", rate(dc_tp));
-    assert!((rate(dc_fp) - cfg.fp_rate).abs() < 0.03, "double-check FP rate {}", rate(dc_fp));
-    // Confidence separates the two answers around the paper's τ_t = 0.7.
-    assert!(conf[1] / dc_tp as f64 > 0.8 && conf[0] / (trials as u32 - dc_tp) as f64 <= 0.3, "{conf:?}");
+    // The double check reads G's text against the view: the brown chair by the table fits, the lone red chair not.
+    assert!(rate(dc_tp) > 0.95, "double-check TP rate {}", rate(dc_tp));
+    assert!(rate(dc_fp) < 0.1, "double-check FP rate {}", rate(dc_fp));
+    assert!(conf[1] / dc_tp as f64 > 0.8, "{conf:?}");
     // The episode seed (CallContext::seed) decorrelates draws as the oracle seed does.
-    let vlm = OracleVlm::new(cfg.clone());
+    let vlm = oracle(cfg.clone());
     let req = InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[1, 3], 1) };
-    let hits = (0..trials).filter(|&s| vlm.ask(&req, &CallContext::with_oracle(&sc, s)).unwrap().is_match).count();
+    let hits = (0..trials).filter(|&s| vlm.ask(&req, &CallContext::seeded(s)).unwrap().is_match).count();
     assert!((hits as f64 / trials as f64 - cfg.tp_rate).abs() < 0.03, "TP rate over episode seeds {hits}/{trials}");
     // No chair in view at all: fp_rate_other.
-    let vlm = OracleVlm::new(OracleConfig { fp_rate_other: 0.0, ..cfg.clone() });
+    let vlm = oracle(OracleConfig { fp_rate_other: 0.0, ..cfg.clone() });
     let none = InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[4, 5], 3) };
     assert!(!vlm.ask(&none, &ctx).unwrap().is_match);
     // Configured rates are the rates: a perfect oracle.
-    let perfect = OracleVlm::new(OracleConfig { tp_rate: 1.0, fp_rate: 0.0, ..cfg });
+    let perfect = oracle(OracleConfig { tp_rate: 1.0, fp_rate: 0.0, ..cfg });
     for s in 0..50 {
         assert!(perfect.ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[1], s) }, &ctx).unwrap().is_match);
         assert!(!perfect.ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[2], s) }, &ctx).unwrap().is_match);
@@ -508,72 +524,122 @@ fn vlm_oracle_verification_rates() {
 }
 
 #[test]
-fn vlm_oracle_presence_higher_near_goal() {
-    let sc = scene();
+fn vlm_oracle_presence_comes_from_what_the_views_show_and_the_priors() {
     let goal = Goal { category: "chair".into(), intrinsic: None, extrinsic: Some("next to a table".into()) };
-    let (mut near, mut far, mut near_view, mut far_view) = (0.0, 0.0, 0.0, 0.0);
+    let (mut table, mut bedroom, mut chair) = (0.0, 0.0, 0.0);
     let n = 300;
     for seed in 0..n {
-        let vlm = OracleVlm::new(OracleConfig { seed, ..Default::default() });
-        let req = ReexplorationRequest { goal: goal.clone(), anchor_category: "table".into(), views: vec![VlmImage::new(image(8, 8, 0))] };
-        near += vlm.ask(&req, &CallContext::with_oracle(&sc, 0).at(Vec3::new(1.1, 0.0, -2.8))).unwrap().likelihood;
-        far += vlm.ask(&req, &CallContext::with_oracle(&sc, 0).at(Vec3::new(9.0, 0.0, -2.0))).unwrap().likelihood;
-        // Without an anchor: from the instances visible in the views (the table by the goal vs the bed).
-        let ctx = CallContext::with_oracle(&sc, 0);
-        let p = |ids: &[u32]| PresenceInferenceRequest { goal: goal.clone(), context_objects: vec!["table".into()], views: vec![view(ids, 4)] };
-        near_view += vlm.ask(&p(&[3]), &ctx).unwrap().likelihood;
-        far_view += vlm.ask(&p(&[4, 5]), &ctx).unwrap().likelihood;
+        let vlm = oracle(OracleConfig { seed, ..Default::default() });
+        let ctx = CallContext::seeded(0);
+        let r = |ids: &[u32]| ReexplorationRequest { goal: goal.clone(), anchor_category: "table".into(), views: vec![view(ids, 4)] };
+        table += vlm.ask(&r(&[3]), &ctx).unwrap().likelihood;
+        bedroom += vlm.ask(&r(&[4, 5]), &ctx).unwrap().likelihood;
+        chair += vlm.ask(&PresenceInferenceRequest { goal: goal.clone(), context_objects: vec![], views: vec![view(&[2], 4)] }, &ctx).unwrap().likelihood;
     }
-    let (near, far, near_view, far_view) = (near / n as f64, far / n as f64, near_view / n as f64, far_view / n as f64);
-    assert!(near > 0.75 && far < 0.2, "near {near:.3} far {far:.3}");
-    assert!(near_view > far_view + 0.5, "near view {near_view:.3} far view {far_view:.3}");
+    let (table, bedroom, chair) = (table / n as f64, bedroom / n as f64, chair / n as f64);
+    // P(chair | table in the room) = (3 + 0.5) / (3 + 1) in the priors; chairs were never in a bedroom.
+    assert!(table > 0.7 && bedroom < 0.35, "table {table:.3} bedroom {bedroom:.3}");
+    assert!(chair > 0.8, "a chair in view: {chair:.3}");
     // Above and below the paper's τ_ree = 0.5 on average.
-    assert!(near > 0.5 && far < 0.5);
+    assert!(table > 0.5 && bedroom < 0.5);
+    // Without an oracle view the oracle cannot see: a typed error (the agent falls back).
+    let blind = ReexplorationRequest { goal, anchor_category: "table".into(), views: vec![VlmImage::new(image(8, 8, 0))] };
+    assert!(matches!(oracle(OracleConfig::default()).ask(&blind, &CallContext::default()).unwrap_err(), VlmError::Unanswerable(_)));
 }
 
 #[test]
 fn vlm_oracle_answers_every_prompt_and_is_deterministic() {
-    let sc = scene();
-    let ctx = CallContext::with_oracle(&sc, 0);
-    let vlm = OracleVlm::new(OracleConfig::default());
-    let report = check::run_check(&vlm, image(40, 30, 5), Some(&sc));
-    // The check image has no ids: prompts that need a view of instances are unanswerable, the rest answer.
+    let ctx = CallContext::seeded(0);
+    let vlm = oracle(OracleConfig::default());
+    let report = check::run_check(&vlm, image(40, 30, 5));
+    // The check image carries no oracle view: prompts about what an image shows are unanswerable; those the
+    // priors or the text answer do answer.
     for e in &report.entries {
-        let needs_ids = matches!(e.kind, PromptKind::ObservationRoom | PromptKind::PresenceInference | PromptKind::Reexploration);
-        assert_eq!(e.ok, !needs_ids, "{:?}", e);
+        let from_priors_or_text = matches!(e.kind, PromptKind::GoalRoom | PromptKind::CooccurringObjects | PromptKind::DescriptionObjects);
+        assert_eq!(e.ok, from_priors_or_text, "{:?}", e);
     }
-    // With ids, every view-based prompt answers from the truth.
+    // With oracle views, every view-based prompt answers from what the view shows.
     let v = view(&[1, 3], 7);
     let room = vlm.ask(&ObservationRoomRequest { image: v.clone(), rooms: default_rooms() }, &ctx).unwrap();
     assert!(room.room.is_some());
     let det = vlm.ask(&ObjectDetectionRequest { image: v.clone(), candidates: vec!["table".into(), "bed".into()], target: "chair".into() }, &ctx).unwrap();
     assert!(det.objects.contains(&"chair".to_string()));
-    let perfect = OracleVlm::new(OracleConfig { score_noise: 0.0, attribute_dropout: 0.0, detection_miss: 0.0, fp_rate_other: 0.0, room_error: 0.0, ..Default::default() });
+    let perfect = oracle(OracleConfig { score_noise: 0.0, attribute_dropout: 0.0, detection_miss: 0.0, fp_rate_other: 0.0, room_error: 0.0, ..Default::default() });
     let det = perfect.ask(&ObjectDetectionRequest { image: v.clone(), candidates: vec!["table".into(), "bed".into()], target: "chair".into() }, &ctx).unwrap();
     assert_eq!(det.objects, vec!["table".to_string(), "chair".to_string()]);
     assert_eq!(perfect.ask(&ObservationRoomRequest { image: v.clone(), rooms: default_rooms() }, &ctx).unwrap().room.as_deref(), Some("living room"));
+    // The goal image's target is the instance under its centre (chair 1); its neighbours come from the image.
     let attrs = perfect.ask(&AttributeExtractionRequest { target: "chair".into(), image: Some(v.clone()), text: None }, &ctx).unwrap();
     assert!(attrs.intrinsic.contains("brown") && attrs.extrinsic.contains("living room") && attrs.extrinsic.contains("table"), "{attrs:?}");
+    let lm = perfect.ask(&KeyLandmarksRequest { image: v.clone(), target: Some("chair".into()), vocabulary: None }, &ctx).unwrap();
+    assert_eq!(lm.objects, vec!["table".to_string()]);
+    // Co-occurrence and the goal room come from the priors, not from any scene's layout.
     let co = perfect.ask(&CooccurringObjectsRequest { category: "bed".into(), max_objects: 5, vocabulary: None }, &ctx).unwrap();
-    assert_eq!(co.objects, vec!["nightstand".to_string()]);
+    assert_eq!(co.objects, vec!["nightstand".to_string(), "lamp".to_string()]);
+    let gr = perfect.ask(&GoalRoomRequest { category: "bed".into(), image: None, text: None, rooms: default_rooms() }, &ctx).unwrap();
+    assert_eq!(gr.best(), Some("bedroom"));
     let text = "The brown chair next to the table, near two lamps.";
     let desc = perfect.ask(&DescriptionObjectsRequest { category: "chair".into(), text: text.into(), vocabulary: None }, &ctx).unwrap();
-    assert_eq!(desc.objects, vec!["table".to_string()]);
+    assert_eq!(desc.objects, vec!["table".to_string(), "lamp".to_string()]);
     let vocab = Some(vec!["lamp".to_string(), "table".to_string(), "bed".to_string()]);
     let desc = perfect.ask(&DescriptionObjectsRequest { category: "chair".into(), text: text.into(), vocabulary: vocab }, &ctx).unwrap();
     assert_eq!(desc.objects, vec!["table".to_string(), "lamp".to_string()]);
-    let gr = perfect.ask(&GoalRoomRequest { category: "chair".into(), image: None, text: None, rooms: default_rooms() }, &ctx).unwrap();
-    assert_eq!(gr.best(), Some("living room"));
-    let sim_goal = perfect.ask(&RevalidationRequest { goal: Goal::category("chair"), views: vec![view(&[1], 1)] }, &ctx).unwrap();
-    let sim_other = perfect.ask(&RevalidationRequest { goal: Goal::category("chair"), views: vec![view(&[2], 1)] }, &ctx).unwrap();
+    // Re-validation: the view whose chair fits G's attributes and context scores higher.
+    let g = Goal { category: "chair".into(), intrinsic: Some("color: brown".into()), extrinsic: Some("near table".into()) };
+    let sim_goal = perfect.ask(&RevalidationRequest { goal: g.clone(), views: vec![view(&[1, 3], 1)] }, &ctx).unwrap();
+    let sim_other = perfect.ask(&RevalidationRequest { goal: g, views: vec![view(&[2], 1)] }, &ctx).unwrap();
     assert!(sim_goal.s_int > sim_other.s_int && sim_goal.s_ext > sim_other.s_ext, "{sim_goal:?} {sim_other:?}");
-    // Same seed and request: the same answer; no ground truth: a typed error.
+    // Same seed and request: the same answer.
     let req = DoubleCheckRequest { goal: Goal::category("chair"), observation: v.clone() };
-    assert_eq!(vlm.ask(&req, &ctx).unwrap(), OracleVlm::new(OracleConfig::default()).ask(&req, &ctx).unwrap());
-    assert!(matches!(vlm.ask(&req, &NO_CTX).unwrap_err(), VlmError::Unanswerable(_)));
+    assert_eq!(vlm.ask(&req, &ctx).unwrap(), oracle(OracleConfig::default()).ask(&req, &ctx).unwrap());
     let info = build(&VlmConfig::default()).unwrap().info();
     assert_eq!(info.backend, "oracle");
-    assert!(info.label().starts_with("oracle"));
+    assert!(info.label().starts_with("oracle (image-grounded, seed 0"), "{}", info.label());
+}
+
+/// The oracle sees only what the prompt's images show: two scenes that differ only in where the goal chair
+/// stands out of view (behind the camera, or in another room) give the same answers to every prompt, from the
+/// same rendered view through the runner's oracle view.
+#[test]
+fn vlm_oracle_answers_the_same_whatever_the_goal_does_out_of_view() {
+    use sim::scene::shapes::{box_mesh, floor_quad, scene_from};
+    use sim::scene::{Aabb, Instance, Region, Scene, SemanticScene};
+    let scene_with_goal_at = |goal: Aabb| -> Scene {
+        let chair = Aabb { min: Vec3::new(-0.3, 0.0, -3.0), max: Vec3::new(0.3, 0.9, -2.4) };
+        let table = Aabb { min: Vec3::new(0.5, 0.0, -3.2), max: Vec3::new(1.5, 0.75, -2.4) };
+        let meshes = vec![floor_quad(-8.0, -8.0, 8.0, 8.0, 0.0, 0), box_mesh(chair.min, chair.max, 1, 1), box_mesh(table.min, table.max, 2, 3), box_mesh(goal.min, goal.max, 1, 2)];
+        let mut s = scene_from(meshes, &[[0.6, 0.6, 0.6, 1.0], [0.5, 0.3, 0.2, 1.0], [0.4, 0.25, 0.1, 1.0]]);
+        let inst = |id: u32, cat: &str, aabb: Aabb, color: &str| Instance {
+            id,
+            category: cat.into(),
+            raw_category: cat.into(),
+            name: format!("{cat}_{id}"),
+            region: Some(0),
+            aabb,
+            attributes: [("color".to_string(), color.to_string())].into_iter().collect(),
+        };
+        s.semantics = SemanticScene {
+            instances: vec![inst(1, "chair", chair, "brown"), inst(2, "chair", goal, "brown"), inst(3, "table", table, "brown")],
+            regions: vec![Region { id: 0, name: "living room".into(), aabb: None }],
+        };
+        s
+    };
+    let behind = Aabb { min: Vec3::new(-0.3, 0.0, 3.0), max: Vec3::new(0.3, 0.9, 3.6) };
+    let far_left = Aabb { min: Vec3::new(-7.0, 0.0, 1.0), max: Vec3::new(-6.4, 0.9, 1.6) };
+    let answers = |goal: Aabb| {
+        let mut w = crate::testing::TestWorld::new(scene_with_goal_at(goal), 160, 120);
+        let (rgb, _, ids) = w.observe(Vec3::ZERO, 0.0);
+        assert!(!ids.contains(&2), "the goal chair is out of view");
+        let visible = w.oracle_visible(&ids, Vec3::ZERO, 0.0);
+        assert!(visible.iter().any(|v| v.id == 1) && visible.iter().all(|v| v.id != 2));
+        let o = api::OracleImage { scene: "same".into(), width: 160, height: 120, instance_ids: ids, visible };
+        let img = VlmImage::new(RgbImage { width: 160, height: 120, rgb }).with_oracle(Some(&o.view()));
+        let r = check::run_check_image(&oracle(OracleConfig::default()), img);
+        r.entries.into_iter().map(|e| (e.kind, e.ok, e.answer)).collect::<Vec<_>>()
+    };
+    let (a, b) = (answers(behind), answers(far_left));
+    assert!(a.iter().filter(|e| e.1).count() >= 10, "most prompts answer from the view: {a:?}");
+    assert_eq!(a, b);
 }
 
 // -------------------------------------------------------------------------------------------------------------
@@ -611,7 +677,7 @@ fn vlm_templates_fill_every_placeholder() {
         assert!(texts.iter().any(|(kind, _, _)| kind == k), "{k} not rendered");
     }
     // Bad requests are typed errors.
-    let bad = VlmImage { rgb: Arc::new(RgbImage { width: 4, height: 4, rgb: vec![0; 5] }), instance_ids: None };
+    let bad = VlmImage { rgb: Arc::new(RgbImage { width: 4, height: 4, rgb: vec![0; 5] }), oracle: None };
     assert!(matches!(ObservationRoomRequest { image: bad, rooms: rooms.clone() }.render().unwrap_err(), VlmError::InvalidRequest(_)));
     assert!(ObservationRoomRequest { image: img.clone(), rooms: vec![] }.render().is_err());
     assert!(RevalidationRequest { goal: g, views: vec![] }.render().is_err());
@@ -699,7 +765,7 @@ fn answer_every_kind(_: usize, body: &Value) -> Reply {
 fn vlm_check_every_prompt_over_http() {
     let srv = TestServer::start(answer_every_kind);
     let vlm = client_vlm(test_cfg(&srv.url()), None, false);
-    let report = check::run_check(&vlm, image(64, 48, 3), None);
+    let report = check::run_check(&vlm, image(64, 48, 3));
     assert_eq!(report.passed(), PromptKind::ALL.len(), "{}", report.to_text());
     assert_eq!(srv.requests(), PromptKind::ALL.len());
     assert!(report.to_text().ends_with("parsed=13/13"));

@@ -142,11 +142,17 @@ impl NavMesh {
     pub(crate) fn cs(&self) -> f32 {
         self.settings.cell_size_m
     }
-    pub(crate) fn col_xz(&self, col: u32) -> (i32, i32) {
+    /// The (x, z) cell of a column index.
+    pub fn col_xz(&self, col: u32) -> (i32, i32) {
         ((col % self.dims[0]) as i32, (col / self.dims[0]) as i32)
     }
-    pub(crate) fn col_of(&self, x: i32, z: i32) -> Option<u32> {
+    /// The column index of cell (x, z), if it is on the grid.
+    pub fn col_of(&self, x: i32, z: i32) -> Option<u32> {
         (x >= 0 && z >= 0 && (x as u32) < self.dims[0] && (z as u32) < self.dims[1]).then(|| z as u32 * self.dims[0] + x as u32)
+    }
+    /// Whether column `col` has a navigable node within `band_m` of height `y` (e.g. on one floor).
+    pub fn col_has_node_near(&self, col: u32, y: f32, band_m: f32) -> bool {
+        self.nodes_in_col(col).any(|n| (self.node_y[n as usize] - y).abs() < band_m)
     }
     /// World position of a node's cell centre on its floor.
     pub fn node_pos(&self, n: NodeId) -> Vec3 {

@@ -9,11 +9,7 @@ mod gltf_load;
 pub mod hm3d;
 mod obj_load;
 mod semantic;
-pub mod export;
-pub mod sh3d;
 pub mod shapes;
-pub mod synth;
-pub mod validate;
 
 pub use dataset_config::{AssetFrame, SceneDatasetConfig};
 pub use semantic::{Instance, Region, SemanticScene};

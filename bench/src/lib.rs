@@ -1,0 +1,20 @@
+//! `bench`: the benchmark layer between the world (`sim`) and the agents it measures (`api::Agent`).
+//!
+//! - [`task`]: Habitat episodes and datasets (ObjectNav-v1, InstanceImageNav-v1, text goals), profiles, the
+//!   episode generator and the measures (habitat-lab's, in order).
+//! - [`runner`]: **the one episode runner**: reset, observe → act → step, measures, ground-truth oracle views
+//!   for the components a profile grants them to, frame sinks (videos), and the episode record.
+//! - [`diagnosis`]: why a failed episode failed, from ground truth, the same way for every agent.
+//! - [`eval`]: parallel, resumable evaluation runs, shards and merge, records and summaries.
+//! - [`agents`]: the harness's own agents (`shortest-path`, `random`, `forward`).
+//! - [`validate`]: scene checks (`mcnav scenes validate`).
+//!
+//! It never names the MCNav agent: agents come in through `api::Agent`, built by a factory the caller passes.
+
+pub mod agents;
+pub mod calibration;
+pub mod diagnosis;
+pub mod eval;
+pub mod runner;
+pub mod task;
+pub mod validate;

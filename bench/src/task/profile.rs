@@ -1,0 +1,188 @@
+//! Evaluation profiles: one validated TOML document holding the task limits, measures, sensor, body, oracle
+//! switch and the agent's own settings. Bundled profiles live in `bench/profiles/`; any key can be overridden with
+//! `key.path=value` (the value in TOML syntax).
+
+use super::MeasureConfig;
+use sim::body::BodySpec;
+use api::TaskKind;
+use sim::sensor::SensorSpec;
+use serde::{Deserialize, Serialize};
+
+/// The bundled profiles: (name, TOML text).
+pub const BUNDLED: &[(&str, &str)] = &[
+    ("objectnav-hm3d", include_str!("../../profiles/objectnav-hm3d.toml")),
+    ("mcnav-on", include_str!("../../profiles/mcnav-on.toml")),
+    ("mcnav-iin", include_str!("../../profiles/mcnav-iin.toml")),
+    ("mcnav-tn", include_str!("../../profiles/mcnav-tn.toml")),
+    ("unigoal-iin", include_str!("../../profiles/unigoal-iin.toml")),
+];
+
+/// Ground-truth switches, one per component that may receive it. Each is written into the saved config, and a
+/// run with any of them on is labelled an upper bound in its summary.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OracleConfig {
+    /// The agent's oracle detector may receive each observation's [`api::OracleView`] (instance ids and the
+    /// visible instances' attributes).
+    pub perception: bool,
+    /// The agent's oracle VLM may receive the oracle view of each image it is shown.
+    pub vlm: bool,
+    /// The harness's privileged geodesic follower (`--agent shortest-path`) may run.
+    pub follower: bool,
+}
+
+impl OracleConfig {
+    /// Whether any ground truth reaches the run's agent (its figures are then an upper bound).
+    pub fn any(&self) -> bool {
+        self.perception || self.vlm || self.follower
+    }
+    /// The components granted ground truth, for the run's record.
+    pub fn granted(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.perception {
+            v.push("perception");
+        }
+        if self.vlm {
+            v.push("vlm");
+        }
+        if self.follower {
+            v.push("follower");
+        }
+        v
+    }
+    /// `Ok` when every need an agent declares is granted; otherwise the key to set.
+    pub fn grant(&self, needs: &api::OracleNeeds) -> Result<(), String> {
+        if needs.perception && !self.perception {
+            return Err("the agent's oracle detector needs ground truth: add --set oracle.perception=true (or use a real detector, --set agent.perception.kind=nanodet)".into());
+        }
+        if needs.vlm && !self.vlm {
+            return Err("the agent's oracle VLM needs ground truth: add --set oracle.vlm=true (or serve a real VLM, --vlm openai --vlm-url …)".into());
+        }
+        Ok(())
+    }
+}
+
+/// A validated profile.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    #[serde(default)]
+    pub description: String,
+    /// The task this profile evaluates; a dataset of another task is refused.
+    pub task: TaskKind,
+    /// `environment.max_episode_steps`.
+    pub max_episode_steps: u32,
+    pub measures: MeasureConfig,
+    #[serde(default)]
+    pub sensor: SensorSpec,
+    #[serde(default)]
+    pub body: BodySpec,
+    #[serde(default)]
+    pub oracle: OracleConfig,
+    /// The agent's settings, passed through to it (validated by the agent).
+    #[serde(default)]
+    pub agent: toml::Table,
+}
+
+impl Profile {
+    /// A bundled profile by name, or a TOML file by path; then `overrides` (`key.path=value`) in order.
+    pub fn resolve(name_or_path: &str, overrides: &[String]) -> Result<Profile, String> {
+        let (text, origin) = match BUNDLED.iter().find(|(n, _)| *n == name_or_path) {
+            Some((_, t)) => (t.to_string(), format!("profile '{name_or_path}'")),
+            None => {
+                let p = std::path::Path::new(name_or_path);
+                if !p.is_file() {
+                    let names: Vec<&str> = BUNDLED.iter().map(|(n, _)| *n).collect();
+                    return Err(format!("unknown profile '{name_or_path}': not a bundled profile ({}) nor a file", names.join(", ")));
+                }
+                (std::fs::read_to_string(p).map_err(|e| format!("{name_or_path}: {e}"))?, name_or_path.to_string())
+            }
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| format!("{origin}: {e}"))?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let p: Profile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| format!("{origin}: {}", e.message()))?;
+        p.validate().map_err(|e| format!("{origin}: {e}"))?;
+        Ok(p)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.sensor.validate().map_err(|e| format!("sensor: {e}"))?;
+        self.body.validate().map_err(|e| format!("body: {e}"))?;
+        if let Some(v) = self.agent.get("goal").and_then(|g| g.get("category_from")) {
+            if !matches!(v.as_str(), Some("inferred") | Some("dataset")) {
+                return Err(format!("agent.goal.category_from = {v}: expected \"inferred\" or \"dataset\""));
+            }
+        }
+        if self.max_episode_steps == 0 {
+            return Err("max_episode_steps must be > 0".into());
+        }
+        if !(self.measures.success_distance > 0.0) {
+            return Err(format!("measures.success_distance {} must be > 0", self.measures.success_distance));
+        }
+        Ok(())
+    }
+
+    /// `agent.goal.category_from = "dataset"`: IIN and TN agents are told the goal category from the dataset
+    /// (a comparison setting; by default they infer it from the goal image or text, as the paper does).
+    pub fn category_from_dataset(&self) -> bool {
+        self.agent.get("goal").and_then(|g| g.get("category_from")).and_then(|v| v.as_str()) == Some("dataset")
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+}
+
+/// `a.b.c=value`: set a nested key; the value is parsed as TOML (bare words become strings).
+pub fn apply_override(table: &mut toml::Table, o: &str) -> Result<(), String> {
+    let (key, raw) = o.split_once('=').ok_or_else(|| format!("override '{o}' must look like key.path=value"))?;
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    let mut t = table;
+    for p in &parts[..parts.len() - 1] {
+        t = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .ok_or_else(|| format!("override '{o}': '{p}' is not a table"))?;
+    }
+    t.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bundled_profiles_load_with_the_documented_values() {
+        for (n, _) in BUNDLED {
+            Profile::resolve(n, &[]).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let on = Profile::resolve("objectnav-hm3d", &[]).unwrap();
+        assert_eq!((on.max_episode_steps, on.measures.success_distance, on.body.sliding), (500, 0.1, false));
+        assert_eq!((on.sensor.min_depth_m, on.sensor.max_depth_m, on.body.radius_m), (0.5, 5.0, 0.18));
+        let iin = Profile::resolve("mcnav-iin", &[]).unwrap();
+        assert_eq!((iin.max_episode_steps, iin.measures.success_distance, iin.sensor.max_depth_m), (1000, 1.0, 30.0));
+        let u = Profile::resolve("unigoal-iin", &[]).unwrap();
+        assert_eq!((u.body.radius_m, u.body.sliding, u.measures.success_distance), (0.10, true, 1.0));
+    }
+
+    #[test]
+    fn overrides_and_errors() {
+        let p = Profile::resolve("mcnav-on", &["max_episode_steps=20".into(), "body.sliding=true".into(), "agent.tau_rev=0.8".into()]).unwrap();
+        assert_eq!(p.max_episode_steps, 20);
+        assert!(p.body.sliding);
+        assert_eq!(p.agent.get("tau_rev").and_then(|v| v.as_float()), Some(0.8));
+        let e = Profile::resolve("mcnav-on", &["body.radius=0.1".into()]).unwrap_err();
+        assert!(e.contains("radius"), "{e}");
+        let e = Profile::resolve("mcnav-on", &["max_episode_steps=0".into()]).unwrap_err();
+        assert!(e.contains("max_episode_steps"), "{e}");
+        assert!(Profile::resolve("nope", &[]).unwrap_err().contains("unknown profile"));
+    }
+}

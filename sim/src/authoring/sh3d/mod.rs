@@ -1,0 +1,711 @@
+//! Sweet Home 3D homes → mcnav scenes.
+//!
+//! Reads `Home.xml` (from a `.sh3d` zip, a plain file, or an entry of a jar such as Debian's
+//! `/usr/share/sweethome3d/sweethome3d.jar`; see [`HomeSource::parse`] for the `INPUT` syntax) and the OBJ models
+//! it names, and builds:
+//! - walls as solids with their joins mitred, curved walls (`arcExtent`) in ≤ 5° segments, sloped tops
+//!   (`heightAtEnd`), and a hole for every door or window whose centre lies in the wall (sill, lintel and jambs
+//!   included), so rooms connect;
+//! - room floors (facing up) and ceilings (facing down, so the roof is not walkable), with the rooms' colours or
+//!   textures;
+//! - every visible piece (furniture, lights, doors and windows; pieces of groups individually) placed as
+//!   [`furniture::place`] documents, coloured with the piece colour, its per-material overrides, the model's MTL
+//!   or Sweet Home 3D's default OBJ materials (read from `OBJLoader.class` in the jar). Doors and floor-level
+//!   windows are imported **open**: parts named `sweethome3d_opening_on_hinge_N…` turn to sash N's end angle,
+//!   `…_on_rail_1…` slide over rail 2.
+//!
+//! Every piece becomes a semantic [`Instance`] (ids 1.. in document order): category from its name and catalog
+//! id through `sim/data/categories.toml`, region = the smallest room polygon containing its centre, AABB of its
+//! placed geometry, attributes `color` (palette name of its colour), `type` (catalog name), `catalog_id`,
+//! `size_m`, and `material` when the name says it. Rooms become [`Region`]s.
+//!
+//! Conventions (verified against renders of the example homes): cm → m; world X = plan x, Y = elevation, Z = plan
+//! y. Homes with more than one level are refused.
+
+pub mod archive;
+pub mod furniture;
+pub mod geometry;
+pub mod materials;
+pub mod xml;
+
+pub use archive::{HomeSource, DEFAULT_SH3D_JAR, EXAMPLES_DIR};
+
+use crate::scene::{Aabb, Instance, Material, Mesh, Region, Scene, SceneError, SemanticScene, Texture};
+use crate::sensor::Pose;
+use archive::Archive;
+use furniture::{Model, Placement, Sash};
+use geometry::{MeshSink, Opening, WallLook, WallSpec};
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use xml::Element;
+
+/// Bumped whenever the importer's output for the same home changes.
+pub const IMPORTER_VERSION: &str = "mcnav-sh3d-1";
+
+/// The five single-level example homes of Debian's `sweethome3d` package: the bundled default scene set.
+pub const EXAMPLE_HOMES: [&str; 5] =
+    ["Studio", "1BedroomApartmentWithRoundWall", "2BedroomApartment", "2BedroomApartmentWithBowWindow", "3BedroomApartment"];
+
+#[derive(Clone, Debug)]
+pub struct ImportOptions {
+    /// Sweet Home 3D's jar: classpath models (`com/eteks/…/chair.obj`) and default OBJ materials come from it.
+    pub sh3d_jar: PathBuf,
+    /// Open doors and floor-level windows (see the module docs).
+    pub open_doors: bool,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        ImportOptions { sh3d_jar: PathBuf::from(DEFAULT_SH3D_JAR), open_doors: true }
+    }
+}
+
+/// A named viewpoint stored in the home (`<observerCamera attribute='storedCamera'>`), in Habitat's world frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredCamera {
+    pub name: String,
+    /// Eye position (metres).
+    pub position: [f32; 3],
+    /// Heading, counter-clockwise from −Z seen from above (as [`Pose::from_yaw_pitch`]).
+    pub yaw_rad: f32,
+    /// Tilt, positive looks up.
+    pub pitch_rad: f32,
+    /// Horizontal field of view.
+    pub hfov_deg: f32,
+    /// Set when the home's camera stood outside every room (e.g. just behind an outer wall, looking in): it was
+    /// moved this far forward along its heading, 0.3 m into the room it looks at.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub moved_m: Option<f32>,
+    /// Set when the first surface straight ahead is nearer than [`BLOCKED_VIEW_M`] (typically a door leaf: the
+    /// home's designer saw doors closed, they are imported open): the instance name (or `structure`) and distance.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blocked_by: Option<String>,
+}
+
+/// A stored camera whose centre ray hits something nearer than this is marked [`StoredCamera::blocked_by`].
+pub const BLOCKED_VIEW_M: f32 = 0.6;
+
+
+impl StoredCamera {
+    pub fn pose(&self) -> Pose {
+        Pose::from_yaw_pitch(Vec3::from(self.position), self.yaw_rad, self.pitch_rad)
+    }
+}
+
+/// A room's floor polygon (world x, z) and its region id.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoomRecord {
+    pub region: u32,
+    pub name: String,
+    pub polygon: Vec<[f32; 2]>,
+    pub floor_y: f32,
+    pub area_m2: f32,
+    pub floor_visible: bool,
+}
+
+impl RoomRecord {
+    /// Area centroid of the polygon (x, z).
+    pub fn centroid(&self) -> Vec2 {
+        let pts: Vec<Vec2> = self.polygon.iter().map(|p| Vec2::from(*p)).collect();
+        let a = geometry::signed_area(&pts);
+        if a.abs() < 1e-9 {
+            return pts.iter().copied().sum::<Vec2>() / pts.len().max(1) as f32;
+        }
+        let n = pts.len();
+        let mut c = Vec2::ZERO;
+        for i in 0..n {
+            let (p, q) = (pts[i], pts[(i + 1) % n]);
+            c += (p + q) * (p.x * q.y - q.x * p.y);
+        }
+        c / (6.0 * a)
+    }
+    pub fn contains(&self, x: f32, z: f32) -> bool {
+        let pts: Vec<Vec2> = self.polygon.iter().map(|p| Vec2::from(*p)).collect();
+        geometry::point_in_polygon(Vec2::new(x, z), &pts)
+    }
+}
+
+/// What an import produced besides the scene, written as `NAME.sh3d.json`: provenance, licence terms, stored
+/// cameras, room polygons and the geometry hash the re-import test compares.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImportRecord {
+    pub importer: String,
+    pub source: String,
+    /// The home's `<property>` entries (Author, Copyright, License).
+    pub properties: BTreeMap<String, String>,
+    pub cameras: Vec<StoredCamera>,
+    pub rooms: Vec<RoomRecord>,
+    pub triangles: usize,
+    pub instances: usize,
+    pub geometry_hash: String,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
+
+pub struct Imported {
+    pub scene: Scene,
+    pub record: ImportRecord,
+}
+
+/// `scenes/Studio/Studio.glb` → `scenes/Studio/Studio.sh3d.json`.
+pub fn record_path(scene_path: &Path) -> PathBuf {
+    scene_path.with_file_name(format!("{}.sh3d.json", crate::scene::scene_name(scene_path)))
+}
+
+/// The import record beside a scene file, if there is one.
+pub fn read_record(scene_path: &Path) -> Option<Result<ImportRecord, SceneError>> {
+    let p = record_path(scene_path);
+    if !p.is_file() {
+        return None;
+    }
+    Some(
+        std::fs::read_to_string(&p)
+            .map_err(|e| SceneError::new(&p, format!("cannot read: {e}")))
+            .and_then(|t| serde_json::from_str(&t).map_err(|e| SceneError::new(&p, format!("invalid import record: {e}")))),
+    )
+}
+
+/// Import a home given as `INPUT` (see [`HomeSource::parse`]).
+pub fn import(input: &str, opts: &ImportOptions) -> Result<Imported, SceneError> {
+    let src = HomeSource::parse(input, &opts.sh3d_jar).map_err(|e| SceneError::new(Path::new(input), e))?;
+    import_source(&src, opts)
+}
+
+/// Write `DIR/NAME.glb`, `DIR/NAME.semantic.json` and `DIR/NAME.sh3d.json`; returns the GLB's path.
+pub fn write(imported: &Imported, dir: &Path, name: &str) -> Result<PathBuf, SceneError> {
+    let glb = dir.join(format!("{name}.glb"));
+    let mut scene = imported.scene.clone();
+    scene.name = name.to_string();
+    super::export::write_glb(&scene, &glb)?;
+    let rec = record_path(&glb);
+    let json = serde_json::to_string_pretty(&imported.record).map_err(|e| SceneError::new(&rec, e.to_string()))?;
+    super::export::write_atomically(&rec, json.as_bytes()).map_err(|e| SceneError::new(&rec, format!("cannot write: {e}")))?;
+    Ok(glb)
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+
+struct Ctx<'a> {
+    archive: &'a Archive,
+    home: PathBuf,
+    materials: Vec<Material>,
+    material_index: HashMap<([u32; 4], Option<usize>, bool), usize>,
+    textures: Vec<Texture>,
+    texture_index: HashMap<String, usize>,
+    default_mtl: String,
+    warnings: Vec<String>,
+}
+
+impl Ctx<'_> {
+    fn err(&self, el: &Element, msg: impl std::fmt::Display) -> SceneError {
+        SceneError::new(&self.home, format!("{}: {msg}", el.label()))
+    }
+    fn num(&self, el: &Element, key: &str) -> Result<Option<f32>, SceneError> {
+        match el.attr(key) {
+            None => Ok(None),
+            Some(v) => v
+                .trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .map(Some)
+                .ok_or_else(|| self.err(el, format!("attribute {key}='{v}' is not a number"))),
+        }
+    }
+    fn req(&self, el: &Element, key: &str) -> Result<f32, SceneError> {
+        self.num(el, key)?.ok_or_else(|| self.err(el, format!("missing attribute {key}")))
+    }
+    fn color(&self, el: &Element, key: &str) -> Result<Option<[f32; 3]>, SceneError> {
+        match el.attr(key) {
+            None => Ok(None),
+            Some(v) => materials::parse_color(v).map(Some).ok_or_else(|| self.err(el, format!("attribute {key}='{v}' is not an ARGB colour"))),
+        }
+    }
+    fn material(&mut self, rgb: [f32; 3], alpha: f32, texture: Option<usize>, double_sided: bool) -> usize {
+        let c = [rgb[0], rgb[1], rgb[2], alpha];
+        let key = (c.map(f32::to_bits), texture, double_sided);
+        if let Some(&i) = self.material_index.get(&key) {
+            return i;
+        }
+        let hex = format!("{:02x}{:02x}{:02x}", (rgb[0] * 255.0).round() as u8, (rgb[1] * 255.0).round() as u8, (rgb[2] * 255.0).round() as u8);
+        let name = match texture {
+            Some(t) => format!("sh3d_tex{t}_{hex}"),
+            None => format!("sh3d_{hex}"),
+        };
+        self.materials.push(Material { name, base_color: c, base_color_texture: texture, double_sided });
+        self.material_index.insert(key, self.materials.len() - 1);
+        self.materials.len() - 1
+    }
+    /// Decode an image the home or a model names; cached by name.
+    fn texture(&mut self, el: &Element, image: &str) -> Result<usize, SceneError> {
+        if let Some(&i) = self.texture_index.get(image) {
+            return Ok(i);
+        }
+        let (bytes, from) = self.archive.read(image).map_err(|e| self.err(el, format!("texture image {e}")))?;
+        let img = image::load_from_memory(&bytes).map_err(|e| self.err(el, format!("texture image {from}: cannot decode: {e}")))?.to_rgba8();
+        self.textures.push(Texture { width: img.width(), height: img.height(), rgba: img.into_raw() });
+        self.texture_index.insert(image.to_string(), self.textures.len() - 1);
+        Ok(self.textures.len() - 1)
+    }
+    /// `<texture attribute='…' image='…' width='…' height='…'>` child → (texture, size in metres).
+    fn texture_child(&mut self, el: &Element, attribute: Option<&str>) -> Result<Option<(usize, [f32; 2])>, SceneError> {
+        let Some(t) = el.children_named("texture").find(|t| t.attr("attribute") == attribute) else { return Ok(None) };
+        let image = t.attr("image").ok_or_else(|| self.err(t, "texture without image"))?.to_string();
+        let w = self.num(t, "width")?.unwrap_or(100.0) / 100.0;
+        let h = self.num(t, "height")?.unwrap_or(100.0) / 100.0;
+        let idx = self.texture(t, &image)?;
+        Ok(Some((idx, [w.max(1e-3), h.max(1e-3)])))
+    }
+    /// A surface's material: texture child, else colour attribute, else `default`.
+    fn surface(&mut self, el: &Element, color_key: &str, texture_attr: &str, default: [f32; 3]) -> Result<(usize, Option<[f32; 2]>), SceneError> {
+        if let Some((tex, size)) = self.texture_child(el, Some(texture_attr))? {
+            return Ok((self.material([1.0; 3], 1.0, Some(tex), false), Some(size)));
+        }
+        let c = self.color(el, color_key)?.unwrap_or(default);
+        Ok((self.material(c, 1.0, None, false), None))
+    }
+}
+
+const DEFAULT_WALL: [f32; 3] = [0.94, 0.94, 0.94];
+const DEFAULT_FLOOR: [f32; 3] = [0.75, 0.75, 0.75];
+const DEFAULT_CEILING: [f32; 3] = [0.98, 0.98, 0.98];
+const DEFAULT_PIECE: [f32; 3] = [0.8, 0.8, 0.8];
+
+/// An angle in (−π, π].
+fn wrap_angle(a: f32) -> f32 {
+    let t = std::f32::consts::TAU;
+    let w = a - t * (a / t).round();
+    if w <= -std::f32::consts::PI { w + t } else { w }
+}
+
+fn is_true(el: &Element, key: &str) -> bool {
+    el.attr(key).is_some_and(|v| v.eq_ignore_ascii_case("true"))
+}
+fn is_false(el: &Element, key: &str) -> bool {
+    el.attr(key).is_some_and(|v| v.eq_ignore_ascii_case("false"))
+}
+
+/// Visible leaf pieces in document order (groups expanded; their members carry absolute coordinates).
+fn collect_pieces<'a>(el: &'a Element, out: &mut Vec<&'a Element>) {
+    for c in &el.children {
+        match c.name.as_str() {
+            "pieceOfFurniture" | "doorOrWindow" | "light" if !is_false(c, "visible") => out.push(c),
+            "furnitureGroup" if !is_false(c, "visible") => collect_pieces(c, out),
+            _ => {}
+        }
+    }
+}
+
+struct Room {
+    name: String,
+    poly: Vec<Vec2>,
+    area: f32,
+}
+
+pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, SceneError> {
+    let archive = Archive::open(src, &opts.sh3d_jar).map_err(|e| SceneError::new(Path::new(&src.describe()), e))?;
+    let home_path = PathBuf::from(&archive.home_label);
+    let root = xml::parse(&archive.home_xml).map_err(|e| SceneError::new(&home_path, e))?;
+    if root.name != "home" {
+        return Err(SceneError::new(&home_path, format!("root element is <{}>, expected <home> (not a Sweet Home 3D Home.xml)", root.name)));
+    }
+    let levels: Vec<&Element> = root.children_named("level").collect();
+    if levels.len() > 1 {
+        let names: Vec<String> = levels.iter().map(|l| l.attr("name").unwrap_or("?").to_string()).collect();
+        return Err(SceneError::new(
+            &home_path,
+            format!("multi-level homes are not supported ({} levels: {}); import a single-level home", levels.len(), names.join(", ")),
+        ));
+    }
+    let default_mtl = archive
+        .read_class(materials::OBJ_LOADER_CLASS)
+        .and_then(|c| materials::default_mtl_from_class(&c))
+        .unwrap_or_default();
+    let mut cx = Ctx {
+        archive: &archive,
+        home: home_path.clone(),
+        materials: Vec::new(),
+        material_index: HashMap::new(),
+        textures: Vec::new(),
+        texture_index: HashMap::new(),
+        default_mtl,
+        warnings: Vec::new(),
+    };
+    if cx.default_mtl.is_empty() {
+        cx.warnings.push(format!(
+            "Sweet Home 3D's default OBJ materials not found ({} missing or without {}); unlisted materials are grey",
+            opts.sh3d_jar.display(),
+            materials::OBJ_LOADER_CLASS
+        ));
+    }
+    let (level_y, level_height) = match levels.first() {
+        Some(l) => (cx.num(l, "elevation")?.unwrap_or(0.0) / 100.0, cx.num(l, "height")?.map(|h| h / 100.0)),
+        None => (0.0, None),
+    };
+    let wall_height = cx.num(&root, "wallHeight")?.unwrap_or(250.0) / 100.0;
+    let ceiling_y = level_y + level_height.unwrap_or(wall_height);
+    let properties: BTreeMap<String, String> = root
+        .children_named("property")
+        .filter_map(|p| Some((p.attr("name")?.to_string(), p.attr("value").unwrap_or("").to_string())))
+        .collect();
+
+    // Walls.
+    let wall_els: Vec<&Element> = root.children_named("wall").collect();
+    let ids: HashMap<&str, usize> = wall_els.iter().enumerate().filter_map(|(i, w)| Some((w.attr("id")?, i))).collect();
+    let mut specs = Vec::new();
+    for w in &wall_els {
+        let p = |k: &str| cx.req(w, k).map(|v| v / 100.0);
+        let height = cx.num(w, "height")?.map(|h| h / 100.0).unwrap_or(wall_height);
+        let thickness = p("thickness")?;
+        if thickness <= 0.0 {
+            return Err(cx.err(w, "thickness must be positive"));
+        }
+        specs.push(WallSpec {
+            start: Vec2::new(p("xStart")?, p("yStart")?),
+            end: Vec2::new(p("xEnd")?, p("yEnd")?),
+            thickness,
+            height,
+            height_at_end: cx.num(w, "heightAtEnd")?.map(|h| h / 100.0).unwrap_or(height),
+            arc_extent: cx.num(w, "arcExtent")?,
+            wall_at_start: w.attr("wallAtStart").and_then(|id| ids.get(id).copied()),
+            wall_at_end: w.attr("wallAtEnd").and_then(|id| ids.get(id).copied()),
+        });
+    }
+    let shapes = geometry::wall_shapes(&specs);
+
+    // Rooms.
+    let mut rooms = Vec::new();
+    let mut floors = MeshSink::new(0);
+    let mut ceilings = MeshSink::new(0);
+    for r in root.children_named("room") {
+        let mut poly = Vec::new();
+        for pt in r.children_named("point") {
+            poly.push(Vec2::new(cx.req(pt, "x")? / 100.0, cx.req(pt, "y")? / 100.0));
+        }
+        if poly.len() < 3 {
+            return Err(cx.err(r, format!("a room needs at least 3 points, has {}", poly.len())));
+        }
+        let floor_visible = !is_false(r, "floorVisible");
+        if floor_visible {
+            let (mat, sc) = cx.surface(r, "floorColor", "floorTexture", DEFAULT_FLOOR)?;
+            geometry::horizontal_polygon(&mut floors, mat, &poly, level_y, true, sc);
+        }
+        if !is_false(r, "ceilingVisible") {
+            let (mat, sc) = cx.surface(r, "ceilingColor", "ceilingTexture", DEFAULT_CEILING)?;
+            geometry::horizontal_polygon(&mut ceilings, mat, &poly, ceiling_y, false, sc);
+        }
+        let area = geometry::signed_area(&poly).abs();
+        rooms.push((Room { name: r.attr("name").unwrap_or("").to_string(), poly, area }, floor_visible));
+    }
+
+    // Pieces: validate and load every model before building anything.
+    let mut piece_els = Vec::new();
+    collect_pieces(&root, &mut piece_els);
+    let mut placements = Vec::new();
+    let mut models: HashMap<String, Model> = HashMap::new();
+    for el in &piece_els {
+        let model = el.attr("model").ok_or_else(|| cx.err(el, "has no model attribute"))?.to_string();
+        let m = |k: &str| cx.req(el, k).map(|v| v / 100.0);
+        let (width, depth, height) = (m("width")?, m("depth")?, m("height")?);
+        if !(width > 0.0 && depth > 0.0 && height > 0.0) {
+            return Err(cx.err(el, format!("zero-size piece (width {width} m, depth {depth} m, height {height} m)")));
+        }
+        let model_rotation = match el.attr("modelRotation") {
+            None => None,
+            Some(v) => {
+                let f: Vec<f32> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+                Some(<[f32; 9]>::try_from(f).map_err(|_| cx.err(el, format!("modelRotation='{v}' is not 9 numbers")))?)
+            }
+        };
+        let elevation = cx.num(el, "elevation")?.unwrap_or(0.0) / 100.0;
+        let is_opening = el.name == "doorOrWindow";
+        let open_sashes = if opts.open_doors && is_opening && elevation < 0.3 {
+            let mut v = Vec::new();
+            for s in el.children_named("sash") {
+                v.push(Sash {
+                    x_axis: cx.req(s, "xAxis")?,
+                    y_axis: cx.req(s, "yAxis")?,
+                    start_angle: cx.req(s, "startAngle")?,
+                    end_angle: cx.req(s, "endAngle")?,
+                });
+            }
+            if v.is_empty() {
+                // Sliding doors have no sashes; an empty sash still enables rail sliding.
+                v.push(Sash { x_axis: 0.0, y_axis: 0.0, start_angle: 0.0, end_angle: 0.0 });
+            }
+            v
+        } else {
+            Vec::new()
+        };
+        let placement = Placement {
+            x: m("x")?,
+            y: m("y")?,
+            elevation: level_y + elevation,
+            angle: cx.num(el, "angle")?.unwrap_or(0.0),
+            pitch: cx.num(el, "pitch")?.unwrap_or(0.0),
+            roll: cx.num(el, "roll")?.unwrap_or(0.0),
+            width,
+            depth,
+            height,
+            mirrored: is_true(el, "modelMirrored"),
+            model_rotation,
+            open_sashes,
+        };
+        if !models.contains_key(&model) {
+            let mut w = Vec::new();
+            let loaded = furniture::load_model(&archive, &model, &cx.default_mtl, &mut w).map_err(|e| cx.err(el, format!("model {e}")))?;
+            cx.warnings.extend(w);
+            models.insert(model.clone(), loaded);
+        }
+        placements.push((model, placement));
+    }
+
+    // Openings in walls.
+    let mut openings: Vec<Vec<Opening>> = vec![Vec::new(); shapes.len()];
+    for (el, (_, p)) in piece_els.iter().zip(&placements) {
+        if el.name != "doorOrWindow" {
+            continue;
+        }
+        let c = Vec2::new(p.x, p.y);
+        let h0 = p.elevation - level_y;
+        for (wi, shape) in shapes.iter().enumerate() {
+            let (s, off) = shape.project(c);
+            if off.abs() > 0.5 * (shape.thickness + p.depth) + 1e-3 || s < -0.5 * p.width || s > shape.length + 0.5 * p.width {
+                continue;
+            }
+            let half = if shape.is_arc() {
+                0.5 * p.width
+            } else {
+                // The piece's footprint projected on the wall; only pieces roughly parallel to the wall cut it.
+                let t = shape.tangent(s.clamp(0.0, shape.length));
+                let dir = Vec2::new(p.angle.cos(), p.angle.sin());
+                let cos = dir.dot(t).abs();
+                if cos < 0.7 {
+                    continue;
+                }
+                0.5 * (p.width * cos + p.depth * (1.0 - cos * cos).max(0.0).sqrt())
+            };
+            if h0 >= shape.max_height() {
+                continue;
+            }
+            openings[wi].push(Opening { s0: s - half, s1: s + half, h0, h1: h0 + p.height });
+        }
+    }
+
+    // Structure: walls, floors, ceilings.
+    let mut walls = MeshSink::new(0);
+    for (i, w) in wall_els.iter().enumerate() {
+        let left = cx.surface(w, "leftSideColor", "leftSideTexture", DEFAULT_WALL)?;
+        let right = cx.surface(w, "rightSideColor", "rightSideTexture", DEFAULT_WALL)?;
+        let top = match cx.color(w, "topColor")? {
+            Some(c) => (cx.material(c, 1.0, None, false), None),
+            None => left,
+        };
+        // Walls are built from y = 0; the finished meshes are lifted to the level below.
+        geometry::build_wall(&shapes[i], &openings[i], &WallLook { left, right, top }, &mut walls);
+    }
+    let mut meshes: Vec<Mesh> = Vec::new();
+    let mut wall_meshes = walls.finish();
+    if level_y != 0.0 {
+        for m in &mut wall_meshes {
+            for p in &mut m.positions {
+                p[1] += level_y;
+            }
+        }
+    }
+    meshes.extend(wall_meshes);
+    meshes.extend(floors.finish());
+    meshes.extend(ceilings.finish());
+
+    // Regions.
+    let regions: Vec<Region> = rooms
+        .iter()
+        .enumerate()
+        .map(|(i, (r, _))| {
+            let mut aabb = Aabb::EMPTY;
+            for p in &r.poly {
+                aabb.extend(Vec3::new(p.x, level_y, p.y));
+                aabb.extend(Vec3::new(p.x, ceiling_y, p.y));
+            }
+            Region { id: i as u32, name: r.name.clone(), aabb: Some(aabb) }
+        })
+        .collect();
+
+    // Pieces → instances.
+    let mut instances = Vec::new();
+    for (k, (el, (model_name, p))) in piece_els.iter().zip(&placements).enumerate() {
+        let id = k as u32 + 1;
+        let model = &models[model_name];
+        let parts = furniture::place(model, p);
+        let piece_color = cx.color(el, "color")?;
+        let piece_texture = cx.texture_child(el, None)?;
+        let mut sink = MeshSink::new(id);
+        let mut aabb = Aabb::EMPTY;
+        let mut color_area: Vec<([f32; 3], f32)> = Vec::new();
+        for part in parts {
+            let obj = part.material.as_ref().and_then(|n| model.materials.get(n)).cloned();
+            let alpha = obj.as_ref().map(|o| o.alpha).unwrap_or(1.0);
+            let over = part.material.as_ref().and_then(|n| el.children_named("material").find(|m| m.attr("key").or(m.attr("name")) == Some(n.as_str())));
+            let (rgb, tex) = if let Some(c) = piece_color {
+                (c, None)
+            } else if let Some((t, _)) = piece_texture {
+                ([1.0; 3], Some(t))
+            } else if let Some(o) = over.filter(|o| o.attr("color").is_some() || o.children_named("texture").next().is_some()) {
+                match cx.texture_child(o, None)? {
+                    Some((t, _)) => ([1.0; 3], Some(t)),
+                    None => (cx.color(o, "color")?.unwrap_or(DEFAULT_PIECE), None),
+                }
+            } else if let Some(o) = &obj {
+                let tex = match &o.texture {
+                    Some(t) => Some(cx.texture(el, t)?),
+                    None => None,
+                };
+                (if tex.is_some() { [1.0; 3] } else { o.diffuse }, tex)
+            } else {
+                (DEFAULT_PIECE, None)
+            };
+            let mat = cx.material(rgb, alpha, tex, true);
+            let mesh = sink.mesh(mat);
+            let base = mesh.positions.len() as u32;
+            let mut area = 0.0;
+            for t in part.indices.chunks_exact(3) {
+                let [a, b, c] = [0, 1, 2].map(|i| part.positions[t[i] as usize]);
+                area += 0.5 * (b - a).cross(c - a).length();
+            }
+            for (i, v) in part.positions.iter().enumerate() {
+                mesh.positions.push((*v).into());
+                mesh.normals.push(part.normals[i].into());
+                mesh.uvs.push(part.uvs[i]);
+                aabb.extend(*v);
+            }
+            mesh.indices.extend(part.indices.iter().map(|i| i + base));
+            match color_area.iter_mut().find(|(c, _)| *c == rgb) {
+                Some((_, a)) => *a += area,
+                None => color_area.push((rgb, area)),
+            }
+        }
+        meshes.extend(sink.finish());
+        let name = el.attr("name").unwrap_or("").to_string();
+        let catalog_id = el.attr("catalogId");
+        let category = crate::scene::categories::project_category_with_catalog(&name, catalog_id);
+        let mut attributes = BTreeMap::new();
+        let dominant = piece_color.or_else(|| color_area.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map(|(c, _)| *c));
+        if let Some(c) = dominant {
+            attributes.insert("color".to_string(), materials::color_name(c));
+        }
+        attributes.insert("type".to_string(), name.to_lowercase());
+        if let Some(id) = catalog_id {
+            attributes.insert("catalog_id".to_string(), id.to_string());
+        }
+        if let Some(mw) = materials::material_word(&name) {
+            attributes.insert("material".to_string(), mw);
+        }
+        attributes.insert("size_m".to_string(), format!("{:.2}x{:.2}x{:.2}", p.width, p.depth, p.height));
+        let region = rooms
+            .iter()
+            .enumerate()
+            .filter(|(_, (r, _))| geometry::point_in_polygon(Vec2::new(p.x, p.y), &r.poly))
+            .min_by(|a, b| a.1 .0.area.total_cmp(&b.1 .0.area))
+            .map(|(i, _)| i as u32);
+        instances.push(Instance {
+            id,
+            name: format!("{category}_{id}"),
+            category,
+            raw_category: if name.is_empty() { catalog_id.unwrap_or("").to_string() } else { name },
+            region,
+            aabb,
+            attributes,
+        });
+    }
+
+    // Stored cameras (and the current observer camera when none is stored).
+    let mut cameras = Vec::new();
+    for c in root.children_named("observerCamera") {
+        let stored = c.attr("attribute") == Some("storedCamera");
+        if !stored && c.attr("attribute") != Some("observerCamera") {
+            continue;
+        }
+        let yaw = cx.req(c, "yaw")?;
+        let pitch = cx.req(c, "pitch")?;
+        cameras.push((
+            stored,
+            StoredCamera {
+                name: c.attr("name").unwrap_or("observer").to_string(),
+                position: [cx.req(c, "x")? / 100.0, level_y + cx.req(c, "z")? / 100.0, cx.req(c, "y")? / 100.0],
+                // Sweet Home 3D looks along (−sin yaw·cos pitch, −sin pitch, cos yaw·cos pitch).
+                yaw_rad: wrap_angle(std::f32::consts::PI - yaw),
+                pitch_rad: -pitch,
+                hfov_deg: cx.num(c, "fieldOfView")?.unwrap_or(std::f32::consts::FRAC_PI_3).to_degrees(),
+                moved_m: None,
+                blocked_by: None,
+            },
+        ));
+    }
+    let any_stored = cameras.iter().any(|(s, _)| *s);
+    let mut cameras: Vec<StoredCamera> = cameras.into_iter().filter(|(s, _)| *s || !any_stored).map(|(_, c)| c).collect();
+    let in_room = |q: Vec2| rooms.iter().position(|(r, _)| geometry::point_in_polygon(q, &r.poly));
+    for c in &mut cameras {
+        let p = Vec2::new(c.position[0], c.position[2]);
+        if rooms.is_empty() || in_room(p).is_some() {
+            continue;
+        }
+        let f = Vec2::new(-c.yaw_rad.sin(), -c.yaw_rad.cos());
+        let entry = (1..=40).map(|k| k as f32 * 0.05).find_map(|t| in_room(p + f * t).map(|r| (t, r)));
+        if let Some((t, r)) = entry {
+            let t = if in_room(p + f * (t + 0.3)) == Some(r) { t + 0.3 } else { t };
+            let q = p + f * t;
+            c.position[0] = q.x;
+            c.position[2] = q.y;
+            c.moved_m = Some(t);
+            cx.warnings.push(format!("stored camera '{}' stood outside every room; moved {t:.2} m forward", c.name));
+        }
+    }
+
+    for c in &mut cameras {
+        if let Some((d, id)) = crate::scene::first_hit(&meshes, Vec3::from(c.position), c.pose().forward()) {
+            if d < BLOCKED_VIEW_M {
+                let what = instances.iter().find(|i| i.id == id).map(|i| i.name.clone()).unwrap_or_else(|| "structure".into());
+                c.blocked_by = Some(format!("{what} at {d:.2} m"));
+                cx.warnings.push(format!("stored camera '{}': view blocked by {what} {d:.2} m ahead", c.name));
+            }
+        }
+    }
+    let scene = Scene {
+        name: src.stem(),
+        source: home_path,
+        meshes,
+        materials: cx.materials,
+        textures: cx.textures,
+        semantics: SemanticScene { instances, regions },
+        warnings: cx.warnings.clone(),
+        ..Default::default()
+    };
+    if scene.triangle_count() == 0 {
+        return Err(SceneError::new(&scene.source, "the home has no walls, rooms or furniture"));
+    }
+    let record = ImportRecord {
+        importer: IMPORTER_VERSION.to_string(),
+        source: src.describe(),
+        properties,
+        cameras,
+        rooms: rooms
+            .iter()
+            .enumerate()
+            .map(|(i, (r, fv))| RoomRecord {
+                region: i as u32,
+                name: r.name.clone(),
+                polygon: r.poly.iter().map(|p| [p.x, p.y]).collect(),
+                floor_y: level_y,
+                area_m2: r.area,
+                floor_visible: *fv,
+            })
+            .collect(),
+        triangles: scene.triangle_count(),
+        instances: scene.semantics.instances.len(),
+        geometry_hash: scene.geometry_hash(),
+        warnings: cx.warnings,
+    };
+    Ok(Imported { scene, record })
+}
