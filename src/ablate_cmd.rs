@@ -64,6 +64,11 @@ struct Row {
     episodes: usize,
     sr: f64,
     spl: f64,
+    /// 95 % intervals in percent (Wilson for SR, bootstrap for SPL).
+    sr_ci95: [f64; 2],
+    spl_ci95: [f64; 2],
+    /// Whether the run gave any component ground truth (then an upper bound).
+    upper_bound: bool,
     paper_sr: f64,
     paper_spl: f64,
     failure_modes: std::collections::BTreeMap<String, usize>,
@@ -93,7 +98,20 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             format!("agent.tau_ree={}", toml::Value::Float(e.tau.1)),
         ]);
         let args = EvalArgs { run, agent: "mcnav".into(), out: a.out.join(dir), shard: None, quiet: true, video: video::VideoMode::None, scene_dataset: None };
-        eprintln!("== ablation {} (Table {} row {}): cmap={} gr={} mgr={} bl={} dc={} tau_rev={} tau_ree={} → {}", e.id, e.table, e.row, c.cmap, c.gr, c.mgr, c.bl, c.dc, e.tau.0, e.tau.1, args.out.display());
+        eprintln!(
+            "== ablation {} (Table {} row {}): cmap={} gr={} mgr={} bl={} dc={} tau_rev={} tau_ree={} → {}",
+            e.id,
+            e.table,
+            e.row,
+            c.cmap,
+            c.gr,
+            c.mgr,
+            c.bl,
+            c.dc,
+            e.tau.0,
+            e.tau.1,
+            args.out.display()
+        );
         let s = run_eval(&args)?;
         if crate::eval_cmd::interrupted() {
             bail!("interrupted during {}: rerun the same command to resume", e.id);
@@ -113,6 +131,9 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             episodes: s.overall.num_episodes,
             sr: 100.0 * s.overall.success,
             spl: 100.0 * s.overall.spl,
+            sr_ci95: s.overall.success_ci95.map(|x| 100.0 * x),
+            spl_ci95: s.overall.spl_ci95.map(|x| 100.0 * x),
+            upper_bound: s.upper_bound,
             paper_sr: e.paper.0,
             paper_spl: e.paper.1,
             failure_modes: s.failure_modes.clone(),
@@ -128,36 +149,61 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
 
 fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
     let tick = |b: bool| if b { "✓" } else { "" };
-    let mut md = format!(
-        "# MCNav ablations on {} ({})\n\nOurs: SR / SPL (%) on this dataset; paper: HM3D IIN, Qwen2.5-VL-7B. Each row is a run in `{}/<run>/`.\n",
-        a.run.profile,
-        a.run.episodes.display(),
-        a.out.display()
-    );
+    let ci = |c: [f64; 2]| format!("[{:.1}, {:.1}]", c[0], c[1]);
+    let mut md = format!("# MCNav ablations on {} ({})\n\nSR / SPL (%) with 95 % intervals on this dataset. Each row is a run in `{}/<run>/`.\n", a.run.profile, a.run.episodes.display(), a.out.display());
+    if rows.iter().any(|r| r.upper_bound) {
+        md.push_str("\n**Upper bound (oracle perception/VLM):** components of these runs were given ground truth (`[oracle]` in each run's `config.toml`).\n");
+    }
     if rows.iter().any(|r| r.table == 2) {
-        md.push_str("\n## Table 2: modules\n\n| Exp | CMap | GR | MGR | BL | DC | SR | SPL | paper SR | paper SPL | episodes | run |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        md.push_str("\n## Table 2: modules\n\n| Exp | CMap | GR | MGR | BL | DC | SR | SR 95 % | SPL | SPL 95 % | episodes | run |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in rows.iter().filter(|r| r.table == 2) {
             md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} |\n",
-                r.row, tick(r.cmap), tick(r.gr), tick(r.mgr), tick(r.bl), tick(r.dc), r.sr, r.spl, r.paper_sr, r.paper_spl, r.episodes, r.run
+                "| {} | {} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {} | {} | {} |\n",
+                r.row,
+                tick(r.cmap),
+                tick(r.gr),
+                tick(r.mgr),
+                tick(r.bl),
+                tick(r.dc),
+                r.sr,
+                ci(r.sr_ci95),
+                r.spl,
+                ci(r.spl_ci95),
+                r.episodes,
+                r.run
             ));
         }
     }
     if rows.iter().any(|r| r.table == 3) {
-        md.push_str("\n## Table 3: thresholds (Table 2 row c modules: CMap, GR, MGR, BL)\n\n| Exp | Threshold | SR | SPL | paper SR | paper SPL | episodes | run |\n|---|---|---|---|---|---|---|---|\n");
+        md.push_str("\n## Table 3: thresholds (Table 2 row c modules: CMap, GR, MGR, BL)\n\n| Exp | Threshold | SR | SR 95 % | SPL | SPL 95 % | episodes | run |\n|---|---|---|---|---|---|---|---|\n");
         for r in rows.iter().filter(|r| r.table == 3) {
             md.push_str(&format!(
-                "| {} | τ_rev={}, τ_ree={} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} |\n",
-                r.row, r.tau_rev, r.tau_ree, r.sr, r.spl, r.paper_sr, r.paper_spl, r.episodes, r.run
+                "| {} | τ_rev={}, τ_ree={} | {:.1} | {} | {:.1} | {} | {} | {} |\n",
+                r.row,
+                r.tau_rev,
+                r.tau_ree,
+                r.sr,
+                ci(r.sr_ci95),
+                r.spl,
+                ci(r.spl_ci95),
+                r.episodes,
+                r.run
             ));
         }
+    }
+    md.push_str(
+        "\n## The paper's figures (settings differ)\n\nHM3D Instance-Image Nav, 1,000 episodes, Qwen2.5-VL-7B and LightGlue, photographic scenes; not this \
+         dataset, detector, matcher or VLM, so these are for orientation, not comparison.\n\n| Exp | paper SR | paper SPL |\n|---|---|---|\n",
+    );
+    for r in rows {
+        md.push_str(&format!("| {} ({}) | {:.1} | {:.1} |\n", r.id, if r.table == 2 { format!("row {}", r.row) } else { format!("τ_rev={}, τ_ree={}", r.tau_rev, r.tau_ree) }, r.paper_sr, r.paper_spl));
     }
     let mut reasons: std::collections::BTreeSet<&str> = Default::default();
     for r in rows {
         reasons.extend(r.failure_modes.keys().map(String::as_str));
     }
     if !reasons.is_empty() {
-        md.push_str("\n## Failure reasons (episodes)\n\n| Exp |");
+        md.push_str("\n## Failure modes (ground truth; episodes)\n\n| Exp |");
         for k in &reasons {
             md.push_str(&format!(" {k} |"));
         }

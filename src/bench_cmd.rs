@@ -119,7 +119,16 @@ pub fn bench_agent(b: AgentBench) -> Result<f64> {
 
 /// `mcnav calibrate iin-keypoints`: the harness renders labelled pairs, the agent's keypoint matcher scores them.
 #[allow(clippy::too_many_arguments)]
-pub fn calibrate_iin(episodes: &Path, scenes: &Path, profile: &str, views: usize, max_fpr: f64, max_fnr: f64, json: Option<&Path>, backend: Backend) -> Result<()> {
+pub fn calibrate_iin(
+    episodes: &Path,
+    scenes: &Path,
+    profile: &str,
+    views: usize,
+    max_fpr: f64,
+    max_fnr: f64,
+    json: Option<&Path>,
+    backend: Backend,
+) -> Result<()> {
     let profile = Profile::resolve(profile, &[]).map_err(anyhow::Error::msg)?;
     let cfg = crate::agents::agent_config(&profile).map_err(anyhow::Error::msg)?;
     let kp = cfg.goal.keypoints.clone();
@@ -132,7 +141,16 @@ pub fn calibrate_iin(episodes: &Path, scenes: &Path, profile: &str, views: usize
             goal = Some((p.episode.to_string(), goal_features(p.goal_image, &kp)));
         }
         let (matches, inliers) = score_pair(&goal.as_ref().unwrap().1, p.view, p.region, &kp);
-        pairs.push(Pair { episode: p.episode.to_string(), goal_instance: p.goal_instance, view_instance: p.view_instance, positive: p.positive, distance_m: p.distance_m, coverage: p.coverage, matches, inliers });
+        pairs.push(Pair {
+            episode: p.episode.to_string(),
+            goal_instance: p.goal_instance,
+            view_instance: p.view_instance,
+            positive: p.positive,
+            distance_m: p.distance_m,
+            coverage: p.coverage,
+            matches,
+            inliers,
+        });
         Ok(())
     };
     bench::calibration::iin_view_pairs(episodes, scenes, &po, &mut visit, &|m| eprintln!("{m}")).map_err(anyhow::Error::msg)?;

@@ -7,10 +7,7 @@ use std::path::{Path, PathBuf};
 
 /// `X,Y,Z` → Vec3.
 pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f32>().map_err(|_| format!("'{p}' is not a number (expected X,Y,Z)")))
-        .collect::<Result<_, _>>()?;
+    let v: Vec<f32> = s.split(',').map(|p| p.trim().parse::<f32>().map_err(|_| format!("'{p}' is not a number (expected X,Y,Z)"))).collect::<Result<_, _>>()?;
     match v.as_slice() {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
         _ => Err(format!("expected three finite numbers X,Y,Z, got '{s}'")),
@@ -20,7 +17,9 @@ pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
 /// Cache directory for baked navmeshes: `$MCNAV_CACHE` or `$XDG_CACHE_HOME/mcnav` or `~/.cache/mcnav`.
 pub fn navmesh_cache_dir() -> Option<PathBuf> {
     let base = std::env::var_os("MCNAV_CACHE").map(PathBuf::from).or_else(|| {
-        std::env::var_os("XDG_CACHE_HOME").map(|x| PathBuf::from(x).join("mcnav")).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/mcnav")))
+        std::env::var_os("XDG_CACHE_HOME")
+            .map(|x| PathBuf::from(x).join("mcnav"))
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/mcnav")))
     })?;
     Some(base.join("navmesh"))
 }

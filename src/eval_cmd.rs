@@ -68,7 +68,8 @@ pub struct EvalArgs {
 
 fn parse_shard(s: &str) -> Result<[usize; 2], String> {
     let (i, n) = s.split_once('/').ok_or_else(|| format!("--shard '{s}' must be I/N"))?;
-    let (i, n): (usize, usize) = (i.parse().map_err(|_| format!("--shard '{s}': I is not a number"))?, n.parse().map_err(|_| format!("--shard '{s}': N is not a number"))?);
+    let (i, n): (usize, usize) =
+        (i.parse().map_err(|_| format!("--shard '{s}': I is not a number"))?, n.parse().map_err(|_| format!("--shard '{s}': N is not a number"))?);
     if n == 0 || i >= n {
         return Err(format!("--shard '{s}' needs 0 <= I < N"));
     }
@@ -181,7 +182,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
     Ok(s)
 }
 
-pub fn merge_cmd(runs: &[PathBuf], out: &PathBuf) -> Result<()> {
+pub fn merge_cmd(runs: &[PathBuf], out: &std::path::Path) -> Result<()> {
     let s = merge(runs, out).map_err(|e| anyhow!(e))?;
     print!("{}", bench::eval::summary_markdown(&s));
     Ok(())

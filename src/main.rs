@@ -5,16 +5,16 @@ mod agents;
 mod bench_cmd;
 mod cli_util;
 mod eval_cmd;
-mod vlm_cmd;
 mod scenes_cmd;
 mod video_cmd;
+mod vlm_cmd;
 
 use anyhow::{bail, Context, Result};
+use api::Action;
 use clap::{Parser, Subcommand};
 use cli_util::{parse_vec3, write_frame_pngs};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
-use api::Action;
 use sim::render::Backend;
 use sim::scene;
 use sim::sensor::SensorSpec;
@@ -56,7 +56,8 @@ struct RenderOpts {
 impl RenderOpts {
     fn sim_config(&self) -> Result<SimConfig> {
         let mut cfg = SimConfig { backend: self.backend, ..Default::default() };
-        cfg.sensor = SensorSpec { width: self.width, height: self.height, hfov_deg: self.hfov_deg, position: [0.0, self.camera_height_m, 0.0], ..SensorSpec::default() };
+        cfg.sensor =
+            SensorSpec { width: self.width, height: self.height, hfov_deg: self.hfov_deg, position: [0.0, self.camera_height_m, 0.0], ..SensorSpec::default() };
         if let Some(urdf) = &self.body {
             let (body, cam_pos, _pitch) = sim::body::BodySpec::from_urdf(urdf, &self.camera_link)?;
             cfg.body = body;
@@ -146,9 +147,7 @@ enum Cmd {
     /// Regenerate an episode's video from its recorded actions (no agent, no VLM); checks the frames against the run's.
     Replay(video_cmd::ReplayArgs),
     /// PNG plots of a run (SR/SPL per category, success vs start distance, outcomes) into RUN/plots/, linked from summary.md.
-    Report {
-        run: PathBuf,
-    },
+    Report { run: PathBuf },
     /// VLM tools (`vlm check`: one call of each prompt type to an OpenAI-compatible server).
     Vlm {
         #[command(subcommand)]
@@ -486,4 +485,3 @@ fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, render: &RenderOp
     println!("steps_per_s={:.1}", steps as f64 / secs);
     Ok(())
 }
-

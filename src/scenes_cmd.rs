@@ -1,9 +1,9 @@
 //! `mcnav scenes import-sh3d` and `mcnav scenes validate`: printing around `sim::authoring::sh3d` and `bench::validate`.
 
 use anyhow::{bail, Context, Result};
-use sim::render::{Backend, RenderContext};
 use bench::validate;
 use sim::authoring::sh3d;
+use sim::render::{Backend, RenderContext};
 use std::path::{Path, PathBuf};
 
 /// Import a Sweet Home 3D home into `out/NAME.{glb,semantic.json,sh3d.json}`. Nothing is written on error.

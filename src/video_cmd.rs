@@ -4,8 +4,8 @@ use anyhow::{anyhow, bail, Result};
 use bench::agents::EvalAgent;
 use bench::eval::{read_records, write_summary, RunConfig};
 use sim::render::Backend;
-use video::replay::{replay as replay_episode, ReplayOptions};
 use std::path::PathBuf;
+use video::replay::{replay as replay_episode, ReplayOptions};
 
 #[derive(clap::Args)]
 pub struct ReplayArgs {
@@ -52,7 +52,12 @@ fn shadow_agent(cfg: &RunConfig, vlm_cache: Option<&PathBuf>) -> Result<EvalAgen
             match v.get("cache_dir").and_then(|d| d.as_str()) {
                 Some(d) if std::path::Path::new(d).is_dir() => {}
                 Some(d) => return Err(format!("the run's VLM cache {d} is not a directory here: pass --vlm-cache DIR (or --no-agent)")),
-                None => return Err("the run used the OpenAI VLM without a response cache, so its answers cannot be replayed offline: pass --vlm-cache DIR or --no-agent".into()),
+                None => {
+                    return Err(
+                        "the run used the OpenAI VLM without a response cache, so its answers cannot be replayed offline: pass --vlm-cache DIR or --no-agent"
+                            .into(),
+                    )
+                }
             }
             v.insert("offline".into(), toml::Value::Boolean(true));
         }
@@ -68,7 +73,16 @@ fn parse_still(s: &str) -> Result<(u32, PathBuf)> {
 
 pub fn replay(a: ReplayArgs) -> Result<()> {
     let stills = a.stills.iter().map(|s| parse_still(s)).collect::<Result<Vec<_>>>()?;
-    let o = ReplayOptions { run_dir: a.run, episode: a.episode, out: a.out, backend: a.backend, episodes: a.episodes, scenes: a.scenes, navmesh_cache: crate::cli_util::navmesh_cache_dir(), stills };
+    let o = ReplayOptions {
+        run_dir: a.run,
+        episode: a.episode,
+        out: a.out,
+        backend: a.backend,
+        episodes: a.episodes,
+        scenes: a.scenes,
+        navmesh_cache: crate::cli_util::navmesh_cache_dir(),
+        stills,
+    };
     let vlm_cache = a.vlm_cache.clone();
     let build = move |cfg: &RunConfig| shadow_agent(cfg, vlm_cache.as_ref());
     let r = replay_episode(&o, if a.no_agent { None } else { Some(&build) }).map_err(|e| anyhow!(e))?;
@@ -89,12 +103,25 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     }
     match r.frames_match() {
         Some(true) => println!("frames: identical to the original run's (raw_frames_xxh3 {})", v.raw_frames_xxh3),
-        Some(false) => println!("frames: DIFFER from the original run's ({} vs {})", v.raw_frames_xxh3, r.original.as_ref().map(|o| o.raw_frames_xxh3.as_str()).unwrap_or("")),
+        Some(false) => println!(
+            "frames: DIFFER from the original run's ({} vs {})",
+            v.raw_frames_xxh3,
+            r.original.as_ref().map(|o| o.raw_frames_xxh3.as_str()).unwrap_or("")
+        ),
         None => println!("frames: the run wrote no video of this episode to compare with (raw_frames_xxh3 {})", v.raw_frames_xxh3),
     }
     match r.stream_matches() {
         Some(true) => println!("video: encoded stream identical to the original's (video_stream_sha256 {})", v.video_stream_sha256),
-        Some(false) => println!("video: encoded stream differs from the original's (the panels differ: {})", if r.divergence.is_some() { "the agent diverged" } else if r.shadowed { "the video code changed since the run" } else { "--no-agent shows the harness map and no overlays" }),
+        Some(false) => println!(
+            "video: encoded stream differs from the original's (the panels differ: {})",
+            if r.divergence.is_some() {
+                "the agent diverged"
+            } else if r.shadowed {
+                "the video code changed since the run"
+            } else {
+                "--no-agent shows the harness map and no overlays"
+            }
+        ),
         None => {}
     }
     if r.record_check.is_err() || r.frames_match() == Some(false) {
@@ -105,7 +132,8 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
 
 pub fn report(run: &std::path::Path) -> Result<()> {
     let cfg_path = run.join("config.toml");
-    let cfg: RunConfig = toml::from_str(&std::fs::read_to_string(&cfg_path).map_err(|e| anyhow!("{}: {e}", cfg_path.display()))?).map_err(|e| anyhow!("{}: {e}", cfg_path.display()))?;
+    let cfg: RunConfig = toml::from_str(&std::fs::read_to_string(&cfg_path).map_err(|e| anyhow!("{}: {e}", cfg_path.display()))?)
+        .map_err(|e| anyhow!("{}: {e}", cfg_path.display()))?;
     let recs = read_records(&run.join("episodes.jsonl")).map_err(|e| anyhow!(e))?;
     if recs.is_empty() {
         bail!("{}: no episode records", run.display());

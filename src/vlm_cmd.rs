@@ -1,8 +1,8 @@
 //! `mcnav vlm …` and the `--vlm*` options shared with the commands that run the agent. The logic lives in
 //! `agent::vlm`.
 
-use anyhow::{bail, Context, Result};
 use agent::vlm::{self, openai::ImageFormat, BackendKind, VlmConfig};
+use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
 
@@ -45,10 +45,13 @@ impl VlmOpts {
         let s = |v: &str| toml::Value::String(v.to_string()).to_string();
         let mut o = Vec::new();
         if let Some(b) = self.backend {
-            o.push(format!("agent.vlm.backend={}", s(match b {
-                BackendKind::Oracle => "oracle",
-                BackendKind::Openai => "openai",
-            })));
+            o.push(format!(
+                "agent.vlm.backend={}",
+                s(match b {
+                    BackendKind::Oracle => "oracle",
+                    BackendKind::Openai => "openai",
+                })
+            ));
         }
         if let Some(u) = &self.url {
             o.push(format!("agent.vlm.openai.url={}", s(u)));
@@ -160,7 +163,11 @@ fn rooms_of(name: &str, scene: &sim::scene::Scene) -> Vec<vlm::priors::RoomConte
     for i in &sem.instances {
         let Some(r) = i.region else { continue };
         let room = sem.region(r).map(|x| x.name.clone()).unwrap_or_default();
-        rooms.entry(r).or_insert_with(|| vlm::priors::RoomContents { scene: name.to_string(), room, categories: Vec::new() }).categories.push(i.category.clone());
+        rooms
+            .entry(r)
+            .or_insert_with(|| vlm::priors::RoomContents { scene: name.to_string(), room, categories: Vec::new() })
+            .categories
+            .push(i.category.clone());
     }
     rooms.into_values().collect()
 }

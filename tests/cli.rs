@@ -15,7 +15,8 @@ fn stdout(o: &std::process::Output) -> String {
 fn render_writes_rgb_depth_semantic_and_pose() {
     let dir = tempfile::tempdir().unwrap();
     let out: PathBuf = dir.path().join("r");
-    let o = mcnav(&["render", "--scene", FLAT, "--position", "2.5,0,3.5", "--yaw-deg", "90", "--width", "160", "--height", "120", "--out", out.to_str().unwrap()]);
+    let o =
+        mcnav(&["render", "--scene", FLAT, "--position", "2.5,0,3.5", "--yaw-deg", "90", "--width", "160", "--height", "120", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rgb = image::open(out.join("rgb.png")).unwrap();
     assert_eq!((rgb.width(), rgb.height()), (160, 120));

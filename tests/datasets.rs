@@ -102,7 +102,10 @@ fn hand_written_fixtures_in_habitat_layout_load() {
     assert_eq!(ds.episodes[0].goal_key().as_deref(), Some("TEEsavR23oF_10"));
     assert!((ds.episodes[0].start_yaw() - 2.0 * 0.8907f32.atan2(0.4547)).abs() < 1e-3);
     // Adding UniGoal's attribute file makes it a text-goal dataset.
-    gz(split.join("val_text.json.gz"), r#"{"attribute_data": {"TEEsavR23oF_10": {"intrinsic_attributes": "a black flat tv", "extrinsic_attributes": "above a wooden cabinet"}}}"#);
+    gz(
+        split.join("val_text.json.gz"),
+        r#"{"attribute_data": {"TEEsavR23oF_10": {"intrinsic_attributes": "a black flat tv", "extrinsic_attributes": "above a wooden cabinet"}}}"#,
+    );
     let ds = Dataset::load(&split).unwrap();
     assert_eq!(ds.task, Some(TaskKind::Tn));
     assert_eq!(ds.text_goals["TEEsavR23oF_10"].description(), "a black flat tv above a wooden cabinet");
@@ -111,10 +114,16 @@ fn hand_written_fixtures_in_habitat_layout_load() {
     let e = Dataset::load(&split).unwrap_err().to_string();
     assert!(e.contains("val_text.json.gz") && e.contains("331") && e.contains("TEEsavR23oF_10"), "{e}");
     std::fs::remove_file(split.join("val_text.json.gz")).unwrap();
-    gz(split.join("content/TEEsavR23oF.json.gz"), r#"{"goals": {}, "episodes": [{"episode_id":"7", "scene_id":"a/b.glb", "start_position":[0,0,0], "start_rotation":[0,0,0,1], "object_category":"tv", "goal_object_id":"3"}]}"#);
+    gz(
+        split.join("content/TEEsavR23oF.json.gz"),
+        r#"{"goals": {}, "episodes": [{"episode_id":"7", "scene_id":"a/b.glb", "start_position":[0,0,0], "start_rotation":[0,0,0,1], "object_category":"tv", "goal_object_id":"3"}]}"#,
+    );
     let e = Dataset::load(&split).unwrap_err().to_string();
     assert!(e.contains("TEEsavR23oF.json.gz") && e.contains("episode 7") && e.contains("b_3"), "{e}");
-    gz(split.join("content/TEEsavR23oF.json.gz"), r#"{"goals_by_category": {}, "episodes": [{"episode_id":"7", "scene_id":"a/b.glb", "start_rotation":[0,0,0,1], "object_category":"tv"}]}"#);
+    gz(
+        split.join("content/TEEsavR23oF.json.gz"),
+        r#"{"goals_by_category": {}, "episodes": [{"episode_id":"7", "scene_id":"a/b.glb", "start_rotation":[0,0,0,1], "object_category":"tv"}]}"#,
+    );
     let e = Dataset::load(&split).unwrap_err().to_string();
     assert!(e.contains("episode #0") && e.contains("start_position"), "{e}");
 }

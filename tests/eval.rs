@@ -2,12 +2,12 @@
 //! failing agents, and habitat-lab's step-limit rule.
 
 use api::Action;
-use bench::eval::{evaluate, read_records, EvalOptions, RunConfig};
 use api::{Agent, AgentError, GoalSpec, Observation, OracleView, TaskKind};
 use bench::agents::EvalAgent;
-use sim::render::Backend;
+use bench::eval::{evaluate, read_records, EvalOptions, RunConfig};
 use bench::task::generate::{generate, GenerateOptions, SceneEntry};
 use bench::task::Profile;
+use sim::render::Backend;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
@@ -23,7 +23,8 @@ fn dataset() -> &'static PathBuf {
     DS.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("mcnav-eval-test-{}", std::process::id()));
         let out = dir.join("on/val");
-        let scenes = [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
+        let scenes =
+            [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
         let opts = GenerateOptions { task: TaskKind::On, per_scene: 6, seed: 7, ..Default::default() };
         let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
         assert_eq!(ds.episodes.len(), 6);
@@ -33,7 +34,24 @@ fn dataset() -> &'static PathBuf {
 }
 
 fn eval_args<'a>(ds: &'a str, out: &'a str, agent: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut v = vec!["eval", "--profile", "mcnav-on", "--episodes", ds, "--scenes", "scenes", "--agent", agent, "--out", out, "--quiet", "--set", "sensor.width=160", "--set", "sensor.height=120"];
+    let mut v = vec![
+        "eval",
+        "--profile",
+        "mcnav-on",
+        "--episodes",
+        ds,
+        "--scenes",
+        "scenes",
+        "--agent",
+        agent,
+        "--out",
+        out,
+        "--quiet",
+        "--set",
+        "sensor.width=160",
+        "--set",
+        "sensor.height=120",
+    ];
     v.extend_from_slice(extra);
     v
 }
@@ -88,11 +106,7 @@ fn resume_after_sigkill_finishes_every_episode_once() {
     let out = tmp.path().join("run");
     let o = out.to_str().unwrap();
     // The forward agent runs to the 500-step limit, so episodes take a while: kill after the first record.
-    let mut child = common::command()
-        .args(eval_args(&ds, o, "forward", &[]))
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = common::command().args(eval_args(&ds, o, "forward", &[])).stderr(std::process::Stdio::null()).spawn().unwrap();
     let jsonl = out.join("episodes.jsonl");
     let t0 = std::time::Instant::now();
     while read_records(&jsonl).map(|r| r.len()).unwrap_or(0) < 1 {
@@ -171,10 +185,28 @@ fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<bench:
     };
     let stop = AtomicBool::new(false);
     // The follower's own run gives the paths to replay.
-    let sp = EvalOptions { config: run_config("shortest-path", profile(&["oracle.follower=true"])), out_dir: out.join("follower"), jobs: 1, backend: Backend::Auto, navmesh_cache: None, backend_stats: None };
+    let sp = EvalOptions {
+        config: run_config("shortest-path", profile(&["oracle.follower=true"])),
+        out_dir: out.join("follower"),
+        jobs: 1,
+        backend: Backend::Auto,
+        navmesh_cache: None,
+        backend_stats: None,
+    };
     evaluate(&sp, &|| Ok(EvalAgent::ShortestPath), None, &stop, &|_| {}).unwrap();
-    let paths: Vec<Vec<Action>> = read_records(&out.join("follower/episodes.jsonl")).unwrap().iter().map(|r| r.actions.bytes().map(|b| Action::from_id(b - b'0').unwrap()).collect()).collect();
-    let opts = EvalOptions { config: run_config("flaky", profile(&[])), out_dir: out.to_path_buf(), jobs: 1, backend: Backend::Auto, navmesh_cache: None, backend_stats: None };
+    let paths: Vec<Vec<Action>> = read_records(&out.join("follower/episodes.jsonl"))
+        .unwrap()
+        .iter()
+        .map(|r| r.actions.bytes().map(|b| Action::from_id(b - b'0').unwrap()).collect())
+        .collect();
+    let opts = EvalOptions {
+        config: run_config("flaky", profile(&[])),
+        out_dir: out.to_path_buf(),
+        jobs: 1,
+        backend: Backend::Auto,
+        navmesh_cache: None,
+        backend_stats: None,
+    };
     evaluate(&opts, &|| Ok(EvalAgent::Policy(Box::new(Flaky { n: 0, budget: agent_budget, paths: paths.clone() }))), None, &stop, &|_| {}).unwrap();
     read_records(&out.join("episodes.jsonl")).unwrap()
 }
@@ -217,7 +249,22 @@ fn eval_with_a_dead_vlm_server_records_fallbacks_and_stats() {
     let out = tmp.path().join("dead");
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port(); // closed again
     let url = format!("http://127.0.0.1:{port}");
-    let extra = ["--limit", "2", "--set", "oracle.perception=true", "--set", "max_episode_steps=40", "--vlm", "openai", "--vlm-url", &url, "--vlm-model", "qwen", "--set", "agent.vlm.openai.max_retries=0"];
+    let extra = [
+        "--limit",
+        "2",
+        "--set",
+        "oracle.perception=true",
+        "--set",
+        "max_episode_steps=40",
+        "--vlm",
+        "openai",
+        "--vlm-url",
+        &url,
+        "--vlm-model",
+        "qwen",
+        "--set",
+        "agent.vlm.openai.max_retries=0",
+    ];
     let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav", &extra));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -244,11 +291,28 @@ fn eval_offline_with_an_empty_cache_misses_without_network() {
     let ds = dataset().to_str().unwrap().to_string();
     let tmp = tempfile::tempdir().unwrap();
     let (out, cache) = (tmp.path().join("off"), tmp.path().join("cache"));
-    let extra = ["--limit", "1", "--set", "oracle.perception=true", "--set", "max_episode_steps=20", "--vlm", "openai", "--vlm-url", "http://127.0.0.1:9", "--vlm-model", "m", "--vlm-cache", cache.to_str().unwrap(), "--vlm-offline"];
+    let extra = [
+        "--limit",
+        "1",
+        "--set",
+        "oracle.perception=true",
+        "--set",
+        "max_episode_steps=20",
+        "--vlm",
+        "openai",
+        "--vlm-url",
+        "http://127.0.0.1:9",
+        "--vlm-model",
+        "m",
+        "--vlm-cache",
+        cache.to_str().unwrap(),
+        "--vlm-offline",
+    ];
     let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav", &extra));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let recs = read_records(&out.join("episodes.jsonl")).unwrap();
-    let codes: std::collections::BTreeSet<String> = recs[0].events.iter().filter(|e| e["event"] == "vlm_error").map(|e| e["code"].as_str().unwrap().to_string()).collect();
+    let codes: std::collections::BTreeSet<String> =
+        recs[0].events.iter().filter(|e| e["event"] == "vlm_error").map(|e| e["code"].as_str().unwrap().to_string()).collect();
     assert_eq!(codes.into_iter().collect::<Vec<_>>(), vec!["cache_miss".to_string()]);
     // The VLM flags are the full agent's: another agent is refused with a message.
     let o = mcnav(&eval_args(&ds, tmp.path().join("x").to_str().unwrap(), "mcnav-base", &["--vlm", "oracle", "--set", "oracle.perception=true"]));
@@ -264,13 +328,32 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("abl");
     let args = [
-        "ablate", "--profile", "mcnav-on", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t2a,t2f,t3a,t3c", "--limit", "1",
-        "--set", "oracle.perception=true", "--set", "oracle.vlm=true", "--set", "max_episode_steps=30", "--set", "sensor.width=160", "--set", "sensor.height=120",
+        "ablate",
+        "--profile",
+        "mcnav-on",
+        "--episodes",
+        &ds,
+        "--out",
+        out.to_str().unwrap(),
+        "--only",
+        "t2a,t2f,t3a,t3c",
+        "--limit",
+        "1",
+        "--set",
+        "oracle.perception=true",
+        "--set",
+        "oracle.vlm=true",
+        "--set",
+        "max_episode_steps=30",
+        "--set",
+        "sensor.width=160",
+        "--set",
+        "sensor.height=120",
     ];
     let o = mcnav(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("ablation.md")).unwrap();
-    for needle in ["## Table 2", "## Table 3", "| a |", "| f |", "55.8", "61.4", "τ_rev=0.5, τ_ree=0.3", "54.3", "60.1"] {
+    for needle in ["## Table 2", "## Table 3", "| a |", "| f |", "55.8", "61.4", "τ_rev=0.5, τ_ree=0.3", "54.3", "60.1", "Upper bound (oracle perception/VLM)", "settings differ", "SR 95 %"] {
         assert!(md.contains(needle), "{needle} missing:\n{md}");
     }
     let cfg = |run: &str| std::fs::read_to_string(out.join(run).join("config.toml")).unwrap();
@@ -310,7 +393,16 @@ fn iin_keypoint_calibration_on_generated_episodes() {
         &mut |p| {
             let g = agent::calibrate::goal_features(p.goal_image, &kp);
             let (matches, inliers) = agent::calibrate::score_pair(&g, p.view, p.region, &kp);
-            pairs.push(agent::calibrate::Pair { episode: p.episode.into(), goal_instance: p.goal_instance, view_instance: p.view_instance, positive: p.positive, distance_m: p.distance_m, coverage: p.coverage, matches, inliers });
+            pairs.push(agent::calibrate::Pair {
+                episode: p.episode.into(),
+                goal_instance: p.goal_instance,
+                view_instance: p.view_instance,
+                positive: p.positive,
+                distance_m: p.distance_m,
+                coverage: p.coverage,
+                matches,
+                inliers,
+            });
             Ok(())
         },
         &|_| {},

@@ -5,9 +5,9 @@
 //! `MCNAV_TEST_RENDERS=DIR` also writes the stored-camera renders as PNGs to DIR for a look.
 
 use glam::{Vec2, Vec3};
+use sim::authoring::sh3d;
 use sim::nav::{NavMesh, NavMeshSettings};
 use sim::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
-use sim::authoring::sh3d;
 use sim::scene::{self, Material, Mesh, Scene, Texture};
 use sim::sensor::{Frame, Pose, SensorSpec};
 use std::path::{Path, PathBuf};
@@ -55,7 +55,11 @@ fn bundled_homes_are_reproduced_by_reimporting_the_debian_package() {
         let committed = scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(committed.triangle_count(), imp.scene.triangle_count(), "{name}: triangles");
         assert_eq!(committed.semantics, imp.scene.semantics, "{name}: instance list and regions");
-        assert_eq!(committed.geometry_hash(), imp.scene.geometry_hash(), "{name}: geometry hash (re-run `mcnav scenes import-sh3d example:{name} --out scenes/{name}`)");
+        assert_eq!(
+            committed.geometry_hash(),
+            imp.scene.geometry_hash(),
+            "{name}: geometry hash (re-run `mcnav scenes import-sh3d example:{name} --out scenes/{name}`)"
+        );
         let rec = sh3d::read_record(&path).expect("NAME.sh3d.json beside the scene").unwrap();
         assert_eq!(rec.geometry_hash, imp.record.geometry_hash, "{name}");
         assert_eq!(rec.cameras, imp.record.cameras, "{name}");
@@ -126,7 +130,6 @@ fn stored_cameras_show_the_furnished_rooms() {
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
-
 
 #[test]
 fn instance_ids_land_on_the_right_furniture() {
@@ -347,12 +350,7 @@ fn sh3d_zip_with_textures_own_models_sloped_walls_and_openings() {
     // Structure: the sloped wall falls from 2.5 m to 1.5 m; the door cuts wall 0 at x ∈ [1.6, 2.4] below 2 m.
     let structure: Vec<&Mesh> = s.meshes.iter().filter(|m| m.instance_ids[0] == 0).collect();
     let wall_top_near = |x: f32| {
-        structure
-            .iter()
-            .flat_map(|m| m.positions.iter())
-            .filter(|p| (p[0] - x).abs() < 0.02 && p[2] < 0.11)
-            .map(|p| p[1])
-            .fold(f32::NEG_INFINITY, f32::max)
+        structure.iter().flat_map(|m| m.positions.iter()).filter(|p| (p[0] - x).abs() < 0.02 && p[2] < 0.11).map(|p| p[1]).fold(f32::NEG_INFINITY, f32::max)
     };
     assert!((wall_top_near(0.0) - 2.5).abs() < 1e-4 && (wall_top_near(1.6) - 2.1).abs() < 1e-4, "{} {}", wall_top_near(0.0), wall_top_near(1.6));
     for m in &structure {
@@ -463,7 +461,8 @@ fn write_hm3d_fixture(dir: &Path) -> PathBuf {
     for f in ["fixture.semantic.json", "fixture.semantic.semantic.json"] {
         let _ = std::fs::remove_file(dir.join(f));
     }
-    std::fs::write(dir.join("fixture.semantic.txt"), "HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n2,00FF00,\"bed, double\",1\n3,0000FF,\"lamp\",1\n").unwrap();
+    std::fs::write(dir.join("fixture.semantic.txt"), "HM3D Semantic Annotations\n1,FF0000,\"chair\",0\n2,00FF00,\"bed, double\",1\n3,0000FF,\"lamp\",1\n")
+        .unwrap();
     glb
 }
 
@@ -579,4 +578,3 @@ fn room_polygons_contain_their_centroid_probe() {
     let p = reach[0].probe.unwrap();
     assert!(p[0] < 1.0 || p[2] < 1.0, "probe inside the L: {p:?}");
 }
-

@@ -2,16 +2,16 @@
 //! the final pose, 30 fps), decoding the first frame, replay determinism (raw frames hash to the run's), the
 //! `failures` selection, and `mcnav report`'s plots and summary links.
 
-use bench::eval::read_records;
 use api::TaskKind;
-use sim::render::Backend;
+use bench::eval::read_records;
 use bench::task::generate::{generate, GenerateOptions, SceneEntry};
+use sim::render::Backend;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use video::compose::Layout;
 use video::encode::{decode_frames, probe, psnr};
 use video::recorder::VideoSidecar;
 use video::video_file_name;
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 mod common;
 use common::mcnav;
@@ -23,7 +23,8 @@ fn dataset() -> &'static PathBuf {
     static DS: OnceLock<PathBuf> = OnceLock::new();
     DS.get_or_init(|| {
         let out = std::env::temp_dir().join(format!("mcnav-video-test-{}", std::process::id())).join("on/val");
-        let scenes = [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
+        let scenes =
+            [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
         let opts = GenerateOptions { task: TaskKind::On, per_scene: 4, seed: 11, ..Default::default() };
         let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
         ds.save(&out).unwrap();
@@ -33,7 +34,24 @@ fn dataset() -> &'static PathBuf {
 
 fn eval(out: &Path, agent: &str, extra: &[&str]) {
     let ds = dataset().to_str().unwrap();
-    let mut args = vec!["eval", "--profile", "mcnav-on", "--episodes", ds, "--scenes", "scenes", "--agent", agent, "--out", out.to_str().unwrap(), "--quiet", "--set", "sensor.width=160", "--set", "sensor.height=120"];
+    let mut args = vec![
+        "eval",
+        "--profile",
+        "mcnav-on",
+        "--episodes",
+        ds,
+        "--scenes",
+        "scenes",
+        "--agent",
+        agent,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--set",
+        "sensor.width=160",
+        "--set",
+        "sensor.height=120",
+    ];
     args.extend_from_slice(extra);
     let o = mcnav(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -60,7 +78,16 @@ fn eval_videos_parse_decode_and_replay_to_the_same_frames() {
         let p = probe(&mp4).unwrap();
         assert_eq!(p.boxes[0].1, "ftyp", "{:?}", p.boxes);
         assert!(p.boxes.iter().any(|(d, n)| *d == 0 && n == "mdat"));
-        for path in [&["moov", "mvhd"][..], &["moov", "trak", "tkhd"], &["moov", "trak", "mdia", "mdhd"], &["moov", "trak", "mdia", "hdlr"], &["moov", "trak", "mdia", "minf", "stbl", "stsd", "avc1", "avcC"], &["moov", "trak", "mdia", "minf", "stbl", "stts"], &["moov", "trak", "mdia", "minf", "stbl", "stsz"], &["moov", "trak", "mdia", "minf", "stbl", "stss"]] {
+        for path in [
+            &["moov", "mvhd"][..],
+            &["moov", "trak", "tkhd"],
+            &["moov", "trak", "mdia", "mdhd"],
+            &["moov", "trak", "mdia", "hdlr"],
+            &["moov", "trak", "mdia", "minf", "stbl", "stsd", "avc1", "avcC"],
+            &["moov", "trak", "mdia", "minf", "stbl", "stts"],
+            &["moov", "trak", "mdia", "minf", "stbl", "stsz"],
+            &["moov", "trak", "mdia", "minf", "stbl", "stss"],
+        ] {
             assert!(p.has_path(path), "{path:?} in {:?}", p.boxes);
         }
         assert_eq!(p.tracks, 1);
@@ -76,7 +103,18 @@ fn eval_videos_parse_decode_and_replay_to_the_same_frames() {
         let re = tmp.path().join(format!("replay-{}.mp4", rec.episode_id));
         let still = tmp.path().join(format!("frame0-{}.png", rec.episode_id));
         let last = tmp.path().join(format!("last-{}.png", rec.episode_id));
-        let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", re.to_str().unwrap(), "--still", &format!("0:{}", still.display()), "--still", &format!("last:{}", last.display())]);
+        let o = mcnav(&[
+            "replay",
+            run.to_str().unwrap(),
+            "--episode",
+            &rec.key,
+            "--out",
+            re.to_str().unwrap(),
+            "--still",
+            &format!("0:{}", still.display()),
+            "--still",
+            &format!("last:{}", last.display()),
+        ]);
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
         assert!(stdout.contains("frames: identical to the original run's"), "{stdout}");
@@ -145,7 +183,16 @@ fn replay_with_the_runs_agent_reproduces_its_map_and_overlays() {
 
     let re = tmp.path().join("replay.mp4");
     let mid = tmp.path().join("mid.png");
-    let o = mcnav(&["replay", run.to_str().unwrap(), "--episode", &rec.key, "--out", re.to_str().unwrap(), "--still", &format!("{}:{}", rec.num_steps / 2, mid.display())]);
+    let o = mcnav(&[
+        "replay",
+        run.to_str().unwrap(),
+        "--episode",
+        &rec.key,
+        "--out",
+        re.to_str().unwrap(),
+        "--still",
+        &format!("{}:{}", rec.num_steps / 2, mid.display()),
+    ]);
     let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(o.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("agent: the run's agent chose every recorded action"), "{stdout}\n{stderr}");
@@ -157,7 +204,9 @@ fn replay_with_the_runs_agent_reproduces_its_map_and_overlays() {
     // The agent's map panel is on the frame: its frontier centroids (red) and trajectory (cyan) are there.
     let png = image::open(&mid).unwrap().to_rgb8();
     let l = Layout::new(160, 120);
-    let count = |col: [u8; 3]| (l.map.x as u32..l.map.x as u32 + l.map.w).flat_map(|x| (0..l.map.h).map(move |y| (x, y))).filter(|&(x, y)| png.get_pixel(x, y).0 == col).count();
+    let count = |col: [u8; 3]| {
+        (l.map.x as u32..l.map.x as u32 + l.map.w).flat_map(|x| (0..l.map.h).map(move |y| (x, y))).filter(|&(x, y)| png.get_pixel(x, y).0 == col).count()
+    };
     assert!(count(agent::policy::map_colours::FRONTIER_CENTROID) > 0, "red frontier centroids on the agent map");
     assert!(count(agent::policy::map_colours::TRAJECTORY) > 0, "cyan trajectory on the agent map");
     // The agent gives its map's frame, so the truth is drawn on it and named in its legend.

@@ -73,7 +73,13 @@ pub fn summarize(pairs: Vec<Pair>, o: &Options) -> Calibration {
     let mut auc = 0.0;
     for &p in &pos {
         for &n in &neg {
-            auc += if p > n { 1.0 } else if p == n { 0.5 } else { 0.0 };
+            auc += if p > n {
+                1.0
+            } else if p == n {
+                0.5
+            } else {
+                0.0
+            };
         }
     }
     let auc = if pos.is_empty() || neg.is_empty() { 0.5 } else { auc / (pos.len() * neg.len()) as f64 };

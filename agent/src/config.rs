@@ -119,10 +119,7 @@ impl Default for MapConfig {
             max_range_m: 5.0,
             pixel_stride: 4,
             obstacle_min_points: 1,
-            semantic_categories: ["chair", "sofa", "plant", "bed", "toilet", "tv_monitor", "table", "sink"]
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            semantic_categories: ["chair", "sofa", "plant", "bed", "toilet", "tv_monitor", "table", "sink"].iter().map(|s| s.to_string()).collect(),
         }
     }
 }
@@ -243,7 +240,17 @@ pub struct OracleNoise {
 
 impl Default for OracleNoise {
     fn default() -> Self {
-        let pairs = [("chair", "sofa"), ("sofa", "chair"), ("sofa", "bed"), ("bed", "sofa"), ("table", "chair"), ("tv_monitor", "table"), ("plant", "chair"), ("toilet", "sink"), ("sink", "toilet")];
+        let pairs = [
+            ("chair", "sofa"),
+            ("sofa", "chair"),
+            ("sofa", "bed"),
+            ("bed", "sofa"),
+            ("table", "chair"),
+            ("tv_monitor", "table"),
+            ("plant", "chair"),
+            ("toilet", "sink"),
+            ("sink", "toilet"),
+        ];
         OracleNoise {
             p_detect_near: 0.95,
             near_m: 1.5,
@@ -436,7 +443,12 @@ impl AgentConfig {
             return Err("perception.detect_every must be ≥ 1".into());
         }
         let o = &self.perception.oracle;
-        for (n, v) in [("p_detect_near", o.p_detect_near), ("occlusion_weight", o.occlusion_weight), ("p_confusion", o.p_confusion), ("p_false_positive", o.p_false_positive)] {
+        for (n, v) in [
+            ("p_detect_near", o.p_detect_near),
+            ("occlusion_weight", o.occlusion_weight),
+            ("p_confusion", o.p_confusion),
+            ("p_false_positive", o.p_false_positive),
+        ] {
             unit(&format!("perception.oracle.{n}"), v)?;
         }
         pos("perception.oracle.range_scale_m", o.range_scale_m, 1000.0)?;

@@ -39,13 +39,13 @@ use crate::perception::{build_detector, Detector};
 use crate::policy::McnavBase;
 use crate::vlm::{
     norm_name, AttributeExtractionRequest, CallContext, CooccurringObjectsRequest, DescriptionObjectsRequest, DoubleCheckRequest, Goal, KeyLandmarksRequest,
-    ReexplorationRequest, RevalidationRequest, Vlm, VlmError, VlmExt, VlmImage,
+    ReexplorationRequest, RevalidationRequest, TargetCategoryRequest, Vlm, VlmError, VlmExt, VlmImage,
 };
+use api::Action;
+use api::{Agent, AgentError, DebugViews, GoalSpec, Observation, OracleImage, OracleNeeds, OracleView, TaskKind};
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
-use api::Action;
-use api::{Agent, AgentError, DebugViews, GoalSpec, Observation, OracleImage, OracleNeeds, OracleView, TaskKind};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::Instant;
@@ -115,10 +115,51 @@ impl Default for McnavConfig {
             tau_rev: 0.7,
             tau_ree: 0.5,
             tau_t: 0.7,
-            c_base: s(&["chair", "sofa", "plant", "bed", "toilet", "tv_monitor", "table", "sink", "nightstand", "lamp", "bathtub", "cabinet", "desk", "refrigerator"]),
+            c_base: s(&[
+                "chair",
+                "sofa",
+                "plant",
+                "bed",
+                "toilet",
+                "tv_monitor",
+                "table",
+                "sink",
+                "nightstand",
+                "lamp",
+                "bathtub",
+                "cabinet",
+                "desk",
+                "refrigerator",
+            ]),
             c_llm_vocabulary: s(&[
-                "bathtub", "bed", "bench", "cabinet", "chair", "curtain", "desk", "dishwasher", "fireplace", "lamp", "laptop", "mirror", "nightstand", "oven", "piano",
-                "picture", "plant", "refrigerator", "rug", "shelf", "shower", "sink", "sofa", "stove", "table", "toilet", "tv_monitor", "washing_machine",
+                "bathtub",
+                "bed",
+                "bench",
+                "cabinet",
+                "chair",
+                "curtain",
+                "desk",
+                "dishwasher",
+                "fireplace",
+                "lamp",
+                "laptop",
+                "mirror",
+                "nightstand",
+                "oven",
+                "piano",
+                "picture",
+                "plant",
+                "refrigerator",
+                "rug",
+                "shelf",
+                "shower",
+                "sink",
+                "sofa",
+                "stove",
+                "table",
+                "toilet",
+                "tv_monitor",
+                "washing_machine",
             ]),
             c_llm_max: 5,
             spatial_radius_m: 1.5,
@@ -172,7 +213,12 @@ impl McnavConfig {
         if self.decision_interval_steps == 0 || self.bl_fail_limit == 0 {
             return Err("decision_interval_steps and bl_fail_limit must be ≥ 1".into());
         }
-        for (n, v) in [("spatial_radius_m", self.spatial_radius_m), ("arrive_radius_m", self.arrive_radius_m), ("dc_region_m", self.dc_region_m), ("rematch_radius_m", self.rematch_radius_m)] {
+        for (n, v) in [
+            ("spatial_radius_m", self.spatial_radius_m),
+            ("arrive_radius_m", self.arrive_radius_m),
+            ("dc_region_m", self.dc_region_m),
+            ("rematch_radius_m", self.rematch_radius_m),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{n} = {v} must be > 0"));
             }
@@ -339,7 +385,11 @@ impl Mcnav {
         self.goal = Goal::category(&c);
         let need_vlm = self.cfg.cmap || self.cfg.dc;
         if need_vlm && matches!(self.task, Some(TaskKind::Iin) | Some(TaskKind::Tn)) {
-            let req = AttributeExtractionRequest { target: c.clone(), image: if self.task == Some(TaskKind::Iin) { goal_img.clone() } else { None }, text: text.clone() };
+            let req = AttributeExtractionRequest {
+                target: c.clone(),
+                image: if self.task == Some(TaskKind::Iin) { goal_img.clone() } else { None },
+                text: text.clone(),
+            };
             if req.image.is_some() || req.text.is_some() {
                 let a = self.vlm.ask_or_fallback(&req, &self.ctx());
                 self.vlm_error("attribute_extraction", &a.error);
@@ -352,17 +402,22 @@ impl Mcnav {
         if self.cfg.cmap {
             let ans = match (self.task, &goal_img, &text) {
                 (Some(TaskKind::Iin), Some(img), _) => {
-                    let a = self.vlm.ask_or_fallback(&KeyLandmarksRequest { image: img.clone(), target: Some(c.clone()), vocabulary: vocab.clone() }, &self.ctx());
+                    let a =
+                        self.vlm.ask_or_fallback(&KeyLandmarksRequest { image: img.clone(), target: Some(c.clone()), vocabulary: vocab.clone() }, &self.ctx());
                     self.vlm_error("key_landmarks", &a.error);
                     Some(a.answer)
                 }
                 (Some(TaskKind::Tn), _, Some(t)) => {
-                    let a = self.vlm.ask_or_fallback(&DescriptionObjectsRequest { category: c.clone(), text: t.clone(), vocabulary: vocab.clone() }, &self.ctx());
+                    let a =
+                        self.vlm.ask_or_fallback(&DescriptionObjectsRequest { category: c.clone(), text: t.clone(), vocabulary: vocab.clone() }, &self.ctx());
                     self.vlm_error("description_objects", &a.error);
                     Some(a.answer)
                 }
                 _ => {
-                    let a = self.vlm.ask_or_fallback(&CooccurringObjectsRequest { category: c.clone(), max_objects: self.cfg.c_llm_max, vocabulary: vocab.clone() }, &self.ctx());
+                    let a = self.vlm.ask_or_fallback(
+                        &CooccurringObjectsRequest { category: c.clone(), max_objects: self.cfg.c_llm_max, vocabulary: vocab.clone() },
+                        &self.ctx(),
+                    );
                     self.vlm_error("cooccurring_objects", &a.error);
                     Some(a.answer)
                 }
@@ -410,7 +465,9 @@ impl Mcnav {
         let conf = a.answer.confidence.unwrap_or(0.0);
         let passed = a.answer.is_match && conf >= self.cfg.tau_t;
         let step = self.step;
-        self.emit(json!({"event": "double_check", "step": step, "kind": "vlm", "target": what, "is_match": a.answer.is_match, "confidence": conf, "passed": passed}));
+        self.emit(
+            json!({"event": "double_check", "step": step, "kind": "vlm", "target": what, "is_match": a.answer.is_match, "confidence": conf, "passed": passed}),
+        );
         passed
     }
 
@@ -421,7 +478,9 @@ impl Mcnav {
         let nodes: Vec<u32> = self.cogmap.in_region(p - h, p + h).filter(|n| norm_name(&n.category) == c).map(|n| n.id).collect();
         let passed = !nodes.is_empty();
         let step = self.step;
-        self.emit(json!({"event": "double_check", "step": step, "kind": "map_consistency", "target": {"candidate": candidate}, "nodes": nodes, "passed": passed}));
+        self.emit(
+            json!({"event": "double_check", "step": step, "kind": "map_consistency", "target": {"candidate": candidate}, "nodes": nodes, "passed": passed}),
+        );
         passed
     }
 
@@ -463,7 +522,9 @@ impl Mcnav {
             _ => {
                 if self.cfg.cmap && action == Action::Stop {
                     let stop = base_events.iter().rev().find(|e| e["event"] == "stop");
-                    let cand = stop.filter(|e| e["reason"] == "goal_reached" || e["reason"] == "best_candidate_after_exploration").and_then(|e| e["detail"]["candidate"].as_u64());
+                    let cand = stop
+                        .filter(|e| e["reason"] == "goal_reached" || e["reason"] == "best_candidate_after_exploration")
+                        .and_then(|e| e["detail"]["candidate"].as_u64());
                     if let Some(id) = cand.map(|x| x as u32) {
                         let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid).unwrap_or(agent);
                         if !self.map_consistent(id, centroid) {
@@ -548,7 +609,11 @@ impl Mcnav {
             let version = node.views_version;
             let fresh = self.ree_cache.get(&id).is_none_or(|c| c.0 != version);
             if fresh {
-                let req = ReexplorationRequest { goal: self.goal.clone(), anchor_category: node.category.clone(), views: node.views.iter().map(|v| v.image.clone()).collect() };
+                let req = ReexplorationRequest {
+                    goal: self.goal.clone(),
+                    anchor_category: node.category.clone(),
+                    views: node.views.iter().map(|v| v.image.clone()).collect(),
+                };
                 let mut ctx = self.ctx();
                 ctx.anchor = Some(node.anchor());
                 let a = self.vlm.ask_or_fallback(&req, &ctx);
@@ -582,7 +647,9 @@ impl Mcnav {
                 Strategy::Default => unreachable!(),
             };
             self.temp = Some(TempGoal { kind, node, target, score, started: step, phase: Phase::Going });
-            self.emit(json!({"event": "temp_goal", "step": step, "phase": "started", "kind": kind, "node": node, "x": target.x, "z": target.y, "score": score}));
+            self.emit(
+                json!({"event": "temp_goal", "step": step, "phase": "started", "kind": kind, "node": node, "x": target.x, "z": target.y, "score": score}),
+            );
         }
         strategy
     }
@@ -611,10 +678,15 @@ impl Mcnav {
         let mut confirmed = false;
         if self.cfg.dc && matches!(self.task, Some(TaskKind::Iin) | Some(TaskKind::Tn)) {
             if let Some(&(id, _)) = near.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
-                let view = self.cogmap.node(t.node).and_then(|n| n.views.iter().find(|v| match t.phase {
-                    Phase::Scanning { since, .. } => v.step >= since,
-                    Phase::Going => true,
-                }).map(|v| v.image.clone()));
+                let view = self.cogmap.node(t.node).and_then(|n| {
+                    n.views
+                        .iter()
+                        .find(|v| match t.phase {
+                            Phase::Scanning { since, .. } => v.step >= since,
+                            Phase::Going => true,
+                        })
+                        .map(|v| v.image.clone())
+                });
                 let img = view.unwrap_or_else(|| self.obs_image(obs));
                 self.dc_done.insert(id);
                 if self.vlm_double_check(img, self.cogmap.node(t.node).map(|n| n.anchor()), json!({"node": t.node, "candidate": id})) {
@@ -695,7 +767,12 @@ impl Mcnav {
         let agent = Vec2::new(pose.position.x, pose.position.z);
         let mut action = self.double_check_base(obs, base_events, base_action);
         // Re-opened candidates rejected again: their node failed verification on arrival.
-        let rejected: Vec<u32> = self.events.iter().filter(|e| e["event"] == "candidate_rejected" && e["step"] == self.step).filter_map(|e| e["candidate"].as_u64().map(|x| x as u32)).collect();
+        let rejected: Vec<u32> = self
+            .events
+            .iter()
+            .filter(|e| e["event"] == "candidate_rejected" && e["step"] == self.step)
+            .filter_map(|e| e["candidate"].as_u64().map(|x| x as u32))
+            .collect();
         for id in rejected {
             if let Some(node) = self.handed.remove(&id) {
                 if self.cfg.bl {
@@ -808,15 +885,36 @@ impl Agent for Mcnav {
     }
 
     fn reset(&mut self, goal: &GoalSpec, goal_oracle: Option<&OracleView>) -> Result<(), AgentError> {
-        self.base.start_episode(goal)?;
         self.goal_oracle = goal_oracle.filter(|_| self.vlm_is_oracle).map(|v| Arc::new(v.to_owned_image()));
+        // An IIN/TN goal without a category: the VLM reads `c` from the goal image or description (G's category);
+        // if it cannot, the base infers it (detector on the goal image, or the description's first category).
+        let mut from_vlm = None;
+        if goal.category.is_empty() && (self.cfg.cmap || self.cfg.dc) && (goal.image.is_some() || goal.text.is_some()) {
+            let image = goal.image.clone().map(|img| VlmImage { rgb: Arc::new(img), oracle: self.goal_oracle.clone() });
+            let req = TargetCategoryRequest { image, text: goal.text.clone(), categories: self.cfg.base.map.semantic_categories.clone() };
+            let a = self.vlm.ask_or_fallback(&req, &CallContext::seeded(goal.seed));
+            from_vlm = Some((a.answer.category, a.error));
+        }
+        let given = match from_vlm.as_ref().and_then(|(c, _)| c.clone()) {
+            Some(c) => GoalSpec { category: c, ..goal.clone() },
+            None => goal.clone(),
+        };
+        self.base.start_episode(&given, goal_oracle)?;
         self.frame_oracle = None;
         self.extra_vocabulary.clear();
         self.events.clear();
+        if let Some((c, e)) = from_vlm {
+            if let Some(c) = c {
+                self.events.push(json!({"event": "goal_category", "category": c, "from": "vlm"}));
+            }
+            self.step = 0;
+            self.vlm_error("target_category", &e);
+        }
         self.events.extend(self.base.drain_events());
         self.task = goal.task;
-        self.goal_spec = goal.clone();
-        self.goal = Goal::category(&goal.category);
+        // The category the base was given or inferred (IIN/TN goals name none by default).
+        self.goal_spec = GoalSpec { category: self.base.category().to_string(), ..goal.clone() };
+        self.goal = Goal::category(&self.goal_spec.category);
         self.c_llm.clear();
         self.initialised = false;
         self.temp = None;
@@ -873,6 +971,9 @@ impl Agent for Mcnav {
             }
         }
         let action = self.memory_step(obs, base_action, &base_events);
+        if action != base_action {
+            self.base.yield_control(action);
+        }
         self.memory_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         Ok(action)
     }

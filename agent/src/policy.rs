@@ -32,13 +32,13 @@ use crate::mapping::SemanticMap;
 use crate::perception::keypoints::{self, Features, Gray};
 use crate::perception::{build_detector, Detection, Detector};
 use crate::planning::{action_toward, wrap_angle, yaw_of, Planner};
-use glam::Vec2;
+use api::Action;
+use api::{Agent, AgentError, AgentPose, DebugViews, GoalSpec, Observation, OracleNeeds, OracleView, TaskKind};
 use api::{DebugOverlay, MapFrame, OverlayBox};
+use glam::Vec2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
-use api::Action;
-use api::{Agent, AgentError, AgentPose, DebugViews, GoalSpec, Observation, OracleNeeds, OracleView, TaskKind};
 use std::time::Instant;
 
 /// Per-step wall time of the agent's stages (milliseconds).
@@ -87,7 +87,10 @@ struct Candidate {
 #[derive(Clone, Copy, Debug)]
 struct LongTermGoal {
     cell: u32,
+    /// When it was last (re)chosen: replanning counts from here.
     chosen_step: u32,
+    /// Since when this cell has been the goal with the base steering: the no-progress watchdog counts from here.
+    since_step: u32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -502,7 +505,11 @@ impl McnavBase {
                     Some((cell, d)) => {
                         let p = self.cell_xz(cell);
                         let changed = self.ltg.is_none_or(|g| g.cell != cell);
-                        self.ltg = Some(LongTermGoal { cell, chosen_step: self.step });
+                        let since_step = match self.ltg {
+                            Some(g) if !changed => g.since_step,
+                            _ => self.step,
+                        };
+                        self.ltg = Some(LongTermGoal { cell, chosen_step: self.step, since_step });
                         if changed {
                             let n = self.frontiers.len();
                             self.emit(json!({"event": "long_term_goal", "step": self.step, "x": p.x, "z": p.y, "path_m": d, "frontiers": n}));
@@ -625,7 +632,7 @@ impl McnavBase {
             let past = self.trajectory[self.trajectory.len() - 1 - n];
             let moved = self.trajectory[self.trajectory.len() - n..].iter().map(|p| (*p - past).length()).fold(0.0f32, f32::max);
             let g = self.ltg.unwrap();
-            if moved < self.cfg.planner.no_progress_m && self.step >= g.chosen_step + n as u32 {
+            if moved < self.cfg.planner.no_progress_m && self.step >= g.since_step + n as u32 {
                 self.blacklist_ltg("no_progress");
             }
         }
@@ -658,16 +665,23 @@ pub struct Perception {
 /// runs the same stages and adds its memory between them.
 impl McnavBase {
     /// Start an episode (the [`Agent::reset`] of `mcnav-base`).
-    pub fn start_episode(&mut self, goal: &GoalSpec) -> Result<(), AgentError> {
-        let base = self.cfg.map.semantic_categories.clone();
-        self.map.reset(&base, Some(&goal.category));
-        self.frontiers.reset();
-        self.planner.reset();
+    ///
+    /// IIN and TN goals come without a category unless the profile says otherwise (`agent.goal.category_from`):
+    /// the agent infers it as the paper extracts `c` from the goal ([`infer_category`](Self::infer_category)).
+    /// `goal_oracle` (the goal image's ground truth) reaches the detector only if it is the oracle detector.
+    pub fn start_episode(&mut self, goal: &GoalSpec, goal_oracle: Option<&OracleView>) -> Result<(), AgentError> {
         let seed = self.episode_seed(goal);
         self.detector.reset(seed);
+        self.events.clear();
+        let inferred = if goal.category.is_empty() { Some(self.infer_category(goal, goal_oracle)?) } else { None };
+        let category = inferred.as_ref().map(|(c, _)| c.clone()).unwrap_or_else(|| goal.category.clone());
+        let base = self.cfg.map.semantic_categories.clone();
+        self.map.reset(&base, Some(&category));
+        self.frontiers.reset();
+        self.planner.reset();
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.task = goal.task;
-        self.category = goal.category.clone();
+        self.category = category;
         self.goal_features = match (&goal.image, goal.task) {
             (Some(img), Some(TaskKind::Iin)) if img.width > 0 && img.height > 0 => {
                 let g = Gray::from_rgb(&img.rgb, img.width as usize, img.height as usize);
@@ -679,7 +693,6 @@ impl McnavBase {
         self.ltg = None;
         self.blacklist.clear();
         self.recovery = None;
-        self.events.clear();
         self.last_pose = None;
         self.last_action = None;
         self.consecutive_collisions = 0;
@@ -693,13 +706,62 @@ impl McnavBase {
         self.pursued = None;
         let kp = self.goal_features.as_ref().map(|f| f.keypoints.len());
         self.emit(json!({
-            "event": "reset", "agent": self.name, "task": goal.task.map(|t| t.as_str()), "category": goal.category,
+            "event": "reset", "agent": self.name, "task": goal.task.map(|t| t.as_str()), "category": self.category,
             "perception": self.cfg.perception.kind.as_str(), "goal_image_keypoints": kp,
             "semantic_channels": self.map.categories,
         }));
         Ok(())
     }
 
+    /// The goal category this episode (given, or inferred at reset).
+    pub fn category(&self) -> &str {
+        &self.category
+    }
+
+    /// The goal category of an IIN or TN goal that names none, and where it came from:
+    /// - TN: the first category of the map's vocabulary the description names (`_` read as a space, plurals
+    ///   accepted), as the paper's attribute extraction takes `c` from the text;
+    /// - IIN: the detector on the goal image: the detection under the image centre with the largest box, else
+    ///   the largest box.
+    ///
+    /// Emits `goal_category` (`category`, `from`). Nothing found: an empty category (the agent explores until the
+    /// step limit) and `from: "none"`.
+    pub fn infer_category(&mut self, goal: &GoalSpec, goal_oracle: Option<&OracleView>) -> Result<(String, &'static str), AgentError> {
+        let vocab = self.cfg.map.semantic_categories.clone();
+        let mut found: Option<(String, &'static str)> = None;
+        if let Some(text) = &goal.text {
+            found = crate::vlm::first_named(text, &vocab).map(|c| (c, "description"));
+        }
+        if found.is_none() {
+            if let Some(img) = goal.image.as_ref().filter(|i| i.width > 0 && i.height > 0) {
+                let n = (img.width * img.height) as usize;
+                let sensor =
+                    api::SensorSpec { width: img.width, height: img.height, hfov_deg: goal.image_hfov_deg.unwrap_or(79.0), ..api::SensorSpec::default() };
+                // The goal image has no depth: a flat 1 m keeps every mask pixel valid (only the category is used).
+                let depth = vec![1.0f32; n];
+                let obs = Observation {
+                    step: 0,
+                    sensor: &sensor,
+                    width: img.width,
+                    height: img.height,
+                    rgb: &img.rgb,
+                    depth: &depth,
+                    pose: AgentPose::default(),
+                    collided: false,
+                };
+                let oracle = goal_oracle.filter(|_| self.detector.needs_oracle());
+                let dets = self.detector.detect(&obs, oracle, &vocab)?;
+                let (cx, cy) = (img.width / 2, img.height / 2);
+                let area = |d: &Detection| (d.bbox[2] - d.bbox[0]) as u64 * (d.bbox[3] - d.bbox[1]) as u64;
+                let centre = |d: &&Detection| d.bbox[0] <= cx && cx < d.bbox[2] && d.bbox[1] <= cy && cy < d.bbox[3];
+                let best = dets.iter().filter(centre).max_by_key(|d| area(d)).or_else(|| dets.iter().max_by_key(|d| area(d)));
+                found = best.map(|d| (d.category.clone(), "goal_image_detector"));
+            }
+        }
+        let (category, from) = found.unwrap_or((String::new(), "none"));
+        self.emit(json!({"event": "goal_category", "category": category, "from": from}));
+        Ok((category, from))
+    }
 
     /// Stage 1, every step: check the buffers, collision bookkeeping, depth into the map, frontier update.
     pub fn observe(&mut self, obs: &Observation) -> Result<(), AgentError> {
@@ -742,7 +804,7 @@ impl McnavBase {
 
     /// Whether this step runs the detector (every `detect_every` steps).
     pub fn detects_at(&self, step: u32) -> bool {
-        step % self.cfg.perception.detect_every == 0
+        step.is_multiple_of(self.cfg.perception.detect_every)
     }
 
     /// Stage 2, on detection steps: run the detector on the base vocabulary ∪ `extra` (the full agent's C_cog).
@@ -816,6 +878,17 @@ impl McnavBase {
         }
     }
 
+    /// The full agent took another action than [`decide_action`](Self::decide_action) returned this step (a
+    /// memory strategy is driving): the base's bookkeeping follows the action really taken (a turn is not a
+    /// failed forward move), and its current frontier's no-progress clock restarts, so steps it did not steer
+    /// never count against a frontier (they would blacklist reachable frontiers and end exploration early).
+    pub fn yield_control(&mut self, taken: Action) {
+        self.last_action = Some(taken);
+        if let Some(g) = &mut self.ltg {
+            g.since_step = self.step + 1;
+        }
+    }
+
     /// Stage 4: decide and plan one action (look-around, goal candidate, stuck recovery, exploration).
     pub fn decide_action(&mut self, obs: &Observation) -> Action {
         let pose = obs.pose;
@@ -828,7 +901,6 @@ impl McnavBase {
         self.last_pose = Some(pose);
         action
     }
-
 }
 
 impl Agent for McnavBase {
@@ -842,8 +914,8 @@ impl Agent for McnavBase {
         crate::reason::agent_reason(events, false).map(str::to_string)
     }
 
-    fn reset(&mut self, goal: &GoalSpec, _goal_oracle: Option<&OracleView>) -> Result<(), AgentError> {
-        self.start_episode(goal)
+    fn reset(&mut self, goal: &GoalSpec, goal_oracle: Option<&OracleView>) -> Result<(), AgentError> {
+        self.start_episode(goal, goal_oracle)
     }
 
     fn act(&mut self, obs: &Observation, oracle: Option<&OracleView>) -> Result<Action, AgentError> {
@@ -906,7 +978,8 @@ pub struct MapMark {
 impl McnavBase {
     /// The cells [`map_image`](Self::map_image) shows: the explored box plus a 10-cell margin.
     fn map_box(&self) -> crate::mapping::CellBox {
-        if self.map.explored_box.is_empty() { crate::mapping::CellBox { r0: 350, c0: 350, r1: 370, c1: 370 } } else { self.map.explored_box }.expand(10, self.map.size)
+        if self.map.explored_box.is_empty() { crate::mapping::CellBox { r0: 350, c0: 350, r1: 370, c1: 370 } } else { self.map.explored_box }
+            .expand(10, self.map.size)
     }
 
     /// How [`map_image`](Self::map_image)'s pixels relate to the episode frame: one pixel a cell, +x right, +z
@@ -1202,6 +1275,47 @@ mod overlay_tests {
             a.act(&obs, None).unwrap();
         }
         a
+    }
+
+    /// Sees nothing.
+    struct Blind;
+    impl Detector for Blind {
+        fn name(&self) -> &str {
+            "blind"
+        }
+        fn reset(&mut self, _seed: u64) {}
+        fn detect(&mut self, _obs: &Observation, _oracle: Option<&OracleView>, _vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
+            Ok(Vec::new())
+        }
+    }
+
+    /// Issue 20: while the full agent's memory layer drives (a re-validation scan: the body turns in place), the
+    /// base's frontier must not be blacklisted for lack of progress, or reachable frontiers run out and the
+    /// episode ends early. The same fixed pose with the base steering does trip its watchdog.
+    #[test]
+    fn steps_the_base_did_not_steer_never_blacklist_its_frontier() {
+        let run = |yielded: bool| {
+            let cfg = AgentConfig { initial_spin_steps: 0, ..AgentConfig::default() };
+            let window = cfg.planner.no_progress_steps;
+            let mut a = McnavBase::with_detector(cfg, Box::new(Blind));
+            a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() }, None).unwrap();
+            let sensor = SensorSpec { width: 64, height: 48, ..SensorSpec::default() };
+            let (rgb, depth) = (vec![100u8; 64 * 48 * 3], vec![3.0f32; 64 * 48]);
+            let mut events = Vec::new();
+            for step in 0..3 * window {
+                let yaw = if yielded { step as f32 * 30f32.to_radians() } else { 0.0 };
+                let pose = AgentPose { yaw_rad: crate::planning::wrap_angle(yaw), ..AgentPose::default() };
+                let obs = Observation { step, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose, collided: false };
+                a.act(&obs, None).unwrap();
+                if yielded {
+                    a.yield_control(Action::TurnLeft);
+                }
+                events.extend(a.drain_events());
+            }
+            events.iter().filter(|e| e["event"] == "frontier_blacklisted" && e["reason"] == "no_progress").count()
+        };
+        assert!(run(false) > 0, "the base steering and getting nowhere gives its frontier up");
+        assert_eq!(run(true), 0, "steps another strategy steered do not count against the base's frontier");
     }
 
     #[test]

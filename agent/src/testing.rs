@@ -96,7 +96,15 @@ impl TestWorld {
     }
 
     /// [`run`](Self::run) with a TN description.
-    pub fn run_text<A: Agent + 'static>(&mut self, agent: A, ep: &Episode, task: TaskKind, max_steps: u32, seed: u64, text: Option<&str>) -> (EpisodeRecord, A) {
+    pub fn run_text<A: Agent + 'static>(
+        &mut self,
+        agent: A,
+        ep: &Episode,
+        task: TaskKind,
+        max_steps: u32,
+        seed: u64,
+        text: Option<&str>,
+    ) -> (EpisodeRecord, A) {
         let text = text.map(|t| bench::task::TextGoal { intrinsic_attributes: t.to_string(), extrinsic_attributes: String::new() });
         let mut profile = self.profile.clone();
         profile.task = task;

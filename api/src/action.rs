@@ -17,8 +17,7 @@ pub enum Action {
 }
 
 impl Action {
-    pub const ALL: [Action; 6] =
-        [Action::Stop, Action::MoveForward, Action::TurnLeft, Action::TurnRight, Action::LookUp, Action::LookDown];
+    pub const ALL: [Action; 6] = [Action::Stop, Action::MoveForward, Action::TurnLeft, Action::TurnRight, Action::LookUp, Action::LookDown];
 
     /// habitat-lab's action index.
     pub fn id(self) -> u8 {
@@ -66,4 +65,3 @@ impl TryFrom<u8> for Action {
         Action::from_id(id).ok_or_else(|| format!("unknown action id {id} (expected 0..=5)"))
     }
 }
-

@@ -55,10 +55,6 @@ pub struct MapFrame {
 impl MapFrame {
     /// The image pixel of episode-frame `(x, z)`.
     pub fn pixel(&self, x: f32, z: f32) -> [f32; 2] {
-        [
-            self.origin_px[0] + x * self.px_per_m_x[0] + z * self.px_per_m_z[0],
-            self.origin_px[1] + x * self.px_per_m_x[1] + z * self.px_per_m_z[1],
-        ]
+        [self.origin_px[0] + x * self.px_per_m_x[0] + z * self.px_per_m_z[0], self.origin_px[1] + x * self.px_per_m_x[1] + z * self.px_per_m_z[1]]
     }
 }
-

@@ -72,7 +72,13 @@ impl<'a> OracleView<'a> {
         self.visible.binary_search_by_key(&id, |i| i.id).ok().map(|k| &self.visible[k])
     }
     pub fn to_owned_image(&self) -> OracleImage {
-        OracleImage { scene: self.scene.to_string(), width: self.width, height: self.height, instance_ids: self.instance_ids.to_vec(), visible: self.visible.to_vec() }
+        OracleImage {
+            scene: self.scene.to_string(),
+            width: self.width,
+            height: self.height,
+            instance_ids: self.instance_ids.to_vec(),
+            visible: self.visible.to_vec(),
+        }
     }
 }
 

@@ -24,16 +24,7 @@ pub struct SensorSpec {
 
 impl Default for SensorSpec {
     fn default() -> Self {
-        SensorSpec {
-            width: 640,
-            height: 480,
-            hfov_deg: 79.0,
-            position: [0.0, 0.88, 0.0],
-            near_m: 0.01,
-            far_m: 1000.0,
-            min_depth_m: 0.5,
-            max_depth_m: 5.0,
-        }
+        SensorSpec { width: 640, height: 480, hfov_deg: 79.0, position: [0.0, 0.88, 0.0], near_m: 0.01, far_m: 1000.0, min_depth_m: 0.5, max_depth_m: 5.0 }
     }
 }
 
@@ -86,4 +77,3 @@ impl Intrinsics {
         Vec3::new((u - self.cx) / self.fx * d, -(v - self.cy) / self.fy * d, -d)
     }
 }
-

@@ -1,7 +1,7 @@
 //! Harness agents: `shortest-path` (the upper bound that checks the harness), `random` and `forward`; and
 //! [`EvalAgent`], what the runner runs: a policy behind `api::Agent`, or the privileged follower.
 
-use api::{Action, Agent, AgentError, GoalSpec, Observation, OracleNeeds, OracleView, RgbImage, DebugOverlay};
+use api::{Action, Agent, AgentError, DebugOverlay, GoalSpec, Observation, OracleNeeds, OracleView, RgbImage};
 use rand::{Rng, SeedableRng};
 
 /// The names [`by_name`] knows.

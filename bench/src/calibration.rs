@@ -43,7 +43,13 @@ const MIN_COVERAGE: f32 = 0.01;
 const PAD_PX: u32 = 16;
 
 /// Render every labelled pair of `dataset` (an IIN split, scenes under `scenes_root`) and hand each to `visit`.
-pub fn iin_view_pairs(dataset: &Path, scenes_root: &Path, o: &PairOptions, visit: &mut dyn FnMut(&ViewPair) -> Result<(), String>, log: &dyn Fn(&str)) -> Result<(), String> {
+pub fn iin_view_pairs(
+    dataset: &Path,
+    scenes_root: &Path,
+    o: &PairOptions,
+    visit: &mut dyn FnMut(&ViewPair) -> Result<(), String>,
+    log: &dyn Fn(&str),
+) -> Result<(), String> {
     let ds = Dataset::load(dataset).map_err(|e| e.to_string())?;
     let mut by_scene: std::collections::BTreeMap<String, Vec<&crate::task::Episode>> = Default::default();
     for e in &ds.episodes {
@@ -84,7 +90,8 @@ pub fn iin_view_pairs(dataset: &Path, scenes_root: &Path, o: &PairOptions, visit
             let goal_image = RgbImage { width: w, height: h, rgb: f.rgb };
             let key = ep.key();
             // Positives: the goal's own view points.
-            let goal_inst = sim.scene.semantics.instance(goal.object_id).cloned().ok_or_else(|| format!("{key}: goal instance {} not in the scene", goal.object_id))?;
+            let goal_inst =
+                sim.scene.semantics.instance(goal.object_id).cloned().ok_or_else(|| format!("{key}: goal instance {} not in the scene", goal.object_id))?;
             let vps: Vec<Vec3> = goal.view_points.iter().map(|v| v3(v.agent_state.position)).collect();
             let mut got = 0;
             for p in spread(&vps, 4 * o.views_per_instance) {
@@ -97,7 +104,14 @@ pub fn iin_view_pairs(dataset: &Path, scenes_root: &Path, o: &PairOptions, visit
                 }
             }
             // Negatives: the other instances of the category, from navigable points around them.
-            let others: Vec<Instance> = sim.scene.semantics.instances.iter().filter(|i| i.category == goal_inst.category && i.id != goal_inst.id && !i.aabb.is_empty()).cloned().collect();
+            let others: Vec<Instance> = sim
+                .scene
+                .semantics
+                .instances
+                .iter()
+                .filter(|i| i.category == goal_inst.category && i.id != goal_inst.id && !i.aabb.is_empty())
+                .cloned()
+                .collect();
             for inst in &others {
                 let ring = rings.get(&inst.id).cloned().unwrap_or_default();
                 let mut got = 0;
@@ -117,10 +131,18 @@ pub fn iin_view_pairs(dataset: &Path, scenes_root: &Path, o: &PairOptions, visit
     Ok(())
 }
 
-
 /// Render the agent's view from `p` facing `inst` and hand the pair to `visit` if the instance covers enough of it.
 #[allow(clippy::too_many_arguments)]
-fn view_pair(sim: &mut Simulator, goal_image: &RgbImage, inst: &Instance, p: Vec3, key: &str, goal_id: u32, positive: bool, visit: &mut dyn FnMut(&ViewPair) -> Result<(), String>) -> Result<bool, String> {
+fn view_pair(
+    sim: &mut Simulator,
+    goal_image: &RgbImage,
+    inst: &Instance,
+    p: Vec3,
+    key: &str,
+    goal_id: u32,
+    positive: bool,
+    visit: &mut dyn FnMut(&ViewPair) -> Result<(), String>,
+) -> Result<bool, String> {
     let c = inst.aabb.center();
     let d = Vec3::new(c.x - p.x, 0.0, c.z - p.z);
     let dist = d.length();
@@ -157,4 +179,3 @@ fn spread(pts: &[Vec3], n: usize) -> Vec<Vec3> {
     let step = pts.len() as f32 / n as f32;
     (0..n).map(|k| pts[(k as f32 * step) as usize]).collect()
 }
-

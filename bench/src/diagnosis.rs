@@ -134,7 +134,17 @@ impl<'a> GoalSighting<'a> {
     pub fn new(goal_ids: &[u32], targets: &'a [Vec3]) -> Self {
         let mut g = goal_ids.to_vec();
         g.sort_unstable();
-        GoalSighting { goal_ids: g, targets, first_seen: None, max_goal_pixels: 0, closest_m: f32::INFINITY, last_m: f32::INFINITY, near: false, recent: VecDeque::new(), pending: None }
+        GoalSighting {
+            goal_ids: g,
+            targets,
+            first_seen: None,
+            max_goal_pixels: 0,
+            closest_m: f32::INFINITY,
+            last_m: f32::INFINITY,
+            near: false,
+            recent: VecDeque::new(),
+            pending: None,
+        }
     }
 
     /// One observation at `step`: its instance ids and the body's world position.
@@ -211,7 +221,14 @@ impl<'a> GoalSighting<'a> {
             Outcome::HarnessError | Outcome::Success => FailureMode::HarnessError,
         };
         let fin = |d: f32| d.is_finite().then_some(d);
-        Diagnosis { mode, goal_first_seen_step: self.first_seen, max_goal_pixels: self.max_goal_pixels, closest_m: fin(self.closest_m), final_m: fin(self.last_m), stop_object }
+        Diagnosis {
+            mode,
+            goal_first_seen_step: self.first_seen,
+            max_goal_pixels: self.max_goal_pixels,
+            closest_m: fin(self.closest_m),
+            final_m: fin(self.last_m),
+            stop_object,
+        }
     }
 }
 
@@ -311,11 +328,13 @@ mod tests {
     fn the_stop_object_ignores_walls_and_picks_the_nearest() {
         let ids = [1u32, 1, 2, 2, 3, 3, 0, 0];
         let depth = [0.5f32, 0.5, 2.0, 2.0, 1.0, 1.0, 0.0, 0.0];
-        let cats = |id: u32| Some(match id {
-            1 => "wall",
-            2 => "sofa",
-            _ => "tv_monitor",
-        });
+        let cats = |id: u32| {
+            Some(match id {
+                1 => "wall",
+                2 => "sofa",
+                _ => "tv_monitor",
+            })
+        };
         assert_eq!(nearest_object(&ids, &depth, &cats).as_deref(), Some("tv_monitor"));
     }
 }

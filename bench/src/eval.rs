@@ -7,11 +7,11 @@
 
 use crate::agents::EvalAgent;
 use crate::runner::{run_episode_with, EpisodeRecord, EpisodeRun, FrameSink, Outcome, SceneWorld};
+use crate::task::{resolve_scene, Dataset, Episode, Profile};
 use api::TaskKind;
+use serde::{Deserialize, Serialize};
 use sim::render::Backend;
 use sim::simulator::SimConfig;
-use crate::task::{resolve_scene, Dataset, Episode, Profile};
-use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
@@ -77,7 +77,11 @@ fn scene_dataset_for(scenes_root: &Path, run: Option<&str>, episode: Option<&str
         if p.is_file() {
             return load(&p);
         }
-        log::warn!("scene dataset config {} (from the episode's scene_dataset_config) not found; using {}", p.display(), run.unwrap_or("the loader's defaults"));
+        log::warn!(
+            "scene dataset config {} (from the episode's scene_dataset_config) not found; using {}",
+            p.display(),
+            run.unwrap_or("the loader's defaults")
+        );
     }
     match run {
         Some(r) => load(Path::new(r)),
@@ -94,6 +98,13 @@ pub struct Aggregate {
     pub soft_spl: f64,
     /// Mean over episodes whose final distance is finite.
     pub distance_to_goal: f64,
+    /// 95 % intervals ([`crate::intervals`]): Wilson for SR, seeded bootstrap over episodes for SPL and SoftSPL.
+    #[serde(default)]
+    pub success_ci95: [f64; 2],
+    #[serde(default)]
+    pub spl_ci95: [f64; 2],
+    #[serde(default)]
+    pub soft_spl_ci95: [f64; 2],
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -128,7 +139,11 @@ pub struct Summary {
 pub fn aggregate<'a>(recs: impl Iterator<Item = &'a EpisodeRecord>) -> Aggregate {
     let mut a = Aggregate::default();
     let mut dn = 0usize;
+    let (mut wins, mut spls, mut soft) = (0usize, Vec::new(), Vec::new());
     for r in recs {
+        wins += (r.success > 0.0) as usize;
+        spls.push(r.spl as f64);
+        soft.push(r.soft_spl as f64);
         a.num_episodes += 1;
         a.success += r.success as f64;
         a.spl += r.spl as f64;
@@ -147,6 +162,9 @@ pub fn aggregate<'a>(recs: impl Iterator<Item = &'a EpisodeRecord>) -> Aggregate
     if dn > 0 {
         a.distance_to_goal /= dn as f64;
     }
+    a.success_ci95 = crate::intervals::wilson(wins, a.num_episodes);
+    a.spl_ci95 = crate::intervals::bootstrap_mean(&spls, 0);
+    a.soft_spl_ci95 = crate::intervals::bootstrap_mean(&soft, 1);
     a
 }
 
@@ -204,15 +222,21 @@ pub fn summary_markdown(s: &Summary) -> String {
     }
     md.push_str("| Method | IIN SR | IIN SPL | TN SR | TN SPL | ON SR | ON SPL |\n|---|---|---|---|---|---|---|\n");
     md.push_str(&format!("| {} | {} |\n\n", s.agent, cols.join(" | ")));
+    let ci = |c: [f64; 2]| format!("[{:.1}, {:.1}]", 100.0 * c[0], 100.0 * c[1]);
+    md.push_str(&format!(
+        "95 % intervals: SR {} (Wilson), SPL {} (bootstrap over episodes).\n\n",
+        ci(s.overall.success_ci95),
+        ci(s.overall.spl_ci95)
+    ));
     md.push_str(&format!(
         "SoftSPL {:.3}, mean final distance to goal {:.2} m.\n\nBackends: {}\n\n",
         s.overall.soft_spl,
         s.overall.distance_to_goal,
         s.backends.iter().map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join("; ")
     ));
-    md.push_str("| category | episodes | SR | SPL | SoftSPL |\n|---|---|---|---|---|\n");
+    md.push_str("| category | episodes | SR | SR 95 % | SPL | SoftSPL |\n|---|---|---|---|---|---|\n");
     for (c, a) in &s.per_category {
-        md.push_str(&format!("| {c} | {} | {} | {} | {:.3} |\n", a.num_episodes, pct(a.success), pct(a.spl), a.soft_spl));
+        md.push_str(&format!("| {c} | {} | {} | {} | {} | {:.3} |\n", a.num_episodes, pct(a.success), ci(a.success_ci95), pct(a.spl), a.soft_spl));
     }
     md.push_str("\n| scene | episodes | SR | SPL |\n|---|---|---|---|\n");
     for (c, a) in &s.per_scene {
@@ -262,7 +286,7 @@ pub fn read_records(path: &Path) -> Result<Vec<EpisodeRecord>, String> {
 }
 
 /// Write records sorted by key, atomically.
-pub fn write_records_sorted(path: &Path, recs: &mut Vec<EpisodeRecord>) -> Result<(), String> {
+pub fn write_records_sorted(path: &Path, recs: &mut [EpisodeRecord]) -> Result<(), String> {
     recs.sort_by(|a, b| a.key.cmp(&b.key));
     let mut text = String::new();
     for r in recs.iter() {
@@ -299,8 +323,11 @@ pub fn video_file_name(key: &str) -> String {
 }
 
 /// The plot files `mcnav report` makes under `plots/`, with their captions.
-pub const PLOTS: [(&str, &str); 3] =
-    [("sr_spl_per_category.png", "SR and SPL per category"), ("success_vs_distance.png", "Success vs geodesic start distance"), ("outcomes.png", "Episode outcomes")];
+pub const PLOTS: [(&str, &str); 3] = [
+    ("sr_spl_per_category.png", "SR and SPL per category"),
+    ("success_vs_distance.png", "Success vs geodesic start distance"),
+    ("outcomes.png", "Episode outcomes"),
+];
 
 /// The `summary.md` section linking the run's plots and each episode's video, when there are any.
 pub fn links_markdown(dir: &Path, recs: &[EpisodeRecord]) -> String {
@@ -333,7 +360,7 @@ pub fn episode_seed(run_seed: u64, key: &str) -> u64 {
 /// The episodes of a run, in order: sorted by key, then `limit`, then the shard's share (every N-th).
 pub fn select_episodes(ds: &Dataset, limit: Option<usize>, shard: Option<[usize; 2]>) -> Vec<Episode> {
     let mut eps = ds.episodes.clone();
-    eps.sort_by(|a, b| a.key().cmp(&b.key()));
+    eps.sort_by_key(Episode::key);
     if let Some(l) = limit {
         eps.truncate(l);
     }
@@ -384,8 +411,8 @@ pub fn evaluate(
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let cfg_path = dir.join("config.toml");
     if cfg_path.is_file() {
-        let old: RunConfig = toml::from_str(&std::fs::read_to_string(&cfg_path).map_err(|e| e.to_string())?)
-            .map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+        let old: RunConfig =
+            toml::from_str(&std::fs::read_to_string(&cfg_path).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
         if old != *cfg {
             return Err(format!("{} holds a run with another configuration; resume only with the same options, or choose a new --out", dir.display()));
         }
@@ -496,12 +523,10 @@ fn failed_record(ep: &Episode, profile: &Profile, agent: &str, seed: u64, why: &
 }
 
 fn check_task(ds: &Dataset, task: TaskKind, path: &str) -> Result<(), String> {
-    let ok = match (ds.task, task) {
-        (Some(TaskKind::On), TaskKind::On) => true,
-        (Some(TaskKind::Iin) | Some(TaskKind::Tn), TaskKind::Iin) => true,
-        (Some(TaskKind::Tn), TaskKind::Tn) => true,
-        _ => false,
-    };
+    let ok = matches!(
+        (ds.task, task),
+        (Some(TaskKind::On), TaskKind::On) | (Some(TaskKind::Iin) | Some(TaskKind::Tn), TaskKind::Iin) | (Some(TaskKind::Tn), TaskKind::Tn)
+    );
     if ok {
         Ok(())
     } else {
@@ -518,9 +543,12 @@ pub fn merge(runs: &[PathBuf], out: &Path) -> Result<Summary, String> {
     let mut seen = BTreeSet::new();
     for r in runs {
         let p = r.join("config.toml");
-        let c: RunConfig = toml::from_str(&std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?).map_err(|e| format!("{}: {e}", p.display()))?;
+        let c: RunConfig =
+            toml::from_str(&std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?).map_err(|e| format!("{}: {e}", p.display()))?;
         match &cfg {
-            Some(c0) if !c0.same_run_as(&c) => return Err(format!("{}: configuration differs from {} (only --shard may differ)", p.display(), runs[0].display())),
+            Some(c0) if !c0.same_run_as(&c) => {
+                return Err(format!("{}: configuration differs from {} (only --shard may differ)", p.display(), runs[0].display()))
+            }
             _ => {}
         }
         cfg.get_or_insert(c);

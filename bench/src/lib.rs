@@ -5,7 +5,9 @@
 //! - [`runner`]: **the one episode runner**: reset, observe → act → step, measures, ground-truth oracle views
 //!   for the components a profile grants them to, frame sinks (videos), and the episode record.
 //! - [`diagnosis`]: why a failed episode failed, from ground truth, the same way for every agent.
-//! - [`eval`]: parallel, resumable evaluation runs, shards and merge, records and summaries.
+//! - [`eval`]: parallel, resumable evaluation runs, shards and merge, records and summaries (with 95 %
+//!   [`intervals`]).
+//! - [`calibration`]: labelled view pairs for calibrating an IIN matcher, rendered from ground truth.
 //! - [`agents`]: the harness's own agents (`shortest-path`, `random`, `forward`).
 //! - [`validate`]: scene checks (`mcnav scenes validate`).
 //!
@@ -15,6 +17,7 @@ pub mod agents;
 pub mod calibration;
 pub mod diagnosis;
 pub mod eval;
+pub mod intervals;
 pub mod runner;
 pub mod task;
 pub mod validate;

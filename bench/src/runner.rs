@@ -2,16 +2,16 @@
 
 use crate::agents::EvalAgent;
 use crate::diagnosis::{Diagnosis, FailureMode, GoalSighting};
+use crate::task::{Episode, Measures, Profile, TextGoal};
 use api::{Action, AgentError, DebugOverlay, EpisodeFrame, GoalSpec, Observation, OracleView, RgbImage, TaskKind, VisibleInstance};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
 use sim::body::BodyState;
 use sim::nav::{DistanceField, NavMesh, NavMeshSettings};
 use sim::scene::Scene;
 use sim::sensor::Pose;
 use sim::simulator::{SimConfig, Simulator};
-use crate::task::{Episode, Measures, Profile, TextGoal};
-use glam::Vec3;
 use std::collections::BTreeMap;
-use serde::{Deserialize, Serialize};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -396,7 +396,13 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     let goal_ids = world.goal_ids(ep, profile.task);
     let scene_name = ep.key().split(':').next().unwrap_or_default().to_string();
     let goal_visible = goal_frame.as_ref().filter(|_| oracle_on).map(|f| world.visible_instances(&f.instance, &frame));
-    let goal_oracle = goal_frame.as_ref().zip(goal_visible.as_ref()).map(|(f, v)| OracleView { scene: &scene_name, width: f.width, height: f.height, instance_ids: &f.instance, visible: v });
+    let goal_oracle = goal_frame.as_ref().zip(goal_visible.as_ref()).map(|(f, v)| OracleView {
+        scene: &scene_name,
+        width: f.width,
+        height: f.height,
+        instance_ids: &f.instance,
+        visible: v,
+    });
     if let Err(e) = guarded(|| agent.reset(&goal, goal_oracle.as_ref())) {
         rec.outcome = Outcome::AgentError;
         rec.error = Some(format!("reset: {e}"));
@@ -448,7 +454,13 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
             .next_action()),
             EvalAgent::Policy(a) => {
                 let visible = if oracle_on { world.visible_instances(&frame_obs.instance, &frame) } else { Vec::new() };
-                let view = oracle_on.then_some(OracleView { scene: &scene_name, width: frame_obs.width, height: frame_obs.height, instance_ids: &frame_obs.instance, visible: &visible });
+                let view = oracle_on.then_some(OracleView {
+                    scene: &scene_name,
+                    width: frame_obs.width,
+                    height: frame_obs.height,
+                    instance_ids: &frame_obs.instance,
+                    visible: &visible,
+                });
                 guarded(|| a.act(&obs, view.as_ref()))
             }
         };
@@ -474,7 +486,21 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         if let Some(s) = sink.as_deref_mut() {
             let (step, state, distance_to_goal, collided, collisions, path_length) = before;
             let (agent_map, agent_overlay) = agent.debug();
-            s.frame(&StepFrame { step, frame: &frame_obs, state, action: Some(action), distance_to_goal, collided, collisions, path_length, goal_ids: &goal_ids, events: &events, agent_map, agent_overlay, outcome: None });
+            s.frame(&StepFrame {
+                step,
+                frame: &frame_obs,
+                state,
+                action: Some(action),
+                distance_to_goal,
+                collided,
+                collisions,
+                path_length,
+                goal_ids: &goal_ids,
+                events: &events,
+                agent_map,
+                agent_overlay,
+                outcome: None,
+            });
         }
         rec.events.extend(events);
         if stop || m.num_steps >= profile.max_episode_steps {
@@ -499,7 +525,21 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         let (agent_map, agent_overlay) = agent.debug();
         let agent_overlay = agent_overlay.map(|o| DebugOverlay { boxes: Vec::new(), ..o });
         if let Some(f) = &final_frame {
-            s.frame(&StepFrame { step: m.num_steps, frame: f, state: end_state, action: None, distance_to_goal: dtg, collided, collisions: m.collisions, path_length: m.path_length, goal_ids: &goal_ids, events: &events, agent_map, agent_overlay, outcome: Some(rec.outcome) });
+            s.frame(&StepFrame {
+                step: m.num_steps,
+                frame: f,
+                state: end_state,
+                action: None,
+                distance_to_goal: dtg,
+                collided,
+                collisions: m.collisions,
+                path_length: m.path_length,
+                goal_ids: &goal_ids,
+                events: &events,
+                agent_map,
+                agent_overlay,
+                outcome: Some(rec.outcome),
+            });
         }
     }
     rec.events.extend(events);

@@ -1,13 +1,13 @@
 //! Scene-set checks (`mcnav scenes validate DIR`): every scene loads, renders a frame, has a navmesh with one
 //! main island and ObjectNav goal instances; rooms (from an import record) are checked for reachability.
 
-use sim::scene::categories::OBJECTNAV_CATEGORIES;
+use glam::{Vec2, Vec3};
+use serde::Serialize;
 use sim::authoring::sh3d::{self, RoomRecord};
 use sim::nav::{NavMesh, NavMeshSettings};
 use sim::render::{RenderContext, SceneRenderer, SensorTarget};
+use sim::scene::categories::OBJECTNAV_CATEGORIES;
 use sim::sensor::{Pose, SensorSpec};
-use glam::{Vec2, Vec3};
-use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -156,10 +156,7 @@ pub fn validate_scene(path: &Path, ctx: &RenderContext, settings: &NavMeshSettin
         if nm.main_island().is_none() {
             rep.reasons.push("navmesh is empty (no walkable floor)".into());
         } else if rep.main_island_m2 < MIN_MAIN_ISLAND_SHARE * rep.navigable_m2 {
-            rep.reasons.push(format!(
-                "no single main island: the largest holds {:.1} of {:.1} m² navigable",
-                rep.main_island_m2, rep.navigable_m2
-            ));
+            rep.reasons.push(format!("no single main island: the largest holds {:.1} of {:.1} m² navigable", rep.main_island_m2, rep.navigable_m2));
         }
         if let Some(r) = &record {
             rep.rooms = room_reachability(&r.rooms, nm);

@@ -57,8 +57,7 @@ impl Simulator {
     /// The navmesh for this body, baked (or loaded from the cache) on first use.
     pub fn navmesh(&mut self) -> anyhow_like::Result<&NavMesh> {
         if self.navmesh.is_none() {
-            let nm = NavMesh::for_scene(&self.scene, &self.config.navmesh_settings(), self.config.navmesh_cache.as_deref())
-                .map_err(anyhow_like::msg)?;
+            let nm = NavMesh::for_scene(&self.scene, &self.config.navmesh_settings(), self.config.navmesh_cache.as_deref()).map_err(anyhow_like::msg)?;
             self.navmesh = Some(nm);
         }
         Ok(self.navmesh.as_ref().unwrap())

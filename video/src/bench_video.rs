@@ -5,11 +5,11 @@ use super::canvas::Canvas;
 use super::compose::{Compositor, EpisodeInfo};
 use super::encode::{write_mp4, H264Encoder};
 use super::map::HarnessMap;
-use sim::body::Action;
 use bench::runner::StepFrame;
+use rand::{Rng, SeedableRng};
+use sim::body::Action;
 use sim::scene::Scene;
 use sim::simulator::{SimConfig, Simulator};
-use rand::{Rng, SeedableRng};
 use std::path::Path;
 use std::time::Instant;
 
@@ -42,7 +42,16 @@ pub fn bench_video(scene: Scene, cfg: SimConfig, steps: usize, seed: u64, out: &
     let l = comp.layout;
     let pos = sim.state.position;
     let mut map = HarnessMap::new(sim.navmesh().map_err(|e| e.to_string())?, pos, &[], &[], l.map.w.min(l.map.h), l.map.h);
-    let info = EpisodeInfo { key: "bench:0".into(), agent: "random-walk".into(), task: "ON".into(), goal: "chair".into(), max_steps: steps as u32, success_distance: 0.1, depth_range: (sensor.min_depth_m, sensor.max_depth_m), ..Default::default() };
+    let info = EpisodeInfo {
+        key: "bench:0".into(),
+        agent: "random-walk".into(),
+        task: "ON".into(),
+        goal: "chair".into(),
+        max_steps: steps as u32,
+        success_distance: 0.1,
+        depth_range: (sensor.min_depth_m, sensor.max_depth_m),
+        ..Default::default()
+    };
     let mut enc = H264Encoder::new(l.width, l.height)?;
     let mut canvas = Canvas::new(l.width, l.height, [0, 0, 0]);
     let goal_ids: Vec<u32> = sim.scene.semantics.instances.iter().filter(|i| i.category == "chair").map(|i| i.id).collect();
@@ -59,7 +68,21 @@ pub fn bench_video(scene: Scene, cfg: SimConfig, steps: usize, seed: u64, out: &
             6 | 7 => Action::TurnLeft,
             _ => Action::TurnRight,
         };
-        let sf = StepFrame { step: k as u32, frame: &frame, state: sim.state, action: Some(a), distance_to_goal: 3.0, collided: false, collisions: 0, path_length: 0.0, goal_ids: &goal_ids, events: &[], agent_map: None, agent_overlay: None, outcome: None };
+        let sf = StepFrame {
+            step: k as u32,
+            frame: &frame,
+            state: sim.state,
+            action: Some(a),
+            distance_to_goal: 3.0,
+            collided: false,
+            collisions: 0,
+            path_length: 0.0,
+            goal_ids: &goal_ids,
+            events: &[],
+            agent_map: None,
+            agent_overlay: None,
+            outcome: None,
+        };
         map.observe(&sim.state, &frame, &sensor);
         comp.compose(&mut canvas, &sf, &info, &map, Some("explore"));
         let mut h = xxhash_rust::xxh3::Xxh3::new();

@@ -12,8 +12,8 @@
 
 use super::canvas::{text_width, turbo_lut, wrap, Canvas, Rgb, GLYPH};
 use super::map::{HarnessMap, LEGEND};
-use bench::runner::{Outcome, StepFrame};
 use api::{MapFrame, RgbImage};
+use bench::runner::{Outcome, StepFrame};
 
 /// Where each panel sits, in pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -476,7 +476,13 @@ mod tests {
         let comp = Compositor::new(w, h);
         let l = comp.layout;
         // A grey frame; instance 7 (the goal) covers x 100..130, y 20..50.
-        let mut fr = sim::sensor::Frame { width: w, height: h, rgb: vec![90; (w * h * 3) as usize], depth: vec![2.0; (w * h) as usize], instance: vec![0; (w * h) as usize] };
+        let mut fr = sim::sensor::Frame {
+            width: w,
+            height: h,
+            rgb: vec![90; (w * h * 3) as usize],
+            depth: vec![2.0; (w * h) as usize],
+            instance: vec![0; (w * h) as usize],
+        };
         for y in 20..50 {
             for x in 100..130 {
                 fr.instance[(y * w + x) as usize] = 7;
@@ -520,7 +526,11 @@ mod tests {
         comp.agent_boxes(&mut c2, &f);
         assert_eq!(c2.get(10, 30), [90, 90, 90]);
         // A box past the frame's edge is clipped, not a panic, and its label is moved inside the RGB panel.
-        let f = step_frame(&fr, &goal_ids, Some(DebugOverlay { boxes: vec![OverlayBox { bbox: [150, 100, 400, 400], label: "x".into(), score: 1.0, target: false }], ..Default::default() }));
+        let f = step_frame(
+            &fr,
+            &goal_ids,
+            Some(DebugOverlay { boxes: vec![OverlayBox { bbox: [150, 100, 400, 400], label: "x".into(), score: 1.0, target: false }], ..Default::default() }),
+        );
         comp.agent_boxes(&mut c2, &f);
         assert_eq!((c2.get(150, 100), c2.get(159, 105)), (DET_BOX, DET_BOX));
         assert!((160..l.width).all(|x| (100..120).all(|y| c2.get(x, y) == [0, 0, 0])), "nothing drawn right of the RGB panel");
@@ -529,9 +539,9 @@ mod tests {
 
     #[test]
     fn truth_goals_land_on_the_agent_map_through_its_frame() {
+        use crate::recorder::on_floor_in_frame;
         use api::EpisodeFrame;
         use api::{DebugOverlay, MapFrame};
-        use crate::recorder::on_floor_in_frame;
         use glam::Vec3;
         let (w, h) = (160u32, 120u32);
         let comp = Compositor::new(w, h);
@@ -552,8 +562,17 @@ mod tests {
         // A 60×60 agent map (k = 2 on the 120-pixel panel), 0.1 m a pixel, the start at pixel (30, 40).
         let img = RgbImage { width: 60, height: 60, rgb: vec![150; 60 * 60 * 3] };
         let mf = MapFrame { origin_px: [30.0, 40.0], px_per_m_x: [10.0, 0.0], px_per_m_z: [0.0, 10.0] };
-        let fr = sim::sensor::Frame { width: w, height: h, rgb: vec![90; (w * h * 3) as usize], depth: vec![2.0; (w * h) as usize], instance: vec![0; (w * h) as usize] };
-        let floor = [[Vec3::new(-5.0, 0.0, -5.0), Vec3::new(5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, -5.0)], [Vec3::new(-5.0, 0.0, -5.0), Vec3::new(-5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, 5.0)]];
+        let fr = sim::sensor::Frame {
+            width: w,
+            height: h,
+            rgb: vec![90; (w * h * 3) as usize],
+            depth: vec![2.0; (w * h) as usize],
+            instance: vec![0; (w * h) as usize],
+        };
+        let floor = [
+            [Vec3::new(-5.0, 0.0, -5.0), Vec3::new(5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, -5.0)],
+            [Vec3::new(-5.0, 0.0, -5.0), Vec3::new(-5.0, 0.0, 5.0), Vec3::new(5.0, 0.0, 5.0)],
+        ];
         let nav = sim::nav::NavMesh::build(&floor, &Default::default()).unwrap();
         let hmap = HarnessMap::new(&nav, Vec3::ZERO, &[], &[], 120, 120);
         let info = EpisodeInfo { truth_goals: tg, truth_view_points: tv, ..Default::default() };

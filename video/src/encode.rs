@@ -58,11 +58,7 @@ impl H264Encoder {
             // One thread: episodes already run in parallel, and the stream is the same on every machine.
             .num_threads(1);
         let enc = Encoder::with_api_config(OpenH264API::from_source(), cfg).map_err(|e| format!("openh264: {e}"))?;
-        Ok(H264Encoder {
-            enc,
-            yuv: YUVBuffer::new(width as usize, height as usize),
-            stream: EncodedStream { width, height, ..Default::default() },
-        })
+        Ok(H264Encoder { enc, yuv: YUVBuffer::new(width as usize, height as usize), stream: EncodedStream { width, height, ..Default::default() } })
     }
 
     pub fn frames(&self) -> usize {
@@ -159,7 +155,13 @@ pub fn write_mp4(path: &Path, s: &EncodedStream) -> Result<u64, String> {
         .map_err(err)?;
         let delta = TRACK_TIMESCALE / FPS;
         for (i, smp) in s.samples.iter().enumerate() {
-            let sample = mp4::Mp4Sample { start_time: i as u64 * delta as u64, duration: delta, rendering_offset: 0, is_sync: smp.sync, bytes: bytes::Bytes::copy_from_slice(&smp.data) };
+            let sample = mp4::Mp4Sample {
+                start_time: i as u64 * delta as u64,
+                duration: delta,
+                rendering_offset: 0,
+                is_sync: smp.sync,
+                bytes: bytes::Bytes::copy_from_slice(&smp.data),
+            };
             w.write_sample(1, &sample).map_err(err)?;
         }
         w.write_end().map_err(err)?;
@@ -278,7 +280,11 @@ pub fn decode_frames(path: &Path, n: usize) -> Result<Vec<super::canvas::Canvas>
     let mut r = mp4::Mp4Reader::read_header(std::io::Cursor::new(bytes), size).map_err(|e| e.to_string())?;
     let (sps, pps, count) = {
         let (&id, t) = r.tracks().iter().next().ok_or("no track")?;
-        (t.sequence_parameter_set().map_err(|e| e.to_string())?.to_vec(), t.picture_parameter_set().map_err(|e| e.to_string())?.to_vec(), r.sample_count(id).map_err(|e| e.to_string())?)
+        (
+            t.sequence_parameter_set().map_err(|e| e.to_string())?.to_vec(),
+            t.picture_parameter_set().map_err(|e| e.to_string())?.to_vec(),
+            r.sample_count(id).map_err(|e| e.to_string())?,
+        )
     };
     let mut dec = Decoder::with_api_config(OpenH264API::from_source(), DecoderConfig::new()).map_err(|e| format!("openh264 decoder: {e}"))?;
     let mut out = Vec::new();
@@ -356,7 +362,13 @@ mod tests {
         assert!(bytes > 1000);
         let p = probe(&path).unwrap();
         assert_eq!(p.boxes[0].1, "ftyp");
-        for path in [&["moov", "mvhd"][..], &["moov", "trak", "tkhd"], &["moov", "trak", "mdia", "mdhd"], &["moov", "trak", "mdia", "minf", "stbl", "stsd", "avc1", "avcC"], &["moov", "trak", "mdia", "minf", "stbl", "stsz"]] {
+        for path in [
+            &["moov", "mvhd"][..],
+            &["moov", "trak", "tkhd"],
+            &["moov", "trak", "mdia", "mdhd"],
+            &["moov", "trak", "mdia", "minf", "stbl", "stsd", "avc1", "avcC"],
+            &["moov", "trak", "mdia", "minf", "stbl", "stsz"],
+        ] {
             assert!(p.has_path(path), "{path:?} in {:?}", p.boxes);
         }
         assert!(p.boxes.iter().any(|(d, n)| *d == 0 && n == "mdat"));

@@ -3,10 +3,10 @@
 //! their view points, and the agent with its heading.
 
 use super::canvas::{Canvas, Rgb};
+use glam::Vec3;
 use sim::body::BodyState;
 use sim::nav::NavMesh;
 use sim::sensor::{Frame, SensorSpec};
-use glam::Vec3;
 
 const BG: Rgb = [38, 40, 48];
 const NAV: Rgb = [120, 124, 132];

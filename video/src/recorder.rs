@@ -7,16 +7,16 @@ use super::compose::{strategy_of, Compositor, EpisodeInfo};
 use super::encode::{write_mp4, H264Encoder, FPS};
 use super::map::HarnessMap;
 use api::EpisodeFrame;
-use bench::runner::{EpisodeRecord, FrameSink, SceneWorld, StepFrame};
 use api::TaskKind;
-use sim::sensor::SensorSpec;
+use bench::runner::{EpisodeRecord, FrameSink, SceneWorld, StepFrame};
 use bench::task::episode::v3;
 use bench::task::{Episode, Profile, TextGoal};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use xxhash_rust::xxh3::Xxh3;
+use sim::sensor::SensorSpec;
 use std::path::Path;
 use std::time::Instant;
+use xxhash_rust::xxh3::Xxh3;
 
 /// What `<name>.json` beside a video says.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -10,13 +10,13 @@
 
 use super::recorder::{EpisodeVideo, VideoSidecar};
 use super::video_file_name;
-use bench::eval::{read_records, RunConfig};
-use bench::runner::{run_episode_with, EpisodeRecord, EpisodeRun, FrameSink, Outcome, SceneWorld};
 use api::{Action, Agent, AgentError, DebugViews, GoalSpec, Observation, OracleNeeds, OracleView};
 use bench::agents::EvalAgent;
+use bench::eval::{read_records, RunConfig};
+use bench::runner::{run_episode_with, EpisodeRecord, EpisodeRun, FrameSink, Outcome, SceneWorld};
+use bench::task::{resolve_scene, Dataset};
 use sim::render::Backend;
 use sim::simulator::SimConfig;
-use bench::task::{resolve_scene, Dataset};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -31,7 +31,11 @@ pub struct ReplayAgent {
 
 impl ReplayAgent {
     pub fn new(rec: &EpisodeRecord) -> Result<ReplayAgent, String> {
-        let actions = rec.actions.bytes().map(|b| b.checked_sub(b'0').and_then(Action::from_id).ok_or_else(|| format!("{}: bad action digit '{}'", rec.key, b as char))).collect::<Result<_, _>>()?;
+        let actions = rec
+            .actions
+            .bytes()
+            .map(|b| b.checked_sub(b'0').and_then(Action::from_id).ok_or_else(|| format!("{}: bad action digit '{}'", rec.key, b as char)))
+            .collect::<Result<_, _>>()?;
         Ok(ReplayAgent { name: rec.agent.clone(), actions, next: 0 })
     }
 }
@@ -216,7 +220,12 @@ pub fn compare_records(orig: &EpisodeRecord, re: &EpisodeRecord) -> Result<(), S
     if orig.outcome != re.outcome && !(orig.outcome == Outcome::AgentError && re.outcome == Outcome::AgentError) {
         diffs.push(format!("outcome: {:?} vs {:?}", orig.outcome, re.outcome));
     }
-    for (n, a, b) in [("success", orig.success, re.success), ("spl", orig.spl, re.spl), ("soft_spl", orig.soft_spl, re.soft_spl), ("path_length", orig.path_length, re.path_length)] {
+    for (n, a, b) in [
+        ("success", orig.success, re.success),
+        ("spl", orig.spl, re.spl),
+        ("soft_spl", orig.soft_spl, re.soft_spl),
+        ("path_length", orig.path_length, re.path_length),
+    ] {
         if a.to_bits() != b.to_bits() {
             diffs.push(format!("{n}: {a} vs {b}"));
         }
@@ -225,7 +234,11 @@ pub fn compare_records(orig: &EpisodeRecord, re: &EpisodeRecord) -> Result<(), S
         diffs.push(format!("distance_to_goal: {:?} vs {:?}", orig.distance_to_goal, re.distance_to_goal));
     }
     if (orig.num_steps, orig.collisions, orig.stop_called) != (re.num_steps, re.collisions, re.stop_called) {
-        diffs.push(format!("steps/collisions/stop: {:?} vs {:?}", (orig.num_steps, orig.collisions, orig.stop_called), (re.num_steps, re.collisions, re.stop_called)));
+        diffs.push(format!(
+            "steps/collisions/stop: {:?} vs {:?}",
+            (orig.num_steps, orig.collisions, orig.stop_called),
+            (re.num_steps, re.collisions, re.stop_called)
+        ));
     }
     if diffs.is_empty() {
         Ok(())
@@ -279,7 +292,7 @@ pub fn replay(o: &ReplayOptions, shadow: Option<AgentBuilder>) -> Result<ReplayR
     video.keep_frames = Some(o.stills.iter().map(|(k, _)| if *k == u32::MAX { last } else { *k }).collect());
     let interrupt = AtomicBool::new(false);
     let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed: rec.seed, interrupt: &interrupt };
-        let re = run_episode_with(&mut world, &mut agent, &run, Some(&mut video as &mut dyn FrameSink)).ok_or("interrupted")?;
+    let re = run_episode_with(&mut world, &mut agent, &run, Some(&mut video as &mut dyn FrameSink)).ok_or("interrupted")?;
     let divergence = divergence.and_then(|h| h.lock().unwrap_or_else(|e| e.into_inner()).clone());
     if video.frames() == 0 {
         return Err(format!("{}: the episode has no frames ({:?}: {})", rec.key, rec.outcome, rec.error.as_deref().unwrap_or("")));
@@ -333,7 +346,11 @@ mod tests {
         let mut a = shadow(Box::new(ForwardAgent), &[f, l, f, l]);
         assert_eq!(run(&mut a, 4), vec![Ok(f), Ok(l), Ok(f), Ok(l)]);
         assert_eq!(a.divergence, Some(Divergence { step: 1, recorded: l, agent: Ok(f) }));
-        assert!(a.divergence.as_ref().unwrap().to_string().contains("step 1: the agent chose move_forward where the run recorded turn_left"), "{}", a.divergence.unwrap());
+        assert!(
+            a.divergence.as_ref().unwrap().to_string().contains("step 1: the agent chose move_forward where the run recorded turn_left"),
+            "{}",
+            a.divergence.unwrap()
+        );
         // Past the record: the replay's error, as when the original agent failed there.
         let mut a = shadow(Box::new(ForwardAgent), &[f]);
         let r = run(&mut a, 2);

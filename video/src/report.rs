@@ -86,7 +86,14 @@ pub fn plot_sr_spl(recs: &[EpisodeRecord]) -> Canvas {
     };
     let mut rows = vec![row("overall".into(), aggregate(recs.iter()))];
     rows.extend(by.into_iter().map(|(k, v)| row(k.to_string(), aggregate(v.into_iter()))));
-    hbars(&format!("SR / SPL per category, % ({} episodes)", recs.len()), &rows, 100.0, &|t| format!("{t:.0}%"), &[0.0, 25.0, 50.0, 75.0, 100.0], &[(SR, "SR"), (SPL, "SPL")])
+    hbars(
+        &format!("SR / SPL per category, % ({} episodes)", recs.len()),
+        &rows,
+        100.0,
+        &|t| format!("{t:.0}%"),
+        &[0.0, 25.0, 50.0, 75.0, 100.0],
+        &[(SR, "SR"), (SPL, "SPL")],
+    )
 }
 
 /// Episode counts per outcome and, for failed episodes, failure reason (the record's `failure_reason`), as
@@ -97,9 +104,7 @@ pub fn outcome_rows(recs: &[EpisodeRecord]) -> Vec<(String, Outcome, usize)> {
         let reason = if r.outcome == Outcome::Success { None } else { r.failure_mode.map(|m| m.as_str()) };
         *by.entry((r.outcome, reason)).or_default() += 1;
     }
-    by.into_iter()
-        .map(|((o, reason), n)| (reason.map_or_else(|| outcome_name(o), |why| format!("{}: {why}", outcome_name(o))), o, n))
-        .collect()
+    by.into_iter().map(|((o, reason), n)| (reason.map_or_else(|| outcome_name(o), |why| format!("{}: {why}", outcome_name(o))), o, n)).collect()
 }
 
 /// Episode counts per outcome and failure reason ([`outcome_rows`]), bars coloured by outcome.
@@ -110,7 +115,8 @@ pub fn plot_outcomes(recs: &[EpisodeRecord]) -> Canvas {
     let max = (most / step).ceil() * step;
     let ticks: Vec<f64> = (0..).map(|k| k as f64 * step).take_while(|t| *t <= max + 1e-9).collect();
     let total = recs.len().max(1) as f64;
-    let rows: Vec<_> = by.iter().map(|(label, o, n)| (label.clone(), vec![(*n as f64, outcome_colour(*o), format!("{n} ({:.0}%)", 100.0 * *n as f64 / total))])).collect();
+    let rows: Vec<_> =
+        by.iter().map(|(label, o, n)| (label.clone(), vec![(*n as f64, outcome_colour(*o), format!("{n} ({:.0}%)", 100.0 * *n as f64 / total))])).collect();
     hbars(&format!("Episode outcomes / failure reasons ({} episodes)", recs.len()), &rows, max, &|t| format!("{t:.0}"), &ticks, &[])
 }
 
@@ -131,7 +137,11 @@ pub fn plot_success_vs_distance(recs: &[EpisodeRecord]) -> Canvas {
     let xmax = nbins as f64 * bin;
     let (left, top, pw, ph) = (90i32, 80i32, 760i32, 400i32);
     let mut c = Canvas::new((left + pw + 40) as u32, (top + ph + 80) as u32, BG);
-    let title = format!("Success vs geodesic start distance ({} episodes{})", pts.len(), if unreachable > 0 { format!(", {unreachable} unreachable left out") } else { String::new() });
+    let title = format!(
+        "Success vs geodesic start distance ({} episodes{})",
+        pts.len(),
+        if unreachable > 0 { format!(", {unreachable} unreachable left out") } else { String::new() }
+    );
     c.text(20, 20, &title, TS, INK);
     let xp = |d: f64| left + (d / xmax * pw as f64).round() as i32;
     let yp = |v: f64| top + ph - (v * ph as f64).round() as i32;

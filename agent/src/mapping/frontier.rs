@@ -217,7 +217,13 @@ pub fn split_pca(cells: Vec<u32>, size: usize, max_r: f32, out: &mut Vec<Vec<u32
     let tr = srr + scc;
     let det = srr * scc - src * src;
     let l1 = tr / 2.0 + ((tr * tr / 4.0 - det).max(0.0)).sqrt();
-    let (er, ec) = if src.abs() > 1e-12 { (l1 - scc, src) } else if srr >= scc { (1.0, 0.0) } else { (0.0, 1.0) };
+    let (er, ec) = if src.abs() > 1e-12 {
+        (l1 - scc, src)
+    } else if srr >= scc {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
     let (mut a, mut b) = (Vec::new(), Vec::new());
     for &i in &cells {
         let (dr, dc) = ((i / s) as f64 - mr, (i % s) as f64 - mc);
@@ -255,11 +261,14 @@ mod tests {
     }
 
     fn sorted_cluster_cells(f: &Frontiers) -> Vec<Vec<u32>> {
-        let mut v: Vec<Vec<u32>> = f.clusters().map(|c| {
-            let mut x = c.cells.clone();
-            x.sort();
-            x
-        }).collect();
+        let mut v: Vec<Vec<u32>> = f
+            .clusters()
+            .map(|c| {
+                let mut x = c.cells.clone();
+                x.sort();
+                x
+            })
+            .collect();
         v.sort();
         v
     }

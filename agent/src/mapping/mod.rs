@@ -15,9 +15,9 @@
 pub mod frontier;
 
 use crate::config::MapConfig;
-use glam::{Quat, Vec2, Vec3};
 use api::AgentPose;
 use api::SensorSpec;
+use glam::{Quat, Vec2, Vec3};
 
 /// An inclusive cell rectangle (rows `r0..=r1`, columns `c0..=c1`); empty when `r0 > r1`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -57,10 +57,18 @@ impl CellBox {
         r >= self.r0 && r <= self.r1 && c >= self.c0 && c <= self.c1
     }
     pub fn rows(&self) -> usize {
-        if self.is_empty() { 0 } else { (self.r1 - self.r0 + 1) as usize }
+        if self.is_empty() {
+            0
+        } else {
+            (self.r1 - self.r0 + 1) as usize
+        }
     }
     pub fn cols(&self) -> usize {
-        if self.is_empty() { 0 } else { (self.c1 - self.c0 + 1) as usize }
+        if self.is_empty() {
+            0
+        } else {
+            (self.c1 - self.c0 + 1) as usize
+        }
     }
 }
 
@@ -324,7 +332,16 @@ impl SemanticMap {
 
     /// Project the pixels of a detection mask (pixel indices) with valid depth into the map: bump the
     /// category's semantic channel (if mapped) and return the episode-frame points (x, z) of every `step`-th pixel.
-    pub fn integrate_detection(&mut self, mask: &[u32], category: &str, depth: &[f32], sensor: &SensorSpec, pose: &AgentPose, cfg: &MapConfig, step: usize) -> Vec<Vec2> {
+    pub fn integrate_detection(
+        &mut self,
+        mask: &[u32],
+        category: &str,
+        depth: &[f32],
+        sensor: &SensorSpec,
+        pose: &AgentPose,
+        cfg: &MapConfig,
+        step: usize,
+    ) -> Vec<Vec2> {
         let k = sensor.intrinsics();
         let (cam, rot) = camera_pose(pose, sensor);
         let w = sensor.width as usize;
@@ -368,7 +385,7 @@ mod tests {
         for v in 0..h {
             for u in 0..w {
                 let ray = k.unproject(u as f32 + 0.5, v as f32 + 0.5, 1.0); // planar depth 1
-                // Floor hit: height cam_h + ray.y·t = 0 → t = cam_h / −ray.y (planar depth t).
+                                                                            // Floor hit: height cam_h + ray.y·t = 0 → t = cam_h / −ray.y (planar depth t).
                 let t_floor = if ray.y < 0.0 { cam_h / -ray.y } else { f32::INFINITY };
                 let t = t_floor.min(wall_dist);
                 d[v * w + u] = t.clamp(sensor.min_depth_m, sensor.max_depth_m);

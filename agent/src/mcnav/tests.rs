@@ -30,7 +30,9 @@ fn mcnav_runs_episodes_in_the_bundled_flat() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/synthetic_flat/synthetic_flat.obj");
     let mut w = crate::testing::TestWorld::new(sim::scene::load(&path).unwrap(), 320, 240);
     let vlm = crate::vlm::build(&crate::vlm::VlmConfig::default()).unwrap();
-    for (task, cat, text) in [(TaskKind::On, "bed", None), (TaskKind::Tn, "sofa", Some("a grey sofa in the living room next to a table")), (TaskKind::On, "tv_monitor", None)] {
+    for (task, cat, text) in
+        [(TaskKind::On, "bed", None), (TaskKind::Tn, "sofa", Some("a grey sofa in the living room next to a table")), (TaskKind::On, "tv_monitor", None)]
+    {
         let start = Vec3::new(2.5, 0.0, 3.5);
         let ep = w.episode(task, start, 1.0, cat, None, None);
         let (rec, agent) = w.run_text(Mcnav::new(McnavConfig::default(), vlm.clone()).unwrap(), &ep, task, 400, 3, text);
@@ -38,14 +40,28 @@ fn mcnav_runs_episodes_in_the_bundled_flat() {
         let end = w.world.sim.state.position;
         let events = rec.events.clone();
         let kinds: BTreeSet<&str> = events.iter().filter_map(|e| e["event"].as_str()).collect();
-        let dist = w.world.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| {
-            let c = (i.aabb.min + i.aabb.max) * 0.5;
-            ((c.x - end.x).powi(2) + (c.z - end.z).powi(2)).sqrt()
-        }).fold(f32::INFINITY, f32::min);
+        let dist = w
+            .world
+            .sim
+            .scene
+            .semantics
+            .instances
+            .iter()
+            .filter(|i| i.category == cat)
+            .map(|i| {
+                let c = (i.aabb.min + i.aabb.max) * 0.5;
+                ((c.x - end.x).powi(2) + (c.z - end.z).powi(2)).sqrt()
+            })
+            .fold(f32::INFINITY, f32::min);
         let mut ms = agent.memory_ms.clone();
         ms.sort_by(f64::total_cmp);
-        eprintln!("{task:?} {cat}: {} steps, stop {:?}, {dist:.2} m from the nearest centre, nodes {}, events {kinds:?}, memory ms median {:.3}",
-            actions.len(), actions.chars().last(), agent.cognitive_map().nodes().count(), ms.get(ms.len() / 2).copied().unwrap_or(0.0));
+        eprintln!(
+            "{task:?} {cat}: {} steps, stop {:?}, {dist:.2} m from the nearest centre, nodes {}, events {kinds:?}, memory ms median {:.3}",
+            actions.len(),
+            actions.chars().last(),
+            agent.cognitive_map().nodes().count(),
+            ms.get(ms.len() / 2).copied().unwrap_or(0.0)
+        );
         assert!(kinds.contains("memory_init"));
         assert!(agent.cognitive_map().nodes().count() > 0);
         assert!(rec.error.is_none(), "{:?}", rec.error);

@@ -6,9 +6,9 @@
 use super::synth::{detections, look_at, render, SynthBox};
 use super::{s_spa, select, CognitiveMap, MemoryConfig, Scored, SelectParams};
 use crate::vlm::VlmImage;
-use glam::Vec3;
 use api::RgbImage;
 use api::SensorSpec;
+use glam::Vec3;
 use std::time::Instant;
 
 #[derive(Clone, Debug)]
@@ -21,7 +21,12 @@ pub struct MemoryBenchResult {
 }
 
 fn room() -> Vec<SynthBox> {
-    let b = |id: u32, c: &str, x: f32, z: f32, sx: f32, sy: f32, sz: f32| SynthBox { id, category: c.into(), min: Vec3::new(x - sx / 2.0, 0.0, z - sz / 2.0), max: Vec3::new(x + sx / 2.0, sy, z + sz / 2.0) };
+    let b = |id: u32, c: &str, x: f32, z: f32, sx: f32, sy: f32, sz: f32| SynthBox {
+        id,
+        category: c.into(),
+        min: Vec3::new(x - sx / 2.0, 0.0, z - sz / 2.0),
+        max: Vec3::new(x + sx / 2.0, sy, z + sz / 2.0),
+    };
     vec![
         b(1, "chair", -1.0, -3.0, 0.5, 0.9, 0.5),
         b(2, "chair", 0.0, -3.0, 0.5, 0.9, 0.5),
@@ -55,7 +60,9 @@ pub fn bench_memory(steps: usize) -> MemoryBenchResult {
         let dets = detections(&boxes, &ids, sensor.width, 60, 0.8);
         let t = Instant::now();
         map.update(&dets, &depth, &sensor, &pose, k as u32, &mut || img.clone());
-        let rev = || map.by_category("chair").map(|n| Scored { node: n.id, score: (0.5 + 0.5 + s_spa(&map.neighbour_categories(n.id, 1.5), &c_llm)) / 3.0 }).collect();
+        let rev = || {
+            map.by_category("chair").map(|n| Scored { node: n.id, score: (0.5 + 0.5 + s_spa(&map.neighbour_categories(n.id, 1.5), &c_llm)) / 3.0 }).collect()
+        };
         let ree = || map.nodes().filter(|n| c_llm.contains(&n.category)).map(|n| Scored { node: n.id, score: 0.4 }).collect();
         std::hint::black_box(select(params, rev, ree));
         times.push(t.elapsed().as_secs_f64() * 1e3);

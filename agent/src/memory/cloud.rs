@@ -8,9 +8,9 @@
 //! size and the workspace avoids the extra dependency.)
 
 use crate::mapping::camera_pose;
-use glam::Vec3;
 use api::AgentPose;
 use api::SensorSpec;
+use glam::Vec3;
 use std::collections::HashMap;
 
 pub type VoxelKey = (i32, i32, i32);

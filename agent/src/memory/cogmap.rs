@@ -17,10 +17,10 @@ use super::cloud::{largest_cluster, mask_points, voxel_downsample, voxel_key, Vo
 use super::MemoryConfig;
 use crate::perception::Detection;
 use crate::vlm::{norm_name, VlmImage};
-use glam::{Vec2, Vec3};
-use serde::Serialize;
 use api::AgentPose;
 use api::SensorSpec;
+use glam::{Vec2, Vec3};
+use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet, HashSet};
 
 /// One stored view of an object.
@@ -148,7 +148,15 @@ impl CognitiveMap {
     }
 
     /// Fuse one frame's detections. `image` is called at most once, when some object keeps this frame as a view.
-    pub fn update(&mut self, dets: &[Detection], depth: &[f32], sensor: &SensorSpec, pose: &AgentPose, step: u32, image: &mut dyn FnMut() -> VlmImage) -> UpdateReport {
+    pub fn update(
+        &mut self,
+        dets: &[Detection],
+        depth: &[f32],
+        sensor: &SensorSpec,
+        pose: &AgentPose,
+        step: u32,
+        image: &mut dyn FnMut() -> VlmImage,
+    ) -> UpdateReport {
         let mut rep = UpdateReport::default();
         let img_px = (sensor.width as f32 * sensor.height as f32).max(1.0);
         let mut frame_img: Option<VlmImage> = None;

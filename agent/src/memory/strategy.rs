@@ -109,7 +109,9 @@ pub fn select(p: SelectParams, rev: impl FnOnce() -> Vec<Scored>, ree: impl FnOn
 pub enum BlState {
     Clear,
     /// After `fail_limit` consecutive failed re-validations; `top_quality` is the node's best view quality then.
-    Temporary { top_quality: f32 },
+    Temporary {
+        top_quality: f32,
+    },
     Permanent,
 }
 
@@ -224,10 +226,14 @@ mod tests {
     #[test]
     fn algorithm1_revalidation_when_goal_node_scores_above_tau_rev() {
         let mut asked_ree = false;
-        let (s, rev, _) = select(P, || vec![sc(1, 0.6), sc(2, 0.8)], || {
-            asked_ree = true;
-            vec![sc(5, 0.9)]
-        });
+        let (s, rev, _) = select(
+            P,
+            || vec![sc(1, 0.6), sc(2, 0.8)],
+            || {
+                asked_ree = true;
+                vec![sc(5, 0.9)]
+            },
+        );
         assert_eq!(s, Strategy::Revalidation { node: 2, l_rev: 0.8 });
         assert_eq!(rev.len(), 2);
         assert!(!asked_ree, "re-exploration is not scored when re-validation is chosen");

@@ -4,9 +4,9 @@
 
 use crate::mapping::camera_pose;
 use crate::perception::Detection;
-use glam::Vec3;
 use api::AgentPose;
 use api::SensorSpec;
+use glam::Vec3;
 
 #[derive(Clone, Debug)]
 pub struct SynthBox {

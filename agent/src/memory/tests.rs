@@ -3,9 +3,9 @@
 use super::synth::{detections, look_at, render, SynthBox};
 use super::*;
 use crate::vlm::VlmImage;
-use glam::{Vec2, Vec3};
 use api::RgbImage;
 use api::SensorSpec;
+use glam::{Vec2, Vec3};
 use std::collections::BTreeSet;
 
 fn sensor() -> SensorSpec {

@@ -18,17 +18,8 @@ pub const INPUT: usize = 416;
 const BINS: usize = 11;
 
 /// COCO-80 (zero-based) → project category. Other classes are ignored.
-pub const COCO_TO_PROJECT: &[(usize, &str)] = &[
-    (56, "chair"),
-    (57, "sofa"),
-    (58, "plant"),
-    (59, "bed"),
-    (60, "table"),
-    (61, "toilet"),
-    (62, "tv_monitor"),
-    (71, "sink"),
-    (72, "refrigerator"),
-];
+pub const COCO_TO_PROJECT: &[(usize, &str)] =
+    &[(56, "chair"), (57, "sofa"), (58, "plant"), (59, "bed"), (60, "table"), (61, "toilet"), (62, "tv_monitor"), (71, "sink"), (72, "refrigerator")];
 
 type Model = std::sync::Arc<TypedRunnableModel>;
 
@@ -68,7 +59,11 @@ fn iou(a: &RawBox, b: &RawBox) -> f32 {
     let ih = (a.y1.min(b.y1) - a.y0.max(b.y0)).max(0.0);
     let inter = iw * ih;
     let ua = (a.x1 - a.x0) * (a.y1 - a.y0) + (b.x1 - b.x0) * (b.y1 - b.y0) - inter;
-    if ua > 0.0 { inter / ua } else { 0.0 }
+    if ua > 0.0 {
+        inter / ua
+    } else {
+        0.0
+    }
 }
 
 /// Greedy NMS within each class (boxes sorted by score, highest kept).

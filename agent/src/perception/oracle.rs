@@ -6,10 +6,10 @@
 use super::{erode, mask_from_box, mask_median_depth, Detection, Detector};
 use crate::config::OracleNoise;
 use crate::mapping::camera_pose;
+use api::{AgentError, Observation, OracleView};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use api::{AgentError, Observation, OracleView};
 use std::collections::BTreeMap;
 
 pub struct OracleDetector {
@@ -89,7 +89,10 @@ impl Detector for OracleDetector {
 
     fn detect(&mut self, obs: &Observation, oracle: Option<&OracleView>, vocabulary: &[String]) -> Result<Vec<Detection>, AgentError> {
         let oracle = oracle.ok_or_else(|| {
-            AgentError("perception 'oracle' needs the runner's oracle view: set oracle.perception = true in the profile, or use agent.perception.kind = nanodet".into())
+            AgentError(
+                "perception 'oracle' needs the runner's oracle view: set oracle.perception = true in the profile, or use agent.perception.kind = nanodet"
+                    .into(),
+            )
         })?;
         let (w, h) = (obs.width, obs.height);
         let ids = oracle.instance_ids;
@@ -190,8 +193,8 @@ impl Detector for OracleDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use api::{AgentPose, OracleView, VisibleInstance};
     use api::SensorSpec;
+    use api::{AgentPose, OracleView, VisibleInstance};
 
     /// A 64×48 view: a chair (id 1) as a 16×16 block whose depth is `d`, background (wall, id 2) at 4.9 m.
     fn view(d: f32) -> (SensorSpec, Vec<u8>, Vec<f32>, Vec<u32>, Vec<VisibleInstance>) {
@@ -206,7 +209,15 @@ mod tests {
         }
         // The chair's AABB projects to about its visible block (a cube facing the camera, 0.5 m at distance d).
         let half = 8.0 / sensor.intrinsics().fx * d;
-        let inst = |id: u32, cat: &str, min: Vec3, max: Vec3| VisibleInstance { id, category: cat.into(), room: None, aabb_min: min, aabb_max: max, attributes: Default::default(), pixels: ids.iter().filter(|&&i| i == id).count() as u32 };
+        let inst = |id: u32, cat: &str, min: Vec3, max: Vec3| VisibleInstance {
+            id,
+            category: cat.into(),
+            room: None,
+            aabb_min: min,
+            aabb_max: max,
+            attributes: Default::default(),
+            pixels: ids.iter().filter(|&&i| i == id).count() as u32,
+        };
         let cam_y = 0.88;
         let instances = vec![
             inst(1, "chair", Vec3::new(-half, cam_y - half, -d - 2.0 * half), Vec3::new(half, cam_y + half, -d)),
@@ -230,16 +241,7 @@ mod tests {
 
     fn detect_rate(cfg: &OracleNoise, d: f32, trials: u64) -> (f32, Vec<Detection>) {
         let (sensor, rgb, depth, ids, instances) = view(d);
-        let obs = Observation {
-            step: 0,
-            sensor: &sensor,
-            width: 64,
-            height: 48,
-            rgb: &rgb,
-            depth: &depth,
-            pose: AgentPose::default(),
-            collided: false,
-        };
+        let obs = Observation { step: 0, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose: AgentPose::default(), collided: false };
         let oracle = OracleView { scene: "test", width: 64, height: 48, instance_ids: &ids, visible: &instances };
         let vocab = vec!["chair".to_string(), "sofa".to_string(), "bed".to_string()];
         let mut det = OracleDetector::new(cfg.clone());
@@ -258,7 +260,15 @@ mod tests {
 
     #[test]
     fn noise_free_config_reports_the_exact_mask() {
-        let cfg = OracleNoise { p_detect_near: 1.0, occlusion_weight: 0.0, p_confusion: 0.0, p_false_positive: 0.0, mask_erosion_px: 0, min_pixels: 10, ..Default::default() };
+        let cfg = OracleNoise {
+            p_detect_near: 1.0,
+            occlusion_weight: 0.0,
+            p_confusion: 0.0,
+            p_false_positive: 0.0,
+            mask_erosion_px: 0,
+            min_pixels: 10,
+            ..Default::default()
+        };
         let (rate, dets) = detect_rate(&cfg, 1.0, 5);
         assert_eq!(rate, 1.0);
         assert_eq!(dets.len(), 1);

@@ -274,7 +274,9 @@ impl Fmm {
                 }
             };
             #[cfg(not(target_arch = "x86_64"))]
-            unsafe { update_all_portable::<SECOND>(acc, tent, pw, q, cp, n_cand) };
+            unsafe {
+                update_all_portable::<SECOND>(acc, tent, pw, q, cp, n_cand)
+            };
             // Take the next non-empty bucket whole.
             let q = &mut self.queue;
             if q.queued == 0 {
@@ -364,11 +366,19 @@ unsafe fn update_all_portable<const SECOND: bool>(acc: *const f32, tent: *mut f3
             let cmax = if c1 > c2 { c1 } else { c2 };
             // The 2-D solution where causal (NaN, for disc < 0, fails the comparison), else the 1-D one.
             let t2d = if t2d >= cmax { t2d } else { BIG };
-            if t2d < one_d { t2d } else { one_d }
+            if t2d < one_d {
+                t2d
+            } else {
+                one_d
+            }
         } else {
             let lo = if c1 < c2 { c1 } else { c2 };
             let t2d = 0.5 * (c1 + c2 + (2.0 - d * d).sqrt());
-            if d * d < 1.0 { t2d } else { lo + 1.0 }
+            if d * d < 1.0 {
+                t2d
+            } else {
+                lo + 1.0
+            }
         };
         let t = *tent.add(j);
         *tent.add(j) = if t_new < t { t_new } else { t };
@@ -394,12 +404,7 @@ unsafe fn update_all_sse2<const SECOND: bool>(acc: *const f32, tent: *mut f32, p
     }
     let k = |j: usize| *acc.add(j);
     let gather = |j: &[usize; 4], off: isize| {
-        _mm_set_ps(
-            k(j[3].wrapping_add_signed(off)),
-            k(j[2].wrapping_add_signed(off)),
-            k(j[1].wrapping_add_signed(off)),
-            k(j[0].wrapping_add_signed(off)),
-        )
+        _mm_set_ps(k(j[3].wrapping_add_signed(off)), k(j[2].wrapping_add_signed(off)), k(j[1].wrapping_add_signed(off)), k(j[0].wrapping_add_signed(off)))
     };
     let sel = |m: __m128, a: __m128, b: __m128| _mm_or_ps(_mm_and_ps(m, a), _mm_andnot_ps(m, b));
     let one = _mm_set1_ps(1.0);

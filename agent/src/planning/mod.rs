@@ -14,16 +14,20 @@ pub mod fmm;
 
 use crate::config::PlannerConfig;
 use crate::mapping::{CellBox, SemanticMap};
-use fmm::{Fmm, StopAt};
-use glam::Vec2;
 use api::Action;
 use api::AgentPose;
+use fmm::{Fmm, StopAt};
+use glam::Vec2;
 
 /// Wrap an angle into (−π, π].
 pub fn wrap_angle(a: f32) -> f32 {
     use std::f32::consts::{PI, TAU};
     let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI { w + TAU } else { w }
+    if w <= -PI {
+        w + TAU
+    } else {
+        w
+    }
 }
 
 /// The heading (yaw, CCW from −Z) of a horizontal direction `(dx, dz)`.
@@ -213,7 +217,11 @@ impl Planner {
             .iter()
             .map(|&t| {
                 let (r, c) = (t as i32 / s, t as i32 % s);
-                if w.contains(r, c) { field[(r - w.r0) as usize * w.cols() + (c - w.c0) as usize] * self.res } else { f32::INFINITY }
+                if w.contains(r, c) {
+                    field[(r - w.r0) as usize * w.cols() + (c - w.c0) as usize] * self.res
+                } else {
+                    f32::INFINITY
+                }
             })
             .collect()
     }

@@ -29,7 +29,15 @@ fn corridor() -> (Scene, Aabb) {
     ];
     let mut s = scene_from(meshes, &[[0.6, 0.6, 0.6, 1.0], [0.85, 0.8, 0.7, 1.0], [0.7, 0.2, 0.2, 1.0]]);
     s.semantics = SemanticScene {
-        instances: vec![Instance { id: 1, category: "chair".into(), raw_category: "chair".into(), name: "chair_1".into(), region: None, aabb: chair, attributes: Default::default() }],
+        instances: vec![Instance {
+            id: 1,
+            category: "chair".into(),
+            raw_category: "chair".into(),
+            name: "chair_1".into(),
+            region: None,
+            aabb: chair,
+            attributes: Default::default(),
+        }],
         regions: vec![],
     };
     (s, chair)
@@ -72,7 +80,15 @@ fn exploration_ends_when_no_frontier_is_left() {
     scene.meshes.pop();
     scene.semantics.instances.clear();
     // A goal the agent cannot see: a point behind the far wall's corner of the corridor (no chair instance).
-    scene.semantics.instances.push(Instance { id: 9, category: "chair".into(), raw_category: "chair".into(), name: "hidden".into(), region: None, aabb: Aabb { min: Vec3::new(-0.1, 0.0, 0.9), max: Vec3::new(0.1, 0.1, 1.1) }, attributes: Default::default() });
+    scene.semantics.instances.push(Instance {
+        id: 9,
+        category: "chair".into(),
+        raw_category: "chair".into(),
+        name: "hidden".into(),
+        region: None,
+        aabb: Aabb { min: Vec3::new(-0.1, 0.0, 0.9), max: Vec3::new(0.1, 0.1, 1.1) },
+        attributes: Default::default(),
+    });
     let mut w = TestWorld::new(scene, 320, 240);
     let ep = w.episode(TaskKind::On, Vec3::ZERO, 0.0, "chair", None, None);
     let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 300, 0);
@@ -160,7 +176,16 @@ fn objectnav_in_the_bundled_flat() {
             let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 500, n);
             let actions = actions_of(&rec);
             let end = w.world.sim.state.position;
-            let dist = w.world.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
+            let dist = w
+                .world
+                .sim
+                .scene
+                .semantics
+                .instances
+                .iter()
+                .filter(|i| i.category == cat)
+                .map(|i| aabb_distance_2d(&i.aabb, end))
+                .fold(f32::INFINITY, f32::min);
             let stop = rec.events.iter().find(|e| e["event"] == "stop").map(|e| e["reason"].clone());
             let success = actions.last() == Some(&Action::Stop) && dist < 1.0;
             eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, stop {stop:?}, success {success}, failure mode {:?}", actions.len(), rec.failure_mode);
@@ -232,7 +257,16 @@ fn nanodet_finds_objects_in_a_sweet_home_3d_home() {
             let p = Vec3::new(c.x + r * th.cos(), 0.0, c.z + r * th.sin());
             let yaw = crate::planning::yaw_of(c.x - p.x, c.z - p.z);
             let (rgb, depth, ids) = w.observe(p, yaw);
-            let obs = Observation { step: 0, sensor: &w.profile.sensor, width: 640, height: 480, rgb: &rgb, depth: &depth, pose: Default::default(), collided: false };
+            let obs = Observation {
+                step: 0,
+                sensor: &w.profile.sensor,
+                width: 640,
+                height: 480,
+                rgb: &rgb,
+                depth: &depth,
+                pose: Default::default(),
+                collided: false,
+            };
             let px = ids.iter().filter(|&&v| v == id).count();
             if (px as f32) > 0.015 * ids.len() as f32 {
                 views += 1;
@@ -278,7 +312,16 @@ fn objectnav_in_a_sweet_home_3d_home() {
             let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 500, n as u64);
             let actions = actions_of(&rec);
             let end = w.world.sim.state.position;
-            let dist = w.world.sim.scene.semantics.instances.iter().filter(|i| i.category == cat).map(|i| aabb_distance_2d(&i.aabb, end)).fold(f32::INFINITY, f32::min);
+            let dist = w
+                .world
+                .sim
+                .scene
+                .semantics
+                .instances
+                .iter()
+                .filter(|i| i.category == cat)
+                .map(|i| aabb_distance_2d(&i.aabb, end))
+                .fold(f32::INFINITY, f32::min);
             let events = rec.events.clone();
             let stop = events.iter().find(|e| e["event"] == "stop").map(|e| (e["reason"].clone(), e["detail"]["candidate"].clone()));
             let seen = events.iter().any(|e| e["event"] == "goal_seen");

@@ -72,16 +72,24 @@ pub fn run_check_image(vlm: &dyn Vlm, img: VlmImage) -> CheckReport {
     for &kind in PromptKind::ALL {
         let views = vec![img.clone()];
         match kind {
-            PromptKind::GoalRoom => run(kind, &mut || j(vlm.ask(&GoalRoomRequest { category: "chair".into(), image: Some(img.clone()), text: None, rooms: rooms.clone() }, &ctx))),
+            PromptKind::GoalRoom => {
+                run(kind, &mut || j(vlm.ask(&GoalRoomRequest { category: "chair".into(), image: Some(img.clone()), text: None, rooms: rooms.clone() }, &ctx)))
+            }
             PromptKind::ObservationRoom => run(kind, &mut || j(vlm.ask(&ObservationRoomRequest { image: img.clone(), rooms: rooms.clone() }, &ctx))),
+            PromptKind::TargetCategory => run(kind, &mut || j(vlm.ask(&TargetCategoryRequest { image: Some(img.clone()), text: None, categories: cands.clone() }, &ctx))),
             PromptKind::InstanceVerification => {
-                run(kind, &mut || j(vlm.ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: img.clone(), observation: img.clone() }, &ctx)))
+                run(
+                    kind,
+                    &mut || j(vlm.ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: img.clone(), observation: img.clone() }, &ctx)),
+                )
             }
             PromptKind::DoubleCheck => run(kind, &mut || j(vlm.ask(&DoubleCheckRequest { goal: goal.clone(), observation: img.clone() }, &ctx))),
             PromptKind::ObjectDetection => {
                 run(kind, &mut || j(vlm.ask(&ObjectDetectionRequest { image: img.clone(), candidates: cands.clone(), target: "chair".into() }, &ctx)))
             }
-            PromptKind::KeyLandmarks => run(kind, &mut || j(vlm.ask(&KeyLandmarksRequest { image: img.clone(), target: Some("chair".into()), vocabulary: None }, &ctx))),
+            PromptKind::KeyLandmarks => {
+                run(kind, &mut || j(vlm.ask(&KeyLandmarksRequest { image: img.clone(), target: Some("chair".into()), vocabulary: None }, &ctx)))
+            }
             PromptKind::AttributeExtraction => {
                 run(kind, &mut || j(vlm.ask(&AttributeExtractionRequest { target: "chair".into(), image: Some(img.clone()), text: None }, &ctx)))
             }
@@ -95,7 +103,9 @@ pub fn run_check_image(vlm: &dyn Vlm, img: VlmImage) -> CheckReport {
             PromptKind::Reexploration => {
                 run(kind, &mut || j(vlm.ask(&ReexplorationRequest { goal: goal.clone(), anchor_category: "table".into(), views: views.clone() }, &ctx)))
             }
-            PromptKind::CooccurringObjects => run(kind, &mut || j(vlm.ask(&CooccurringObjectsRequest { category: "bed".into(), max_objects: 5, vocabulary: None }, &ctx))),
+            PromptKind::CooccurringObjects => {
+                run(kind, &mut || j(vlm.ask(&CooccurringObjectsRequest { category: "bed".into(), max_objects: 5, vocabulary: None }, &ctx)))
+            }
             PromptKind::DescriptionObjects => {
                 run(kind, &mut || j(vlm.ask(&DescriptionObjectsRequest { category: "chair".into(), text: text.into(), vocabulary: None }, &ctx)))
             }

@@ -38,9 +38,9 @@ mod tests;
 pub use prompts::*;
 pub use stats::{KindSummary, StatsSnapshot};
 
+use api::{OracleImage, OracleView, RgbImage};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
-use api::{OracleImage, OracleView, RgbImage};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -73,7 +73,12 @@ impl VlmImage {
         }
         if let Some(o) = &self.oracle {
             if o.instance_ids.len() != n {
-                return Err(VlmError::InvalidRequest(format!("oracle view has {} instance ids for a {}×{} image", o.instance_ids.len(), self.rgb.width, self.rgb.height)));
+                return Err(VlmError::InvalidRequest(format!(
+                    "oracle view has {} instance ids for a {}×{} image",
+                    o.instance_ids.len(),
+                    self.rgb.width,
+                    self.rgb.height
+                )));
             }
         }
         Ok(())

@@ -152,7 +152,10 @@ impl Drop for Permit<'_> {
 #[derive(Clone, Debug)]
 pub enum Turn<'a> {
     /// The prompt: text, then the images (data URLs) in order.
-    User { text: &'a str, image_urls: &'a [String] },
+    User {
+        text: &'a str,
+        image_urls: &'a [String],
+    },
     Assistant(&'a str),
     /// A follow-up (the repair message).
     UserText(&'a str),
@@ -205,7 +208,11 @@ pub struct OpenAiClient {
 
 impl std::fmt::Debug for OpenAiClient {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OpenAiClient").field("endpoint", &self.endpoint).field("model", &self.cfg.model).field("api_key", &self.api_key.as_ref().map(|_| "***")).finish()
+        f.debug_struct("OpenAiClient")
+            .field("endpoint", &self.endpoint)
+            .field("model", &self.cfg.model)
+            .field("api_key", &self.api_key.as_ref().map(|_| "***"))
+            .finish()
     }
 }
 
@@ -394,8 +401,11 @@ fn server_message(body: &str) -> String {
 
 /// `choices[0].message.content` (a string, or a list of `{"type": "text", "text": …}` parts).
 fn completion_text(body: &str) -> Result<String, VlmError> {
-    let v: Value = serde_json::from_str(body).map_err(|e| VlmError::Protocol(format!("response is not JSON ({e}): {}", body.chars().take(120).collect::<String>())))?;
-    let msg = v.pointer("/choices/0/message").ok_or_else(|| VlmError::Protocol(format!("no choices[0].message in {}", body.chars().take(160).collect::<String>())))?;
+    let v: Value =
+        serde_json::from_str(body).map_err(|e| VlmError::Protocol(format!("response is not JSON ({e}): {}", body.chars().take(120).collect::<String>())))?;
+    let msg = v
+        .pointer("/choices/0/message")
+        .ok_or_else(|| VlmError::Protocol(format!("no choices[0].message in {}", body.chars().take(160).collect::<String>())))?;
     match msg.get("content") {
         Some(Value::String(s)) => Ok(s.clone()),
         Some(Value::Array(parts)) => Ok(parts.iter().filter_map(|p| p.get("text").and_then(|t| t.as_str())).collect::<Vec<_>>().join("")),
@@ -414,10 +424,13 @@ pub fn data_url(img: &api::RgbImage, format: ImageFormat) -> Result<String, VlmE
     use image::ImageEncoder;
     let mut buf = Vec::new();
     let (mime, res) = match format {
-        ImageFormat::Png => ("image/png", image::codecs::png::PngEncoder::new(&mut buf).write_image(&img.rgb, img.width, img.height, image::ExtendedColorType::Rgb8)),
-        ImageFormat::Jpeg => {
-            ("image/jpeg", image::codecs::jpeg::JpegEncoder::new_with_quality(&mut buf, 90).write_image(&img.rgb, img.width, img.height, image::ExtendedColorType::Rgb8))
+        ImageFormat::Png => {
+            ("image/png", image::codecs::png::PngEncoder::new(&mut buf).write_image(&img.rgb, img.width, img.height, image::ExtendedColorType::Rgb8))
         }
+        ImageFormat::Jpeg => (
+            "image/jpeg",
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut buf, 90).write_image(&img.rgb, img.width, img.height, image::ExtendedColorType::Rgb8),
+        ),
     };
     res.map_err(|e| VlmError::InvalidRequest(format!("cannot encode a {}×{} image: {e}", img.width, img.height)))?;
     Ok(format!("data:{mime};base64,{}", base64::engine::general_purpose::STANDARD.encode(&buf)))
@@ -442,7 +455,10 @@ mod unit {
 
     #[test]
     fn vlm_api_key_never_in_debug() {
-        let c = OpenAiClient { api_key: Some(Secret("sk-very-secret".into())), ..OpenAiClient::new(OpenAiConfig { model: "m".into(), ..Default::default() }).unwrap() };
+        let c = OpenAiClient {
+            api_key: Some(Secret("sk-very-secret".into())),
+            ..OpenAiClient::new(OpenAiConfig { model: "m".into(), ..Default::default() }).unwrap()
+        };
         assert!(!format!("{c:?}").contains("sk-very-secret"));
     }
 }

@@ -27,6 +27,7 @@
 //! |---|---|
 //! | goal_room | goal image: the target's room; text: a listed room the text names; else P(category in room) from the priors, normalised over the listed rooms; + N(0, σ), with `room_error` a wrong room first |
 //! | observation_room | room of the visible instances (by pixels); with `room_error` another listed room |
+//! | target_category | goal image: the target's category; description: the first listed category it names |
 //! | instance_verification | the goal image's target visible in the view → true w.p. `tp_rate`; another instance of its category → w.p. `fp_rate` + (`tp_rate` − `fp_rate`)·½·(attribute agreement); else `fp_rate_other` |
 //! | double_check | candidate of G's category: score s = 0.6·intrinsic match + 0.4·extrinsic match of G's text against what the view shows; confidence 0.2 + 0.7·s + N(0, σ), match iff ≥ 0.5; no candidate: match w.p. `fp_rate_other` |
 //! | object_detection | candidates of a visible category, each missed w.p. `detection_miss`; others added w.p. `fp_rate_other` |
@@ -195,7 +196,8 @@ impl OracleVlm {
     /// given), else the largest.
     fn target<'a>(&self, img: &'a VlmImage, category: Option<&str>) -> Option<&'a VisibleInstance> {
         let o = img.oracle.as_ref()?;
-        let ok = |v: &VisibleInstance| !is_background(&v.category) && !structural(&v.category) && category.is_none_or(|c| c.is_empty() || same_name(&v.category, c));
+        let ok =
+            |v: &VisibleInstance| !is_background(&v.category) && !structural(&v.category) && category.is_none_or(|c| c.is_empty() || same_name(&v.category, c));
         let centre = o.instance_ids.get((o.height / 2 * o.width + o.width / 2) as usize).copied().unwrap_or(0);
         o.visible.iter().find(|v| v.id == centre && ok(v)).or_else(|| o.visible.iter().filter(|v| ok(v)).max_by_key(|v| (v.pixels, std::cmp::Reverse(v.id))))
     }
@@ -216,7 +218,8 @@ impl OracleVlm {
         let vals: Vec<BTreeSet<String>> = cand.attributes.values().map(|v| words(v)).filter(|v| !v.is_empty()).collect();
         // Attribute words: common colours and materials, and every value a visible instance has. The text
         // "names an attribute" only if it names one of those.
-        let known: BTreeSet<String> = ATTRIBUTE_WORDS.iter().map(|w| w.to_string()).chain(vis.iter().flat_map(|(v, _)| v.attributes.values().flat_map(|x| words(x)))).collect();
+        let known: BTreeSet<String> =
+            ATTRIBUTE_WORDS.iter().map(|w| w.to_string()).chain(vis.iter().flat_map(|(v, _)| v.attributes.values().flat_map(|x| words(x)))).collect();
         if vals.is_empty() || !w.iter().any(|x| known.contains(x)) {
             return 0.5;
         }
@@ -243,7 +246,15 @@ impl OracleVlm {
         hit as f64 / named as f64
     }
 
-    fn similarity(&self, rng: &mut ChaCha8Rng, imgs: &[&VlmImage], category: &str, intrinsic: Option<&str>, extrinsic: Option<&str>, anchor: Option<Vec3>) -> Result<String, VlmError> {
+    fn similarity(
+        &self,
+        rng: &mut ChaCha8Rng,
+        imgs: &[&VlmImage],
+        category: &str,
+        intrinsic: Option<&str>,
+        extrinsic: Option<&str>,
+        anchor: Option<Vec3>,
+    ) -> Result<String, VlmError> {
         Self::need_oracle(imgs)?;
         let vis = self.visible(imgs);
         let priors = self.priors_for(imgs);
@@ -340,6 +351,17 @@ impl OracleVlm {
                 }
                 serde_json::Value::Array(list).to_string()
             }
+            Request::TargetCategory(r) => {
+                let found = match (&r.image, &r.text) {
+                    (Some(img), _) => {
+                        Self::need_oracle(&[img])?;
+                        self.target(img, None).and_then(|t| match_allowed(&t.category, &r.categories)).cloned()
+                    }
+                    (None, Some(t)) => super::prompts::first_named(t, &r.categories),
+                    (None, None) => None,
+                };
+                found.ok_or_else(|| VlmError::Unanswerable("the goal names none of the listed categories".into()))?
+            }
             Request::ObservationRoom(r) => {
                 Self::need_oracle(&[&r.image])?;
                 let mut by_room: BTreeMap<&String, u32> = BTreeMap::new();
@@ -360,7 +382,8 @@ impl OracleVlm {
             }
             Request::InstanceVerification(r) => {
                 Self::need_oracle(&[&r.goal_image, &r.observation])?;
-                let target = self.target(&r.goal_image, Some(&r.category)).ok_or_else(|| VlmError::Unanswerable("the goal image shows no target instance".into()))?;
+                let target =
+                    self.target(&r.goal_image, Some(&r.category)).ok_or_else(|| VlmError::Unanswerable("the goal image shows no target instance".into()))?;
                 let vis = self.visible(&[&r.observation]);
                 let p = if vis.iter().any(|(v, _)| v.id == target.id) {
                     c.tp_rate
@@ -429,7 +452,13 @@ impl OracleVlm {
                             parts.push(format!("in the {room}"));
                         }
                     }
-                    let mut near: Vec<String> = self.visible(&[img]).iter().map(|(v, _)| *v).filter(|v| v.id != g.id && !is_background(&v.category) && !structural(&v.category)).map(|v| v.category.replace('_', " ")).collect();
+                    let mut near: Vec<String> = self
+                        .visible(&[img])
+                        .iter()
+                        .map(|(v, _)| *v)
+                        .filter(|v| v.id != g.id && !is_background(&v.category) && !structural(&v.category))
+                        .map(|v| v.category.replace('_', " "))
+                        .collect();
                     dedup(&mut near);
                     let near = drop_some(&mut rng, near, c.attribute_dropout, false);
                     if !near.is_empty() {
@@ -499,9 +528,9 @@ impl Vlm for OracleVlm {
 
 /// Colour and material words a reader recognises as attributes in a goal description.
 const ATTRIBUTE_WORDS: &[&str] = &[
-    "red", "green", "blue", "yellow", "white", "black", "grey", "gray", "brown", "beige", "orange", "pink", "purple", "silver", "gold",
-    "golden", "cream", "dark", "light", "wood", "wooden", "metal", "metallic", "fabric", "leather", "glass", "plastic", "stone", "marble",
-    "velvet", "wicker", "steel", "chrome", "ceramic", "cotton",
+    "red", "green", "blue", "yellow", "white", "black", "grey", "gray", "brown", "beige", "orange", "pink", "purple", "silver", "gold", "golden", "cream",
+    "dark", "light", "wood", "wooden", "metal", "metallic", "fabric", "leather", "glass", "plastic", "stone", "marble", "velvet", "wicker", "steel", "chrome",
+    "ceramic", "cotton",
 ];
 
 /// Building elements, never a goal, landmark or context object.

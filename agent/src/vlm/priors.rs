@@ -97,7 +97,8 @@ impl Priors {
     pub fn cooccurring(&self, category: &str, allowed: Option<&[String]>) -> Vec<String> {
         let c = norm_name(category);
         let Some(m) = self.pair_rooms.get(&c) else { return Vec::new() };
-        let mut v: Vec<(&String, u32)> = m.iter().map(|(k, n)| (k, *n)).filter(|(k, _)| allowed.is_none_or(|a| a.iter().any(|x| norm_name(x) == **k))).collect();
+        let mut v: Vec<(&String, u32)> =
+            m.iter().map(|(k, n)| (k, *n)).filter(|(k, _)| allowed.is_none_or(|a| a.iter().any(|x| norm_name(x) == **k))).collect();
         v.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
         v.into_iter().map(|(k, _)| k.clone()).collect()
     }

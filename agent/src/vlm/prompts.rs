@@ -27,11 +27,24 @@ use serde_json::{Map, Value};
 use std::fmt;
 
 /// The rooms offered when the caller has no list of its own (UniGoal's list plus hallway).
-pub const DEFAULT_ROOMS: &[&str] =
-    &["bedroom", "living room", "bathroom", "kitchen", "dining room", "office room", "gym", "lounge", "laundry room", "hallway"];
+pub const DEFAULT_ROOMS: &[&str] = &["bedroom", "living room", "bathroom", "kitchen", "dining room", "office room", "gym", "lounge", "laundry room", "hallway"];
 
 pub fn default_rooms() -> Vec<String> {
     DEFAULT_ROOMS.iter().map(|s| s.to_string()).collect()
+}
+
+/// The first of `names` a text mentions (earliest position; `_` read as a space, plural `s`/`es` accepted).
+pub fn first_named(text: &str, names: &[String]) -> Option<String> {
+    let hay = format!(" {} ", norm_name(&text.replace(|ch: char| !ch.is_alphanumeric() && ch != '_' && ch != '-', " ")));
+    names
+        .iter()
+        .filter_map(|n| {
+            let k = norm_name(n);
+            let pos = [format!(" {k} "), format!(" {k}s "), format!(" {k}es ")].iter().filter_map(|p| hay.find(p.as_str())).min()?;
+            Some((pos, n.clone()))
+        })
+        .min()
+        .map(|(_, n)| n)
 }
 
 /// Generic background items that are never landmarks or co-occurring objects.
@@ -178,6 +191,8 @@ prompt_kinds! {
     GoalRoom = "goal_room": GoalRoomRequest => GoalRoomAnswer,
     /// Observation Room Recognition.
     ObservationRoom = "observation_room": ObservationRoomRequest => ObservationRoomAnswer,
+    /// The goal's category from its image (IIN) or description (TN): `c` of G = {c, a_int, a_ext}.
+    TargetCategory = "target_category": TargetCategoryRequest => TargetCategoryAnswer,
     /// Instance Verification (goal image vs current view).
     InstanceVerification = "instance_verification": InstanceVerificationRequest => MatchAnswer,
     /// VLM double check of §4.5 (current view vs G).
@@ -220,6 +235,7 @@ impl std::str::FromStr for PromptKind {
 
 mod tpl {
     pub const GOAL_ROOM: &str = include_str!("prompts/goal_room.txt");
+    pub const TARGET_CATEGORY: &str = include_str!("prompts/target_category.txt");
     pub const GOAL_IMAGE: &str = include_str!("prompts/goal_image.txt");
     pub const GOAL_TEXT: &str = include_str!("prompts/goal_text.txt");
     pub const GOAL_CATEGORY: &str = include_str!("prompts/goal_category.txt");
@@ -392,12 +408,9 @@ fn text_value(v: &Value) -> Option<String> {
     match v {
         Value::String(s) => Some(s.trim().to_string()),
         Value::Array(a) => Some(a.iter().filter_map(text_value).filter(|s| !s.is_empty()).collect::<Vec<_>>().join("; ")),
-        Value::Object(o) => Some(
-            o.iter()
-                .filter_map(|(k, v)| text_value(v).filter(|s| !s.is_empty()).map(|s| format!("{k}: {s}")))
-                .collect::<Vec<_>>()
-                .join("; "),
-        ),
+        Value::Object(o) => {
+            Some(o.iter().filter_map(|(k, v)| text_value(v).filter(|s| !s.is_empty()).map(|s| format!("{k}: {s}"))).collect::<Vec<_>>().join("; "))
+        }
         Value::Number(n) => Some(n.to_string()),
         Value::Bool(b) => Some(b.to_string()),
         Value::Null => None,
@@ -471,6 +484,13 @@ impl GoalRoomAnswer {
 pub struct ObservationRoomAnswer {
     /// A room from the allowed list; `None` only in the fallback (unknown room).
     pub room: Option<String>,
+}
+
+/// The goal's category.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TargetCategoryAnswer {
+    /// A name from the allowed list; `None` only in the fallback (the agent then uses its detector).
+    pub category: Option<String>,
 }
 
 /// Instance verification and double check.
@@ -593,6 +613,66 @@ impl GoalRoomRequest {
     }
 }
 
+/// One name from `allowed` in an answer: JSON (`{"<key>": …}` for one of `keys`, `["…"]`, `[{"<key>": …}]`), a
+/// bare name (first line, code fences dropped), or prose naming exactly one allowed name (the longest name wins
+/// over one it contains, e.g. "living room" over "room"; two different names are ambiguous).
+fn parse_one_of(text: &str, allowed: &[String], keys: &[&str]) -> Result<String, ParseError> {
+    let t = text.trim();
+    if t.is_empty() {
+        return Err(ParseError::Empty);
+    }
+    if let Some(v) = json::extract(t, Want::Any) {
+        let name = match &v {
+            Value::Object(o) => field(o, keys).and_then(|v| v.as_str()).map(str::to_string),
+            Value::Array(a) => a.first().and_then(|x| x.as_str().map(str::to_string).or_else(|| x.as_object().and_then(|o| field(o, keys)).and_then(|v| v.as_str()).map(str::to_string))),
+            _ => None,
+        };
+        if let Some(n) = name {
+            return match_allowed(&n, allowed).cloned().ok_or(ParseError::NotAllowed(n));
+        }
+    }
+    let unfenced = t.trim_matches('`').trim();
+    let first_line = unfenced.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
+    if let Some(r) = match_allowed(first_line, allowed).or_else(|| match_allowed(unfenced, allowed)) {
+        return Ok(r.clone());
+    }
+    let hay = format!(" {} ", norm_name(&t.replace(|c: char| !c.is_alphanumeric() && c != '_' && c != '-', " ")));
+    let mut found: Vec<&String> = allowed.iter().filter(|r| hay.contains(&format!(" {} ", norm_name(r)))).collect();
+    found.sort_by_key(|r| std::cmp::Reverse(norm_name(r).len()));
+    let longest: Vec<&String> = found.iter().copied().filter(|r| !found.iter().any(|o| o != r && norm_name(o).contains(&norm_name(r)))).collect();
+    match longest.as_slice() {
+        [one] => Ok((*one).clone()),
+        _ => Err(ParseError::NotAllowed(first_line.chars().take(60).collect())),
+    }
+}
+
+/// The goal's category from its goal image (IIN) or description (TN), one of `categories`. **Fallback**:
+/// `category: None` (the agent then runs its detector on the goal image, or reads the description itself).
+#[derive(Clone, Debug)]
+pub struct TargetCategoryRequest {
+    pub image: Option<VlmImage>,
+    pub text: Option<String>,
+    pub categories: Vec<String>,
+}
+
+impl TargetCategoryRequest {
+    fn render_prompt(&self) -> Result<Rendered<'_>, VlmError> {
+        need_nonempty("category list", &self.categories)?;
+        let (goal, images) = match (&self.image, &self.text) {
+            (Some(img), _) => ("The image shows the navigation target, the object at its centre.".to_string(), check_images([img])?),
+            (None, Some(t)) => (format!("The navigation target is described as: \"{t}\""), Vec::new()),
+            (None, None) => return Err(VlmError::InvalidRequest("target category needs a goal image or a description".into())),
+        };
+        Ok(Rendered { text: fill(tpl::TARGET_CATEGORY, &[("goal", &goal), ("categories", &self.categories.join(", "))]), images, format: AnswerFormat::Text })
+    }
+    fn parse_answer(&self, text: &str) -> Result<TargetCategoryAnswer, ParseError> {
+        parse_one_of(text, &self.categories, &["category", "object", "answer", "target"]).map(|c| TargetCategoryAnswer { category: Some(c) })
+    }
+    fn fallback_answer(&self) -> TargetCategoryAnswer {
+        TargetCategoryAnswer { category: None }
+    }
+}
+
 /// Observation Room Recognition: the single room of the current view (a bare room name, or JSON `{"room": …}`).
 /// **Fallback**: `room: None` (unknown).
 #[derive(Clone, Debug)]
@@ -611,36 +691,7 @@ impl ObservationRoomRequest {
         })
     }
     fn parse_answer(&self, text: &str) -> Result<ObservationRoomAnswer, ParseError> {
-        let t = text.trim();
-        if t.is_empty() {
-            return Err(ParseError::Empty);
-        }
-        // JSON forms: {"room": "kitchen"} or ["kitchen"] or [{"room": …}].
-        if let Some(v) = json::extract(t, Want::Any) {
-            let name = match &v {
-                Value::Object(o) => field(o, &["room", "room_type", "answer"]).and_then(|v| v.as_str()).map(str::to_string),
-                Value::Array(a) => a.first().and_then(|x| x.as_str().map(str::to_string).or_else(|| x.as_object().and_then(|o| field(o, &["room"])).and_then(|v| v.as_str()).map(str::to_string))),
-                _ => None,
-            };
-            if let Some(n) = name {
-                return match_allowed(&n, &self.rooms).map(|r| ObservationRoomAnswer { room: Some(r.clone()) }).ok_or(ParseError::NotAllowed(n));
-            }
-        }
-        let unfenced = t.trim_matches('`').trim();
-        let first_line = unfenced.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
-        if let Some(r) = match_allowed(first_line, &self.rooms).or_else(|| match_allowed(unfenced, &self.rooms)) {
-            return Ok(ObservationRoomAnswer { room: Some(r.clone()) });
-        }
-        // Prose: the single listed room named in it (the longest name wins over one it contains, e.g.
-        // "living room" over "room"); two different rooms are ambiguous.
-        let hay = format!(" {} ", norm_name(&t.replace(|c: char| !c.is_alphanumeric() && c != '_' && c != '-', " ")));
-        let mut found: Vec<&String> = self.rooms.iter().filter(|r| hay.contains(&format!(" {} ", norm_name(r)))).collect();
-        found.sort_by_key(|r| std::cmp::Reverse(norm_name(r).len()));
-        let longest: Vec<&String> = found.iter().copied().filter(|r| !found.iter().any(|o| o != r && norm_name(o).contains(&norm_name(r)))).collect();
-        match longest.as_slice() {
-            [one] => Ok(ObservationRoomAnswer { room: Some((*one).clone()) }),
-            _ => Err(ParseError::NotAllowed(first_line.chars().take(60).collect())),
-        }
+        parse_one_of(text, &self.rooms, &["room", "room_type", "answer"]).map(|room| ObservationRoomAnswer { room: Some(room) })
     }
     fn fallback_answer(&self) -> ObservationRoomAnswer {
         ObservationRoomAnswer { room: None }
@@ -828,10 +879,7 @@ impl CandidateSimilarityRequest {
             return Err(VlmError::InvalidRequest("candidate similarity needs at least one view".into()));
         }
         Ok(Rendered {
-            text: fill(
-                tpl::CANDIDATE_SIMILARITY,
-                &[("goal_text", &self.goal_text), ("category", &self.category), ("n_views", &self.views.len().to_string())],
-            ),
+            text: fill(tpl::CANDIDATE_SIMILARITY, &[("goal_text", &self.goal_text), ("category", &self.category), ("n_views", &self.views.len().to_string())]),
             images: check_images(&self.views)?,
             format: AnswerFormat::Json,
         })
@@ -986,10 +1034,7 @@ impl DescriptionObjectsRequest {
     fn render_prompt(&self) -> Result<Rendered<'_>, VlmError> {
         need_nonempty("description", std::slice::from_ref(&self.text))?;
         Ok(Rendered {
-            text: fill(
-                tpl::DESCRIPTION_OBJECTS,
-                &[("category", &self.category), ("text", &self.text), ("vocabulary", &vocabulary_line(&self.vocabulary))],
-            ),
+            text: fill(tpl::DESCRIPTION_OBJECTS, &[("category", &self.category), ("text", &self.text), ("vocabulary", &vocabulary_line(&self.vocabulary))]),
             images: vec![],
             format: AnswerFormat::Json,
         })

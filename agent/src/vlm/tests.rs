@@ -6,8 +6,8 @@ use super::chat::{ChatOptions, ChatVlm};
 use super::openai::{Limiter, OpenAiClient, OpenAiConfig};
 use super::oracle::{OracleConfig, OracleVlm};
 use super::*;
-use serde_json::{json, Value};
 use api::VisibleInstance;
+use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -210,7 +210,9 @@ fn vlm_client_good_answer_and_request_shape() {
 #[test]
 fn vlm_client_prose_and_code_fences() {
     let srv = TestServer::start(|_, _| {
-        Reply::content("Let me look at the candidate.\n```json\n{\"s_int\": 0.35, \"s_ext\": 0.9, \"reason\": \"context matches {mostly}\"}\n```\nI hope this helps!")
+        Reply::content(
+            "Let me look at the candidate.\n```json\n{\"s_int\": 0.35, \"s_ext\": 0.9, \"reason\": \"context matches {mostly}\"}\n```\nI hope this helps!",
+        )
     });
     let vlm = client_vlm(test_cfg(&srv.url()), None, false);
     let a = vlm.ask(&reval_request(), &NO_CTX).unwrap();
@@ -246,7 +248,8 @@ fn vlm_client_out_of_range_scores_rejected_then_repaired() {
         other => panic!("{other:?}"),
     }
     // Out of range once, then corrected after the repair turn.
-    let srv = TestServer::start(|i, _| if i == 0 { Reply::content(r#"{"likelihood": 1.7}"#) } else { Reply::content(r#"{"likelihood": 0.7, "reason": "ok"}"#) });
+    let srv =
+        TestServer::start(|i, _| if i == 0 { Reply::content(r#"{"likelihood": 1.7}"#) } else { Reply::content(r#"{"likelihood": 0.7, "reason": "ok"}"#) });
     let vlm = client_vlm(test_cfg(&srv.url()), None, false);
     let req = ReexplorationRequest { goal: Goal::category("bed"), anchor_category: "nightstand".into(), views: vec![VlmImage::new(image(8, 8, 2))] };
     assert_eq!(vlm.ask(&req, &NO_CTX).unwrap().likelihood, 0.7);
@@ -255,7 +258,10 @@ fn vlm_client_out_of_range_scores_rejected_then_repaired() {
 
 #[test]
 fn vlm_client_http_500_then_success() {
-    let srv = TestServer::start(|i, _| if i == 0 { Reply::status(500, r#"{"error": {"message": "engine overloaded"}}"#) } else { Reply::content(r#"{"is_match": true}"#) });
+    let srv =
+        TestServer::start(
+            |i, _| if i == 0 { Reply::status(500, r#"{"error": {"message": "engine overloaded"}}"#) } else { Reply::content(r#"{"is_match": true}"#) },
+        );
     let vlm = client_vlm(test_cfg(&srv.url()), None, false);
     let req = InstanceVerificationRequest { category: "bed".into(), goal_image: VlmImage::new(image(8, 8, 1)), observation: VlmImage::new(image(8, 8, 2)) };
     assert!(vlm.ask(&req, &NO_CTX).unwrap().is_match);
@@ -367,7 +373,11 @@ fn cache_round(vlm: &dyn Vlm) -> Vec<Value> {
 }
 
 fn answer_by_prompt(_: usize, body: &Value) -> Reply {
-    let text = body.pointer("/messages/0/content/0/text").and_then(|t| t.as_str()).or_else(|| body.pointer("/messages/0/content").and_then(|t| t.as_str())).unwrap_or("");
+    let text = body
+        .pointer("/messages/0/content/0/text")
+        .and_then(|t| t.as_str())
+        .or_else(|| body.pointer("/messages/0/content").and_then(|t| t.as_str()))
+        .unwrap_or("");
     if text.contains("single most likely room") {
         Reply::content("Bedroom.")
     } else if text.contains("assess a candidate") {
@@ -375,9 +385,11 @@ fn answer_by_prompt(_: usize, body: &Value) -> Reply {
     } else if text.contains("Candidate objects") {
         Reply::content(r#"{"objects": ["chair", "sofa", "unicorn"]}"#)
     } else {
-        Reply::content(r#"```json
+        Reply::content(
+            r#"```json
 {"objects": ["nightstand", "lamp", "wall", "wardrobe"]}
-```"#)
+```"#,
+        )
     }
 }
 
@@ -421,7 +433,15 @@ fn vlm_cache_rerun_without_server_is_identical() {
 fn vis(id: u32, category: &str, room: &str, min: [f32; 3], max: [f32; 3], color: &str) -> VisibleInstance {
     let mut attributes = BTreeMap::new();
     attributes.insert("color".to_string(), color.to_string());
-    VisibleInstance { id, category: category.into(), room: Some(room.into()), attributes, aabb_min: Vec3::from_array(min), aabb_max: Vec3::from_array(max), pixels: 0 }
+    VisibleInstance {
+        id,
+        category: category.into(),
+        room: Some(room.into()),
+        attributes,
+        aabb_min: Vec3::from_array(min),
+        aabb_max: Vec3::from_array(max),
+        pixels: 0,
+    }
 }
 
 /// Brown chair 1 by brown table 3 in the living room; red chair 2; white bed 4 and nightstand 5 in the bedroom.
@@ -463,7 +483,8 @@ fn view(ids: &[u32], seed: u8) -> VlmImage {
 /// Priors in which chairs share rooms with tables and beds with nightstands.
 fn priors() -> priors::PriorSet {
     use priors::RoomContents;
-    let r = |scene: &str, room: &str, c: &[&str]| RoomContents { scene: scene.into(), room: room.into(), categories: c.iter().map(|x| x.to_string()).collect() };
+    let r =
+        |scene: &str, room: &str, c: &[&str]| RoomContents { scene: scene.into(), room: room.into(), categories: c.iter().map(|x| x.to_string()).collect() };
     priors::PriorSet::from_rooms(&[
         r("a", "living room", &["chair", "table", "sofa"]),
         r("a", "bedroom", &["bed", "nightstand"]),
@@ -518,8 +539,18 @@ fn vlm_oracle_verification_rates() {
     // Configured rates are the rates: a perfect oracle.
     let perfect = oracle(OracleConfig { tp_rate: 1.0, fp_rate: 0.0, ..cfg });
     for s in 0..50 {
-        assert!(perfect.ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[1], s) }, &ctx).unwrap().is_match);
-        assert!(!perfect.ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[2], s) }, &ctx).unwrap().is_match);
+        assert!(
+            perfect
+                .ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[1], s) }, &ctx)
+                .unwrap()
+                .is_match
+        );
+        assert!(
+            !perfect
+                .ask(&InstanceVerificationRequest { category: "chair".into(), goal_image: goal_img.clone(), observation: view(&[2], s) }, &ctx)
+                .unwrap()
+                .is_match
+        );
     }
 }
 
@@ -564,13 +595,18 @@ fn vlm_oracle_answers_every_prompt_and_is_deterministic() {
     assert!(room.room.is_some());
     let det = vlm.ask(&ObjectDetectionRequest { image: v.clone(), candidates: vec!["table".into(), "bed".into()], target: "chair".into() }, &ctx).unwrap();
     assert!(det.objects.contains(&"chair".to_string()));
-    let perfect = oracle(OracleConfig { score_noise: 0.0, attribute_dropout: 0.0, detection_miss: 0.0, fp_rate_other: 0.0, room_error: 0.0, ..Default::default() });
+    let perfect =
+        oracle(OracleConfig { score_noise: 0.0, attribute_dropout: 0.0, detection_miss: 0.0, fp_rate_other: 0.0, room_error: 0.0, ..Default::default() });
     let det = perfect.ask(&ObjectDetectionRequest { image: v.clone(), candidates: vec!["table".into(), "bed".into()], target: "chair".into() }, &ctx).unwrap();
     assert_eq!(det.objects, vec!["table".to_string(), "chair".to_string()]);
     assert_eq!(perfect.ask(&ObservationRoomRequest { image: v.clone(), rooms: default_rooms() }, &ctx).unwrap().room.as_deref(), Some("living room"));
     // The goal image's target is the instance under its centre (chair 1); its neighbours come from the image.
     let attrs = perfect.ask(&AttributeExtractionRequest { target: "chair".into(), image: Some(v.clone()), text: None }, &ctx).unwrap();
     assert!(attrs.intrinsic.contains("brown") && attrs.extrinsic.contains("living room") && attrs.extrinsic.contains("table"), "{attrs:?}");
+    let tc = perfect.ask(&TargetCategoryRequest { image: Some(v.clone()), text: None, categories: vec!["table".into(), "chair".into()] }, &ctx).unwrap();
+    assert_eq!(tc.category.as_deref(), Some("chair"), "the instance under the goal image's centre");
+    let tc = perfect.ask(&TargetCategoryRequest { image: None, text: Some("The table by the brown chair.".into()), categories: vec!["chair".into(), "table".into()] }, &ctx).unwrap();
+    assert_eq!(tc.category.as_deref(), Some("table"), "the first category the description names");
     let lm = perfect.ask(&KeyLandmarksRequest { image: v.clone(), target: Some("chair".into()), vocabulary: None }, &ctx).unwrap();
     assert_eq!(lm.objects, vec!["table".to_string()]);
     // Co-occurrence and the goal room come from the priors, not from any scene's layout.
@@ -607,7 +643,12 @@ fn vlm_oracle_answers_the_same_whatever_the_goal_does_out_of_view() {
     let scene_with_goal_at = |goal: Aabb| -> Scene {
         let chair = Aabb { min: Vec3::new(-0.3, 0.0, -3.0), max: Vec3::new(0.3, 0.9, -2.4) };
         let table = Aabb { min: Vec3::new(0.5, 0.0, -3.2), max: Vec3::new(1.5, 0.75, -2.4) };
-        let meshes = vec![floor_quad(-8.0, -8.0, 8.0, 8.0, 0.0, 0), box_mesh(chair.min, chair.max, 1, 1), box_mesh(table.min, table.max, 2, 3), box_mesh(goal.min, goal.max, 1, 2)];
+        let meshes = vec![
+            floor_quad(-8.0, -8.0, 8.0, 8.0, 0.0, 0),
+            box_mesh(chair.min, chair.max, 1, 1),
+            box_mesh(table.min, table.max, 2, 3),
+            box_mesh(goal.min, goal.max, 1, 2),
+        ];
         let mut s = scene_from(meshes, &[[0.6, 0.6, 0.6, 1.0], [0.5, 0.3, 0.2, 1.0], [0.4, 0.25, 0.1, 1.0]]);
         let inst = |id: u32, cat: &str, aabb: Aabb, color: &str| Instance {
             id,
@@ -651,26 +692,60 @@ fn vlm_templates_fill_every_placeholder() {
     let g = Goal { category: "bed".into(), intrinsic: Some("white".into()), extrinsic: None };
     let rooms = default_rooms();
     let texts: Vec<(PromptKind, String, usize)> = vec![
-        (PromptKind::GoalRoom, GoalRoomRequest { category: "bed".into(), image: Some(img.clone()), text: None, rooms: rooms.clone() }.render().unwrap().text, 1),
-        (PromptKind::GoalRoom, GoalRoomRequest { category: "bed".into(), image: None, text: Some("a white bed".into()), rooms: rooms.clone() }.render().unwrap().text, 0),
+        (
+            PromptKind::GoalRoom,
+            GoalRoomRequest { category: "bed".into(), image: Some(img.clone()), text: None, rooms: rooms.clone() }.render().unwrap().text,
+            1,
+        ),
+        (
+            PromptKind::GoalRoom,
+            GoalRoomRequest { category: "bed".into(), image: None, text: Some("a white bed".into()), rooms: rooms.clone() }.render().unwrap().text,
+            0,
+        ),
         (PromptKind::ObservationRoom, ObservationRoomRequest { image: img.clone(), rooms: rooms.clone() }.render().unwrap().text, 1),
-        (PromptKind::InstanceVerification, InstanceVerificationRequest { category: "bed".into(), goal_image: img.clone(), observation: img.clone() }.render().unwrap().text, 2),
+        (PromptKind::TargetCategory, TargetCategoryRequest { image: Some(img.clone()), text: None, categories: vec!["bed".into()] }.render().unwrap().text, 1),
+        (PromptKind::TargetCategory, TargetCategoryRequest { image: None, text: Some("a white bed".into()), categories: vec!["bed".into()] }.render().unwrap().text, 0),
+        (
+            PromptKind::InstanceVerification,
+            InstanceVerificationRequest { category: "bed".into(), goal_image: img.clone(), observation: img.clone() }.render().unwrap().text,
+            2,
+        ),
         (PromptKind::DoubleCheck, DoubleCheckRequest { goal: g.clone(), observation: img.clone() }.render().unwrap().text, 1),
-        (PromptKind::ObjectDetection, ObjectDetectionRequest { image: img.clone(), candidates: vec!["bed".into()], target: "bed".into() }.render().unwrap().text, 1),
+        (
+            PromptKind::ObjectDetection,
+            ObjectDetectionRequest { image: img.clone(), candidates: vec!["bed".into()], target: "bed".into() }.render().unwrap().text,
+            1,
+        ),
         (PromptKind::KeyLandmarks, KeyLandmarksRequest { image: img.clone(), target: None, vocabulary: Some(vec!["lamp".into()]) }.render().unwrap().text, 1),
-        (PromptKind::AttributeExtraction, AttributeExtractionRequest { target: "bed".into(), image: None, text: Some("a white bed".into()) }.render().unwrap().text, 0),
-        (PromptKind::CandidateSimilarity, CandidateSimilarityRequest { goal_text: "a white bed".into(), category: "bed".into(), views: vec![img.clone()] }.render().unwrap().text, 1),
+        (
+            PromptKind::AttributeExtraction,
+            AttributeExtractionRequest { target: "bed".into(), image: None, text: Some("a white bed".into()) }.render().unwrap().text,
+            0,
+        ),
+        (
+            PromptKind::CandidateSimilarity,
+            CandidateSimilarityRequest { goal_text: "a white bed".into(), category: "bed".into(), views: vec![img.clone()] }.render().unwrap().text,
+            1,
+        ),
         (PromptKind::Revalidation, RevalidationRequest { goal: g.clone(), views: vec![img.clone(), img.clone()] }.render().unwrap().text, 2),
         (PromptKind::PresenceInference, PresenceInferenceRequest { goal: g.clone(), context_objects: vec![], views: vec![] }.render().unwrap().text, 0),
-        (PromptKind::Reexploration, ReexplorationRequest { goal: g.clone(), anchor_category: "lamp".into(), views: vec![img.clone()] }.render().unwrap().text, 1),
+        (
+            PromptKind::Reexploration,
+            ReexplorationRequest { goal: g.clone(), anchor_category: "lamp".into(), views: vec![img.clone()] }.render().unwrap().text,
+            1,
+        ),
         (PromptKind::CooccurringObjects, CooccurringObjectsRequest { category: "bed".into(), max_objects: 5, vocabulary: None }.render().unwrap().text, 0),
-        (PromptKind::DescriptionObjects, DescriptionObjectsRequest { category: "bed".into(), text: "a bed by a lamp".into(), vocabulary: None }.render().unwrap().text, 0),
+        (
+            PromptKind::DescriptionObjects,
+            DescriptionObjectsRequest { category: "bed".into(), text: "a bed by a lamp".into(), vocabulary: None }.render().unwrap().text,
+            0,
+        ),
     ];
     for (kind, t, _) in &texts {
         assert!(!t.contains("{{") && !t.contains("}}"), "{kind}: unfilled placeholder in\n{t}");
         assert!(t.len() > 80, "{kind}: {t}");
     }
-    assert!(texts[9].1.contains("The 2 image(s)") && texts[9].1.contains("Extrinsic attributes: not specified"));
+    assert!(texts[11].1.contains("The 2 image(s)") && texts[11].1.contains("Extrinsic attributes: not specified"));
     assert!(texts[0].1.starts_with("You are") && texts[0].1.contains("The first image shows the goal object, a bed"));
     // Every kind is covered.
     for k in PromptKind::ALL {
@@ -746,6 +821,7 @@ fn answer_every_kind(_: usize, body: &Value) -> Reply {
     let table = [
         ("estimate the most likely room types", r#"[{"room": "living room", "probability": 0.8}]"#),
         ("single most likely room", "living room"),
+        ("Which kind of object is the navigation target", "The target is a chair."),
         ("same object instance appears in both", "```json\n{\"is_match\": false}\n```"),
         ("truly present", r#"{"is_match": true, "confidence": 0.77}"#),
         ("Candidate objects", r#"{"objects": ["sofa", "table"]}"#),
@@ -768,9 +844,9 @@ fn vlm_check_every_prompt_over_http() {
     let report = check::run_check(&vlm, image(64, 48, 3));
     assert_eq!(report.passed(), PromptKind::ALL.len(), "{}", report.to_text());
     assert_eq!(srv.requests(), PromptKind::ALL.len());
-    assert!(report.to_text().ends_with("parsed=13/13"));
-    assert_eq!(report.stats.total.calls, 13);
-    assert_eq!(report.stats.per_prompt.len(), 13);
+    assert!(report.to_text().ends_with("parsed=14/14"));
+    assert_eq!(report.stats.total.calls, 14);
+    assert_eq!(report.stats.per_prompt.len(), 14);
 }
 
 #[test]

@@ -148,10 +148,14 @@ impl Dataset {
             check_episode(path, i, &e)?;
             if is_iin || e.goal_object_id.is_some() {
                 let key = e.goal_key().ok_or_else(|| err(path, format!("episode {}: missing field goal_object_id", e.episode_id)))?;
-                let g = raw.goals.as_ref().and_then(|g| g.get(&key)).ok_or_else(|| err(path, format!("episode {}: goal '{key}' not in `goals`", e.episode_id)))?;
+                let g =
+                    raw.goals.as_ref().and_then(|g| g.get(&key)).ok_or_else(|| err(path, format!("episode {}: goal '{key}' not in `goals`", e.episode_id)))?;
                 if let Some(gi) = e.goal_image_id {
                     if gi >= g.image_goals.len() {
-                        return Err(err(path, format!("episode {}: goal_image_id {gi} but goal '{key}' has {} image_goals", e.episode_id, g.image_goals.len())));
+                        return Err(err(
+                            path,
+                            format!("episode {}: goal_image_id {gi} but goal '{key}' has {} image_goals", e.episode_id, g.image_goals.len()),
+                        ));
                     }
                 }
                 e.goals = vec![g.clone()];

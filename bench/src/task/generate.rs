@@ -16,14 +16,14 @@
 use super::episode::{yaw_quat, AgentState, Episode, EpisodeInfo, ImageGoal, ObjectGoal, TextGoal, ViewPoint};
 use super::Dataset;
 use api::TaskKind;
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
 use sim::nav::{DistanceField, NavMesh};
 use sim::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
 use sim::scene::{categories::OBJECTNAV_CATEGORIES, Instance, Scene};
 use sim::sensor::{Pose, SensorSpec};
 use sim::simulator::SimConfig;
-use glam::Vec3;
-use rand::{Rng, SeedableRng};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -73,7 +73,8 @@ pub struct SceneEntry {
 /// Every loadable scene file directly inside the sub-folders of `root` (`root/NAME/NAME.{glb,obj}`).
 pub fn find_scenes(root: &Path) -> Result<Vec<SceneEntry>, String> {
     let mut out = Vec::new();
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root).map_err(|e| format!("{}: {e}", root.display()))?.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
+    let mut dirs: Vec<PathBuf> =
+        std::fs::read_dir(root).map_err(|e| format!("{}: {e}", root.display()))?.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
     dirs.sort();
     for d in dirs {
         let name = d.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
@@ -185,7 +186,7 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
         // Goal objects with view points.
         let mut goals: Vec<(Instance, ObjectGoal)> = Vec::new();
         for inst in &scene.semantics.instances {
-            if !opts.categories.iter().any(|k| *k == inst.category) {
+            if !opts.categories.contains(&inst.category) {
                 continue;
             }
             let vps = c.view_points(inst, opts);
@@ -267,8 +268,10 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
                     .goals
                     .iter()
                     .min_by(|a, b| {
-                        let da = DistanceField::new(&nav, &a.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>()).distance(start);
-                        let db = DistanceField::new(&nav, &b.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>()).distance(start);
+                        let da = DistanceField::new(&nav, &a.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>())
+                            .distance(start);
+                        let db = DistanceField::new(&nav, &b.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>())
+                            .distance(start);
                         da.total_cmp(&db)
                     })
                     .map(|g| g.object_id);

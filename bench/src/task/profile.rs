@@ -3,10 +3,10 @@
 //! `key.path=value` (the value in TOML syntax).
 
 use super::MeasureConfig;
-use sim::body::BodySpec;
 use api::TaskKind;
-use sim::sensor::SensorSpec;
 use serde::{Deserialize, Serialize};
+use sim::body::BodySpec;
+use sim::sensor::SensorSpec;
 
 /// The bundled profiles: (name, TOML text).
 pub const BUNDLED: &[(&str, &str)] = &[

@@ -22,10 +22,7 @@ pub fn furnished_flat(target_triangles: usize, seed: u64) -> Scene {
         ("black", [0.05, 0.05, 0.05, 1.0]),
     ];
     let mut s = Scene { name: "synthetic_flat".into(), ..Default::default() };
-    s.materials = colors
-        .iter()
-        .map(|(n, c)| Material { name: n.to_string(), base_color: *c, base_color_texture: None, double_sided: false })
-        .collect();
+    s.materials = colors.iter().map(|(n, c)| Material { name: n.to_string(), base_color: *c, base_color_texture: None, double_sided: false }).collect();
     let (w, d, h, t) = (10.0f32, 6.0f32, 2.6f32, 0.1f32);
     s.meshes.push(floor_quad(0.0, 0.0, w, d, 0.0, 0));
     // Ceiling: a downward-facing quad (not walkable from above).

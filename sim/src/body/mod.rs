@@ -32,15 +32,7 @@ pub struct BodySpec {
 
 impl Default for BodySpec {
     fn default() -> Self {
-        BodySpec {
-            radius_m: 0.18,
-            height_m: 0.88,
-            max_climb_m: 0.2,
-            forward_step_m: 0.25,
-            turn_deg: 30.0,
-            tilt_deg: 30.0,
-            sliding: false,
-        }
+        BodySpec { radius_m: 0.18, height_m: 0.88, max_climb_m: 0.2, forward_step_m: 0.25, turn_deg: 30.0, tilt_deg: 30.0, sliding: false }
     }
 }
 
@@ -59,11 +51,7 @@ impl BodySpec {
         pos("turn_deg", self.turn_deg, 180.0)?;
         pos("tilt_deg", self.tilt_deg, 90.0)?;
         if !(self.max_climb_m.is_finite() && self.max_climb_m >= 0.0 && self.max_climb_m < self.height_m - 0.04) {
-            return Err(format!(
-                "max_climb_m {} must be in [0, height_m − 0.04) = [0, {})",
-                self.max_climb_m,
-                self.height_m - 0.04
-            ));
+            return Err(format!("max_climb_m {} must be in [0, height_m − 0.04) = [0, {})", self.max_climb_m, self.height_m - 0.04));
         }
         Ok(())
     }
@@ -120,7 +108,11 @@ pub struct BodyState {
 /// Wrap an angle into (−π, π].
 fn wrap_angle(a: f32) -> f32 {
     let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI { w + TAU } else { w }
+    if w <= -PI {
+        w + TAU
+    } else {
+        w
+    }
 }
 
 impl BodyState {

@@ -137,12 +137,7 @@ pub(super) fn from_urdf(path: &Path, camera_link: &str) -> Result<(BodySpec, [f3
 
     let height = ext.z_max - ext.z_min;
     let def = BodySpec::default();
-    let spec = BodySpec {
-        radius_m: ext.r_max as f32,
-        height_m: height as f32,
-        max_climb_m: def.max_climb_m.min(0.5 * height as f32),
-        ..def
-    };
+    let spec = BodySpec { radius_m: ext.r_max as f32, height_m: height as f32, max_climb_m: def.max_climb_m.min(0.5 * height as f32), ..def };
     spec.validate().map_err(|m| err(format!("derived body is unusable: {m}")))?;
     // ROS (x fwd, y left, z up) → Habitat (x right, y up, −z fwd): (−y, z, −x), z measured from the floor contact.
     let p = cam.pos;
@@ -157,11 +152,7 @@ fn add_geometry(ext: &mut Extent, xf: &Xf, g: &urdf_rs::Geometry, base_dir: &Pat
         G::Box { size } => {
             let h = DVec3::new(size[0], size[1], size[2]).abs() * 0.5;
             for i in 0..8 {
-                let s = DVec3::new(
-                    if i & 1 == 0 { -1.0 } else { 1.0 },
-                    if i & 2 == 0 { -1.0 } else { 1.0 },
-                    if i & 4 == 0 { -1.0 } else { 1.0 },
-                );
+                let s = DVec3::new(if i & 1 == 0 { -1.0 } else { 1.0 }, if i & 2 == 0 { -1.0 } else { 1.0 }, if i & 4 == 0 { -1.0 } else { 1.0 });
                 ext.point(xf.point(h * s));
             }
             ext.count += 1;
@@ -243,10 +234,7 @@ fn load_mesh_vertices(file: &Path) -> Result<Vec<DVec3>, String> {
     match ext.as_str() {
         "obj" => {
             let (models, _) = tobj::load_obj(file, &tobj::LoadOptions::default()).map_err(|e| e.to_string())?;
-            Ok(models
-                .iter()
-                .flat_map(|m| m.mesh.positions.chunks_exact(3).map(|p| DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
-                .collect())
+            Ok(models.iter().flat_map(|m| m.mesh.positions.chunks_exact(3).map(|p| DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64))).collect())
         }
         "stl" => {
             let bytes = std::fs::read(file).map_err(|e| e.to_string())?;
@@ -421,7 +409,11 @@ mod tests {
         let e = BodySpec::from_urdf(&p, "a").unwrap_err().to_string();
         assert!(e.contains("two.urdf") && e.contains("root link"), "{e}");
 
-        let p = write(dir.path(), "mesh.urdf", r#"<robot name="x"><link name="a"><collision><geometry><mesh filename="gone.stl"/></geometry></collision></link></robot>"#);
+        let p = write(
+            dir.path(),
+            "mesh.urdf",
+            r#"<robot name="x"><link name="a"><collision><geometry><mesh filename="gone.stl"/></geometry></collision></link></robot>"#,
+        );
         let e = BodySpec::from_urdf(&p, "a").unwrap_err().to_string();
         assert!(e.contains("gone.stl") && e.contains("not found"), "{e}");
     }

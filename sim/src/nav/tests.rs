@@ -71,7 +71,10 @@ fn room_with_obstacle_geodesic_within_one_percent() {
 #[test]
 fn unreachable_is_infinite_and_path_none() {
     // Two rooms separated by a full wall.
-    let nm = bake(&blocks([-1.0, -1.0, 9.0, 5.0], &[[-1.0, -1.0, 9.0, 0.0], [-1.0, 4.0, 9.0, 5.0], [-1.0, 0.0, 0.0, 4.0], [8.0, 0.0, 9.0, 4.0], [3.9, 0.0, 4.1, 4.0]]));
+    let nm = bake(&blocks(
+        [-1.0, -1.0, 9.0, 5.0],
+        &[[-1.0, -1.0, 9.0, 0.0], [-1.0, 4.0, 9.0, 5.0], [-1.0, 0.0, 0.0, 4.0], [8.0, 0.0, 9.0, 4.0], [3.9, 0.0, 4.1, 4.0]],
+    ));
     let (a, b) = (Vec3::new(1.0, 0.0, 2.0), Vec3::new(7.0, 0.0, 2.0));
     assert!(nm.geodesic_distance(a, &[b]).is_infinite());
     assert!(nm.shortest_path(a, &[b]).is_none());
@@ -150,4 +153,3 @@ fn cache_round_trip() {
     let p = (Vec3::new(0.5, 0.0, 0.5), Vec3::new(5.5, 0.0, -4.5));
     assert_eq!(a.geodesic_distance(p.0, &[p.1]), b.geodesic_distance(p.0, &[p.1]));
 }
-

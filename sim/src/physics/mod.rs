@@ -126,10 +126,7 @@ pub struct CollisionWorld {
 
 impl std::fmt::Debug for CollisionWorld {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("CollisionWorld")
-            .field("triangles", &self.mesh.indices().len())
-            .field("dropped_triangles", &self.dropped)
-            .finish()
+        f.debug_struct("CollisionWorld").field("triangles", &self.mesh.indices().len()).field("dropped_triangles", &self.dropped).finish()
     }
 }
 
@@ -459,9 +456,7 @@ pub(crate) mod test_scenes {
 
     /// An axis-aligned closed box (12 triangles).
     pub fn box_mesh(min: Vec3, max: Vec3) -> Mesh {
-        let c = |x: bool, y: bool, z: bool| {
-            [if x { max.x } else { min.x }, if y { max.y } else { min.y }, if z { max.z } else { min.z }]
-        };
+        let c = |x: bool, y: bool, z: bool| [if x { max.x } else { min.x }, if y { max.y } else { min.y }, if z { max.z } else { min.z }];
         let positions = vec![
             c(false, false, false),
             c(true, false, false),
@@ -701,10 +696,7 @@ mod tests {
     #[test]
     fn corner_stops_sliding() {
         // Walls at z = -2 and x = -1; slide into the corner.
-        let w = wall_scene_with(&[
-            (Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0)),
-            (Vec3::new(-1.2, 0.0, -5.0), Vec3::new(-1.0, 2.5, 5.0)),
-        ]);
+        let w = wall_scene_with(&[(Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0)), (Vec3::new(-1.2, 0.0, -5.0), Vec3::new(-1.0, 2.5, 5.0))]);
         let d = Vec3::new(-1.0, 0.0, -1.0).normalize() * 0.25;
         let rs = walk(&w, Vec3::ZERO, d, true, 30);
         let end = rs.last().unwrap().end;
@@ -715,10 +707,7 @@ mod tests {
 
     #[test]
     fn ground_height_overlaps_and_place() {
-        let w = wall_scene_with(&[
-            (Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0)),
-            (Vec3::new(1.0, 0.0, 1.0), Vec3::new(2.0, 0.1, 2.0)),
-        ]);
+        let w = wall_scene_with(&[(Vec3::new(-9.0, 0.0, -2.2), Vec3::new(9.0, 2.5, -2.0)), (Vec3::new(1.0, 0.0, 1.0), Vec3::new(2.0, 0.1, 2.0))]);
         assert!((w.ground_height(0.0, 0.0, 0.0).unwrap()).abs() < 1e-5);
         assert!((w.ground_height(1.5, 1.5, 0.0).unwrap() - 0.1).abs() < 1e-5);
         assert!(w.ground_height(50.0, 0.0, 0.0).is_none());
@@ -747,11 +736,7 @@ mod tests {
         let rs = walk(&w, Vec3::ZERO, FWD, true, 12);
         assert!(rs.last().unwrap().collided);
         // Only degenerate geometry: an error, not a panic.
-        let only_bad = scene(vec![crate::scene::Mesh {
-            positions: vec![[0.0; 3], [0.0; 3], [0.0; 3]],
-            indices: vec![0, 1, 2],
-            ..Default::default()
-        }]);
+        let only_bad = scene(vec![crate::scene::Mesh { positions: vec![[0.0; 3], [0.0; 3], [0.0; 3]], indices: vec![0, 1, 2], ..Default::default() }]);
         assert!(matches!(CollisionWorld::new(&only_bad), Err(PhysicsError::NoGeometry { .. })));
         assert!(CollisionWorld::new(&scene(vec![])).is_err());
         // Nonsense input to the move.
@@ -960,4 +945,3 @@ mod tests {
         assert!(per < 5.0, "{per} ms per move");
     }
 }
-

@@ -134,13 +134,9 @@ impl RenderContext {
         let mut limits = wgpu::Limits::downlevel_defaults().using_resolution(adapter_limits.clone());
         limits.max_buffer_size = limits.max_buffer_size.max(adapter_limits.max_buffer_size);
         let name = describe_info(&info);
-        for (format, what) in
-            [(COLOR_FORMAT, "Rgba8UnormSrgb"), (LINEAR_DEPTH_FORMAT, "R32Uint"), (DEPTH_FORMAT, "Depth32Float")]
-        {
+        for (format, what) in [(COLOR_FORMAT, "Rgba8UnormSrgb"), (LINEAR_DEPTH_FORMAT, "R32Uint"), (DEPTH_FORMAT, "Depth32Float")] {
             let usages = adapter.get_texture_format_features(format).allowed_usages;
-            if !usages.contains(wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC)
-                && format != DEPTH_FORMAT
-            {
+            if !usages.contains(wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC) && format != DEPTH_FORMAT {
                 return Err(RenderError::Unsupported { adapter: name, what: format!("{what} render targets") });
             }
         }
@@ -210,12 +206,7 @@ fn describe_info(info: &wgpu::AdapterInfo) -> String {
         wgpu::Backend::Gl => "gl".to_string(),
         other => format!("{other:?}").to_lowercase(),
     };
-    let driver = [info.driver.as_str(), info.driver_info.as_str()]
-        .iter()
-        .filter(|s| !s.is_empty())
-        .copied()
-        .collect::<Vec<_>>()
-        .join(" ");
+    let driver = [info.driver.as_str(), info.driver_info.as_str()].iter().filter(|s| !s.is_empty()).copied().collect::<Vec<_>>().join(" ");
     if driver.is_empty() {
         format!("{backend}: {} [{:?}]", info.name, info.device_type)
     } else {
@@ -227,11 +218,7 @@ fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages) -> wgpu::BindGrou
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
         count: None,
     }
 }
@@ -240,11 +227,7 @@ fn texture_entry(binding: u32, sample_type: wgpu::TextureSampleType) -> wgpu::Bi
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::FRAGMENT,
-        ty: wgpu::BindingType::Texture {
-            sample_type,
-            view_dimension: wgpu::TextureViewDimension::D2,
-            multisampled: false,
-        },
+        ty: wgpu::BindingType::Texture { sample_type, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
         count: None,
     }
 }
@@ -311,12 +294,7 @@ fn create_pipelines(device: &wgpu::Device) -> Pipelines {
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some(&label),
             layout: Some(&mesh_layout),
-            vertex: wgpu::VertexState {
-                module: &mesh_module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &mesh_buffers,
-            },
+            vertex: wgpu::VertexState { module: &mesh_module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &mesh_buffers },
             primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::TriangleList,
                 front_face: wgpu::FrontFace::Ccw,
@@ -352,11 +330,7 @@ fn create_pipelines(device: &wgpu::Device) -> Pipelines {
     })];
     let id_only_targets = [
         Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::empty() }),
-        Some(wgpu::ColorTargetState {
-            format: LINEAR_DEPTH_FORMAT,
-            blend: None,
-            write_mask: wgpu::ColorWrites::empty(),
-        }),
+        Some(wgpu::ColorTargetState { format: LINEAR_DEPTH_FORMAT, blend: None, write_mask: wgpu::ColorWrites::empty() }),
         Some(wgpu::ColorTargetState { format: INSTANCE_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
     ];
     let semantic = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {

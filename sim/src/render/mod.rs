@@ -53,9 +53,7 @@ impl Backend {
     }
     fn install_hint(self) -> &'static str {
         match self {
-            Backend::Auto => {
-                "install libvulkan1 mesa-vulkan-drivers (Vulkan) or libegl1 libegl-mesa0 libgl1-mesa-dri (GL)"
-            }
+            Backend::Auto => "install libvulkan1 mesa-vulkan-drivers (Vulkan) or libegl1 libegl-mesa0 libgl1-mesa-dri (GL)",
             Backend::Vulkan => "install libvulkan1 mesa-vulkan-drivers",
             Backend::Gl => "install libegl1 libegl-mesa0 libgl1-mesa-dri",
         }

@@ -67,29 +67,20 @@ impl Readback {
     }
 
     /// After the submission: map, wait, convert into `frame`, unmap.
-    pub fn read(
-        &self,
-        ctx: &RenderContext,
-        submission: wgpu::SubmissionIndex,
-        frame: &mut Frame,
-    ) -> Result<(), RenderError> {
+    pub fn read(&self, ctx: &RenderContext, submission: wgpu::SubmissionIndex, frame: &mut Frame) -> Result<(), RenderError> {
         self.state.store(PENDING, Ordering::Release);
         let state = self.state.clone();
         let slice = self.buffer.slice(..);
         slice.map_async(wgpu::MapMode::Read, move |r| {
             state.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
         });
-        ctx.device
-            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        ctx.device.poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None }).map_err(|e| RenderError::Readback(e.to_string()))?;
         match self.state.load(Ordering::Acquire) {
             MAPPED => {}
             FAILED => return Err(RenderError::Readback("mapping the staging buffer failed".into())),
             _ => {
                 // The callback can lag the poll on some backends; one more blocking poll settles it.
-                ctx.device
-                    .poll(wgpu::PollType::wait_indefinitely())
-                    .map_err(|e| RenderError::Readback(e.to_string()))?;
+                ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
                 if self.state.load(Ordering::Acquire) != MAPPED {
                     return Err(RenderError::Readback("staging buffer was not mapped after waiting".into()));
                 }
@@ -120,10 +111,7 @@ impl Readback {
             for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
                 d.copy_from_slice(&s[..3]);
             }
-            copy_u32_row(
-                &depth[y * row..y * row + w * 4],
-                bytemuck::cast_slice_mut(&mut frame.depth[y * w..(y + 1) * w]),
-            );
+            copy_u32_row(&depth[y * row..y * row + w * 4], bytemuck::cast_slice_mut(&mut frame.depth[y * w..(y + 1) * w]));
             copy_u32_row(&ids[y * row..y * row + w * 4], &mut frame.instance[y * w..(y + 1) * w]);
         }
     }

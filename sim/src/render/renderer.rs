@@ -71,12 +71,7 @@ fn check_mesh(what: &str, i: usize, m: &Mesh) -> Result<usize, RenderError> {
 
 /// Order meshes by key and cut them into draws (same key, vertex span below the GL index limit).
 /// `push` appends a mesh's vertices; returns vertex and index arrays and the draws.
-fn batch<V>(
-    meshes: &[&Mesh],
-    keys: &[(usize, usize)],
-    base_vertex_ok: bool,
-    mut push: impl FnMut(&Mesh, &mut Vec<V>),
-) -> (Vec<V>, Vec<u32>, Vec<Draw>) {
+fn batch<V>(meshes: &[&Mesh], keys: &[(usize, usize)], base_vertex_ok: bool, mut push: impl FnMut(&Mesh, &mut Vec<V>)) -> (Vec<V>, Vec<u32>, Vec<Draw>) {
     let mut order: Vec<usize> = (0..meshes.len()).collect();
     order.sort_by_key(|&i| keys[i]);
     let mut vertices = Vec::new();
@@ -127,11 +122,7 @@ fn upload_geometry<V: bytemuck::Pod>(ctx: &RenderContext, v: &[V], ix: &[u32], l
 }
 
 fn uniform_buffer(ctx: &RenderContext, bytes: &[u8], label: &str) -> wgpu::Buffer {
-    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents: bytes,
-        usage: wgpu::BufferUsages::UNIFORM,
-    })
+    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage: wgpu::BufferUsages::UNIFORM })
 }
 
 impl SceneRenderer {
@@ -186,10 +177,8 @@ impl SceneRenderer {
 
         // Render geometry, one draw per (pipeline, material).
         let meshes: Vec<&Mesh> = scene.meshes.iter().collect();
-        let keys: Vec<(usize, usize)> = mesh_material
-            .iter()
-            .map(|&mi| (mesh_pipeline_index(material(mi).double_sided, material_views[mi].is_some()), mi))
-            .collect();
+        let keys: Vec<(usize, usize)> =
+            mesh_material.iter().map(|&mi| (mesh_pipeline_index(material(mi).double_sided, material_views[mi].is_some()), mi)).collect();
         let (vertices, indices, draws) = batch(&meshes, &keys, ctx.base_vertex, |m, out: &mut Vec<Vertex>| {
             for (i, p) in m.positions.iter().enumerate() {
                 out.push(Vertex {
@@ -211,23 +200,15 @@ impl SceneRenderer {
         for (mi, view) in material_views.iter().enumerate() {
             let mat = material(mi);
             let c = mat.base_color;
-            let u = MaterialUniform {
-                base_color: [srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]), c[3]],
-            };
+            let u = MaterialUniform { base_color: [srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]), c[3]] };
             let buf = uniform_buffer(ctx, bytemuck::bytes_of(&u), "material");
             material_groups.push(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some(&mat.name),
                 layout: &ctx.pipelines.material_layout,
                 entries: &[
                     wgpu::BindGroupEntry { binding: 0, resource: buf.as_entire_binding() },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(view.as_ref().unwrap_or(&white)),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Sampler(&ctx.pipelines.sampler),
-                    },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(view.as_ref().unwrap_or(&white)) },
+                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&ctx.pipelines.sampler) },
                 ],
             }));
         }
@@ -240,11 +221,7 @@ impl SceneRenderer {
         Ok(SceneRenderer { shading: DEFAULT_SHADING, geometry, material_groups, draws, semantic, triangles })
     }
 
-    fn build_semantic(
-        ctx: &RenderContext,
-        scene: &Scene,
-        sem: &crate::scene::SemanticMeshes,
-    ) -> Result<SemanticGpu, RenderError> {
+    fn build_semantic(ctx: &RenderContext, scene: &Scene, sem: &crate::scene::SemanticMeshes) -> Result<SemanticGpu, RenderError> {
         // Group 0: per-vertex ids; group 1 + k: id texture k.
         let mut textures: Vec<Option<wgpu::TextureView>> = Vec::with_capacity(sem.id_textures.len());
         for (k, t) in sem.id_textures.iter().enumerate() {
@@ -266,11 +243,7 @@ impl SceneRenderer {
         }
         let (vertices, indices, draws) = batch(&meshes, &keys, ctx.base_vertex, |m, out: &mut Vec<SemanticVertex>| {
             for (i, p) in m.positions.iter().enumerate() {
-                out.push(SemanticVertex {
-                    pos: *p,
-                    uv: m.uvs.get(i).copied().unwrap_or([0.0; 2]),
-                    instance: m.instance_ids.get(i).copied().unwrap_or(0),
-                });
+                out.push(SemanticVertex { pos: *p, uv: m.uvs.get(i).copied().unwrap_or([0.0; 2]), instance: m.instance_ids.get(i).copied().unwrap_or(0) });
             }
         });
         let geometry = upload_geometry(ctx, &vertices, &indices, "semantic geometry");
@@ -286,10 +259,7 @@ impl SceneRenderer {
                 layout: &ctx.pipelines.semantic_layout,
                 entries: &[
                     wgpu::BindGroupEntry { binding: 0, resource: buf.as_entire_binding() },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(view.unwrap_or(&dummy)),
-                    },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(view.unwrap_or(&dummy)) },
                 ],
             })
         };
@@ -319,13 +289,7 @@ impl SceneRenderer {
     }
 
     /// [`render`](Self::render) into an existing frame, reusing its allocations.
-    pub fn render_into(
-        &self,
-        ctx: &RenderContext,
-        target: &mut SensorTarget,
-        camera: &Pose,
-        frame: &mut Frame,
-    ) -> Result<(), RenderError> {
+    pub fn render_into(&self, ctx: &RenderContext, target: &mut SensorTarget, camera: &Pose, frame: &mut Frame) -> Result<(), RenderError> {
         let view = camera.view();
         let uniforms = CameraUniform {
             view_proj: (target.projection() * view).to_cols_array_2d(),
@@ -341,16 +305,8 @@ impl SceneRenderer {
         ctx.queue.write_buffer(&target.uniforms, 0, bytemuck::bytes_of(&uniforms));
         let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
-            let clear =
-                |color: wgpu::Color| wgpu::Operations { load: wgpu::LoadOp::Clear(color), store: wgpu::StoreOp::Store };
-            let attachment = |view, color| {
-                Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(color),
-                })
-            };
+            let clear = |color: wgpu::Color| wgpu::Operations { load: wgpu::LoadOp::Clear(color), store: wgpu::StoreOp::Store };
+            let attachment = |view, color| Some(wgpu::RenderPassColorAttachment { view, depth_slice: None, resolve_target: None, ops: clear(color) });
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
                 color_attachments: &[
@@ -393,10 +349,7 @@ impl SceneRenderer {
                 }
             }
         }
-        target.readback.encode_copies(
-            &mut encoder,
-            [target.color_texture(), target.linear_depth_texture(), target.instance_texture()],
-        );
+        target.readback.encode_copies(&mut encoder, [target.color_texture(), target.linear_depth_texture(), target.instance_texture()]);
         let submission = ctx.queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(RenderError::Gpu { stage: "rendering a frame", message: e.to_string() });

@@ -31,10 +31,7 @@ impl SensorTarget {
         spec.validate().map_err(RenderError::InvalidSensor)?;
         let (width, height) = (spec.width, spec.height);
         if width > ctx.max_texture_dim || height > ctx.max_texture_dim {
-            return Err(RenderError::InvalidSensor(format!(
-                "sensor size {width}x{height} exceeds the adapter's texture limit {}",
-                ctx.max_texture_dim
-            )));
+            return Err(RenderError::InvalidSensor(format!("sensor size {width}x{height} exceeds the adapter's texture limit {}", ctx.max_texture_dim)));
         }
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);

@@ -50,11 +50,7 @@ fn quad(c: [Vec3; 4], id: u32, material: usize) -> Mesh {
 
 /// A quad in the plane z = `z` facing +Z, spanning x in `x`, y in `y`.
 fn rect(x: [f32; 2], y: [f32; 2], z: f32, id: u32, material: usize) -> Mesh {
-    quad(
-        [Vec3::new(x[0], y[0], z), Vec3::new(x[1], y[0], z), Vec3::new(x[1], y[1], z), Vec3::new(x[0], y[1], z)],
-        id,
-        material,
-    )
+    quad([Vec3::new(x[0], y[0], z), Vec3::new(x[1], y[0], z), Vec3::new(x[1], y[1], z), Vec3::new(x[0], y[1], z)], id, material)
 }
 
 fn wall(z: f32, half: f32, id: u32, material: usize) -> Mesh {
@@ -63,13 +59,7 @@ fn wall(z: f32, half: f32, id: u32, material: usize) -> Mesh {
 
 /// An axis-aligned box with outward faces.
 fn cuboid(min: Vec3, max: Vec3, id: u32, material: usize) -> Mesh {
-    let c = |i: usize| {
-        Vec3::new(
-            if i & 1 == 0 { min.x } else { max.x },
-            if i & 2 == 0 { min.y } else { max.y },
-            if i & 4 == 0 { min.z } else { max.z },
-        )
-    };
+    let c = |i: usize| Vec3::new(if i & 1 == 0 { min.x } else { max.x }, if i & 2 == 0 { min.y } else { max.y }, if i & 4 == 0 { min.z } else { max.z });
     let faces = [[4, 5, 7, 6], [1, 0, 2, 3], [5, 1, 3, 7], [0, 4, 6, 2], [6, 7, 3, 2], [0, 1, 5, 4]];
     let mut m = Mesh::default();
     for f in faces {
@@ -109,10 +99,7 @@ fn rgb(f: &Frame, x: u32, y: u32) -> [u8; 3] {
 }
 
 fn box_scene() -> Scene {
-    scene(
-        vec![wall(-3.0, 50.0, 0, 0), cuboid(Vec3::new(-0.5, -0.5, -2.5), Vec3::new(0.5, 0.5, -1.5), 7, 0)],
-        vec![grey()],
-    )
+    scene(vec![wall(-3.0, 50.0, 0, 0), cuboid(Vec3::new(-0.5, -0.5, -2.5), Vec3::new(0.5, 0.5, -1.5), 7, 0)], vec![grey()])
 }
 
 #[test]
@@ -198,13 +185,8 @@ fn projection_matches_intrinsics_640x480() {
 /// (d) Vulkan (lavapipe) and GL (llvmpipe) produce the same frame.
 #[test]
 fn vulkan_and_gl_agree() {
-    let texture = Texture {
-        width: 4,
-        height: 4,
-        rgba: (0..16)
-            .flat_map(|i| if (i % 4 < 2) ^ (i / 4 < 2) { [250, 200, 30, 255] } else { [20, 90, 200, 255] })
-            .collect(),
-    };
+    let texture =
+        Texture { width: 4, height: 4, rgba: (0..16).flat_map(|i| if (i % 4 < 2) ^ (i / 4 < 2) { [250, 200, 30, 255] } else { [20, 90, 200, 255] }).collect() };
     let mut sc = box_scene();
     sc.textures.push(texture);
     sc.materials.push(material([1.0, 1.0, 1.0, 1.0], Some(0), true));
@@ -213,8 +195,7 @@ fn vulkan_and_gl_agree() {
     let pose = Pose::from_yaw_pitch(Vec3::new(0.1, 0.05, 0.0), 0.1, -0.05);
     let vk = render(ctx_for(Backend::Vulkan), &sc, &s, pose, DEFAULT_SHADING);
     let gl = render(ctx_for(Backend::Gl), &sc, &s, pose, DEFAULT_SHADING);
-    let rgb_diff: f64 =
-        vk.rgb.iter().zip(&gl.rgb).map(|(&a, &b)| (a as f64 - b as f64).abs()).sum::<f64>() / vk.rgb.len() as f64;
+    let rgb_diff: f64 = vk.rgb.iter().zip(&gl.rgb).map(|(&a, &b)| (a as f64 - b as f64).abs()).sum::<f64>() / vk.rgb.len() as f64;
     assert!(rgb_diff < 2.0, "mean abs RGB difference {rgb_diff}");
     let n = vk.depth.len();
     let depth_bad = vk.depth.iter().zip(&gl.depth).filter(|(a, b)| (*a - *b).abs() >= 0.01).count();
@@ -276,10 +257,7 @@ fn semantic_meshes_provide_ids() {
         }
     }
     let sem_box = cuboid(Vec3::new(-0.5, -0.5, -2.5), Vec3::new(0.5, 0.5, -1.5), 7, 5);
-    sc.semantic_meshes = Some(SemanticMeshes {
-        meshes: vec![sem_wall, sem_box],
-        id_textures: vec![IdTexture { width: 2, height: 2, ids: vec![1, 2, 3, 4] }],
-    });
+    sc.semantic_meshes = Some(SemanticMeshes { meshes: vec![sem_wall, sem_box], id_textures: vec![IdTexture { width: 2, height: 2, ids: vec![1, 2, 3, 4] }] });
     let s = spec(128, 96, 90.0);
     for backend in [Backend::Vulkan, Backend::Gl] {
         let f = render(ctx_for(backend), &sc, &s, origin(), DEFAULT_SHADING);
@@ -375,10 +353,7 @@ fn nothing_beyond_far_plane() {
 /// The camera pose is honoured: yaw 90 degrees looks down -X.
 #[test]
 fn camera_pose_turns_the_view() {
-    let sc = scene(
-        vec![wall(-3.0, 50.0, 0, 0), cuboid(Vec3::new(-3.5, 0.5, -0.5), Vec3::new(-2.5, 1.5, 0.5), 9, 0)],
-        vec![grey()],
-    );
+    let sc = scene(vec![wall(-3.0, 50.0, 0, 0), cuboid(Vec3::new(-3.5, 0.5, -0.5), Vec3::new(-2.5, 1.5, 0.5), 9, 0)], vec![grey()]);
     let s = spec(64, 48, 90.0);
     let pose = Pose::from_yaw_pitch(Vec3::new(0.0, 1.0, 0.0), std::f32::consts::FRAC_PI_2, 0.0);
     let f = render(ctx(), &sc, &s, pose, DEFAULT_SHADING);
@@ -438,8 +413,7 @@ fn types_are_send_and_sync() {
 #[test]
 fn textures_are_mipmapped() {
     let s = spec(128, 96, 90.0);
-    let checker =
-        (0..64 * 64).flat_map(|i| if (i % 64 + i / 64) % 2 == 0 { [255u8; 4] } else { [0, 0, 0, 255] }).collect();
+    let checker = (0..64 * 64).flat_map(|i| if (i % 64 + i / 64) % 2 == 0 { [255u8; 4] } else { [0, 0, 0, 255] }).collect();
     let odd = (0..5 * 3).flat_map(|_| [10u8, 120, 240, 255]).collect();
     let mut sc = scene(
         vec![rect([-0.5, 0.5], [-0.5, 0.5], -20.0, 1, 0), rect([-3.0, -1.0], [-1.0, 1.0], -3.0, 2, 1)],
@@ -464,8 +438,7 @@ fn semantic_ids_on_oblique_coplanar_surface() {
             for i in 0..n {
                 let x = |k: usize| -20.0 + 40.0 * k as f32 / n as f32;
                 let z = |k: usize| 5.0 - 40.0 * k as f32 / n as f32;
-                let c = [(x(i), z(j)), (x(i + 1), z(j)), (x(i + 1), z(j + 1)), (x(i), z(j + 1))]
-                    .map(|(x, z)| Vec3::new(x, -1.3, z));
+                let c = [(x(i), z(j)), (x(i + 1), z(j)), (x(i + 1), z(j + 1)), (x(i), z(j + 1))].map(|(x, z)| Vec3::new(x, -1.3, z));
                 let mut q = quad(c, id, 0);
                 if flip {
                     q.indices = vec![0, 1, 3, 1, 2, 3];
@@ -497,8 +470,7 @@ fn render_throughput_640x480() {
     let mut sc = Scene::default();
     for i in 0..40u32 {
         let tex = (i % 5 == 0).then(|| {
-            let rgba =
-                (0..512 * 512u32).flat_map(|k| [(k % 251) as u8, (k / 512 % 256) as u8, (i * 6) as u8, 255]).collect();
+            let rgba = (0..512 * 512u32).flat_map(|k| [(k % 251) as u8, (k / 512 % 256) as u8, (i * 6) as u8, 255]).collect();
             sc.textures.push(Texture { width: 512, height: 512, rgba });
             sc.textures.len() - 1
         });

@@ -30,11 +30,7 @@ const ENCODE_STEPS: usize = 4096;
 
 fn encode_lut() -> &'static [u8; ENCODE_STEPS + 1] {
     static LUT: OnceLock<[u8; ENCODE_STEPS + 1]> = OnceLock::new();
-    LUT.get_or_init(|| {
-        std::array::from_fn(|i| {
-            (linear_to_srgb(i as f32 / ENCODE_STEPS as f32) * 255.0).round().clamp(0.0, 255.0) as u8
-        })
-    })
+    LUT.get_or_init(|| std::array::from_fn(|i| (linear_to_srgb(i as f32 / ENCODE_STEPS as f32) * 255.0).round().clamp(0.0, 255.0) as u8))
 }
 
 /// Halve an sRGB RGBA8 image with a 2x2 box filter in linear space (alpha linear as is).

@@ -139,7 +139,12 @@ impl SceneDatasetConfig {
             Some(Value::Bool(b)) => *b,
             Some(v) => return Err(err(format!("'stages.default_attributes.has_semantic_textures' must be true or false, got {v}"))),
         };
-        let stage = StageDefaults { frame, semantic_asset: string("semantic_asset")?, semantic_descriptor: string("semantic_descriptor_filename")?, has_semantic_textures };
+        let stage = StageDefaults {
+            frame,
+            semantic_asset: string("semantic_asset")?,
+            semantic_descriptor: string("semantic_descriptor_filename")?,
+            has_semantic_textures,
+        };
         let stage_globs = match stages.and_then(|s| s.get("paths")).and_then(|p| p.get(".glb")) {
             None => Vec::new(),
             Some(Value::Array(a)) => a
@@ -156,7 +161,11 @@ impl SceneDatasetConfig {
         let name = super::scene_name(asset);
         let dir = asset.parent().unwrap_or(Path::new(""));
         let resolve = |pattern: &Option<String>| pattern.as_ref().map(|p| dir.join(p.replace(NAME_TAG, &name)));
-        StageFiles { frame: self.stage.frame, semantic_descriptor: resolve(&self.stage.semantic_descriptor), semantic_asset: resolve(&self.stage.semantic_asset) }
+        StageFiles {
+            frame: self.stage.frame,
+            semantic_descriptor: resolve(&self.stage.semantic_descriptor),
+            semantic_asset: resolve(&self.stage.semantic_asset),
+        }
     }
 
     /// Whether `asset` is one of the stages the config lists (`stages.paths[".glb"]`, globs with `*` and `?`

@@ -53,8 +53,7 @@ fn load_bytes(path: &Path, bytes: &[u8], frame: AssetFrame) -> Result<Scene, Sce
     let g = gltf::Gltf::from_slice(bytes).map_err(|e| SceneError::new(path, format!("invalid glTF: {}", shorten(&e.to_string()))))?;
     let doc = &g.document;
     let base = path.parent();
-    let buffers = gltf::import_buffers(doc, base, g.blob.clone())
-        .map_err(|e| SceneError::new(path, format!("cannot load buffers: {e}")))?;
+    let buffers = gltf::import_buffers(doc, base, g.blob.clone()).map_err(|e| SceneError::new(path, format!("cannot load buffers: {e}")))?;
 
     let mut scene = Scene::default();
     // Textures: decode each image once; failures become warnings and untextured materials.
@@ -176,9 +175,9 @@ fn read_primitive(
     };
     let tris: Vec<u32> = match mode {
         Mode::Triangles => raw,
-        Mode::TriangleStrip => (2..raw.len())
-            .flat_map(|i| if i % 2 == 0 { [raw[i - 2], raw[i - 1], raw[i]] } else { [raw[i - 1], raw[i - 2], raw[i]] })
-            .collect(),
+        Mode::TriangleStrip => {
+            (2..raw.len()).flat_map(|i| if i % 2 == 0 { [raw[i - 2], raw[i - 1], raw[i]] } else { [raw[i - 1], raw[i - 2], raw[i]] }).collect()
+        }
         _ => (2..raw.len()).flat_map(|i| [raw[0], raw[i - 1], raw[i]]).collect(),
     };
     if let Some(bad) = tris.iter().find(|&&i| i as usize >= n) {

@@ -86,7 +86,11 @@ pub(super) fn attach(scene: &mut Scene, txt: &Path, sem_glb: &Path, frame: Asset
         let sem = gltf_load::load(sem_glb, frame)?;
         let lookup = |rgb: [u8; 3]| {
             let c = (rgb[0] as u32) << 16 | (rgb[1] as u32) << 8 | rgb[2] as u32;
-            if c == 0 { 0 } else { by_color.get(&c).copied().unwrap_or(0) }
+            if c == 0 {
+                0
+            } else {
+                by_color.get(&c).copied().unwrap_or(0)
+            }
         };
         let id_textures: Vec<IdTexture> = sem
             .textures

@@ -188,9 +188,9 @@ impl Scene {
     /// Iterate world-space triangles as vertex triples.
     pub fn triangles(&self) -> impl Iterator<Item = [Vec3; 3]> + '_ {
         self.meshes.iter().flat_map(|m| {
-            m.indices.chunks_exact(3).map(move |t| {
-                [Vec3::from(m.positions[t[0] as usize]), Vec3::from(m.positions[t[1] as usize]), Vec3::from(m.positions[t[2] as usize])]
-            })
+            m.indices
+                .chunks_exact(3)
+                .map(move |t| [Vec3::from(m.positions[t[0] as usize]), Vec3::from(m.positions[t[1] as usize]), Vec3::from(m.positions[t[2] as usize])])
         })
     }
     /// All vertices and indices merged into one soup (for collision and navmesh building).

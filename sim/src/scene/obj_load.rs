@@ -76,11 +76,7 @@ fn load_inner(path: &Path) -> Result<Scene, SceneError> {
             m.uvs = mesh.texcoords.chunks_exact(2).map(|c| [c[0], 1.0 - c[1]]).collect();
         }
         if mesh.vertex_color.len() == mesh.positions.len() {
-            m.colors = mesh
-                .vertex_color
-                .chunks_exact(3)
-                .map(|c| [to_u8(mtl_unit(c[0])), to_u8(mtl_unit(c[1])), to_u8(mtl_unit(c[2])), 255])
-                .collect();
+            m.colors = mesh.vertex_color.chunks_exact(3).map(|c| [to_u8(mtl_unit(c[0])), to_u8(mtl_unit(c[1])), to_u8(mtl_unit(c[2])), 255]).collect();
         }
         m.indices.truncate(m.indices.len() / 3 * 3);
         m.complete(parse_instance_name(&model.name).unwrap_or(NO_INSTANCE));

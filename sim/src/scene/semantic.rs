@@ -58,6 +58,7 @@ impl SemanticScene {
 /// Attach semantics found beside `path`:
 /// - mcnav's own `NAME.semantic.json` (a serialised [`SemanticScene`]; ids already on the vertices), or
 /// - HM3D's `NAME.semantic.txt` + `NAME.semantic.glb` (ids from the texture-painted semantic mesh).
+///
 /// `frame` is the stage's frame, which the semantic glb shares.
 pub(super) fn attach(scene: &mut Scene, path: &Path, frame: super::AssetFrame) -> Result<(), SceneError> {
     let stem = super::scene_name(path);

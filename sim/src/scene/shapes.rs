@@ -46,11 +46,8 @@ pub fn floor_quad(x0: f32, z0: f32, x1: f32, z1: f32, y: f32, material: usize) -
 /// A scene from meshes with one default material per distinct colour index.
 pub fn scene_from(meshes: Vec<Mesh>, colors: &[[f32; 4]]) -> Scene {
     let mut s = Scene { name: "analytic".into(), meshes, ..Default::default() };
-    s.materials = colors
-        .iter()
-        .enumerate()
-        .map(|(i, c)| Material { name: format!("m{i}"), base_color: *c, base_color_texture: None, double_sided: true })
-        .collect();
+    s.materials =
+        colors.iter().enumerate().map(|(i, c)| Material { name: format!("m{i}"), base_color: *c, base_color_texture: None, double_sided: true }).collect();
     if s.materials.is_empty() {
         s.materials.push(Material::default());
     }

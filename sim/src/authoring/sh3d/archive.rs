@@ -140,7 +140,10 @@ impl Archive {
             HomeSource::Sh3d(p) => {
                 let c = Container::open_zip(p.display().to_string(), read_file(p)?).map_err(|e| format!("{}: {e}", p.display()))?;
                 let xml = c.read("Home.xml").ok_or_else(|| {
-                    format!("{}: no Home.xml inside (files saved by Sweet Home 3D before 5.3 only hold a Java-serialised Home; re-save with a newer version)", p.display())
+                    format!(
+                        "{}: no Home.xml inside (files saved by Sweet Home 3D before 5.3 only hold a Java-serialised Home; re-save with a newer version)",
+                        p.display()
+                    )
                 })?;
                 containers.push(c);
                 (format!("{}!/Home.xml", p.display()), xml)
@@ -228,14 +231,8 @@ mod tests {
     #[test]
     fn parses_input_specs() {
         let jar = Path::new("/j.jar");
-        assert_eq!(
-            HomeSource::parse("example:Studio", jar).unwrap(),
-            HomeSource::Jar { jar: jar.into(), entry: format!("{EXAMPLES_DIR}/Studio.xml") }
-        );
-        assert_eq!(
-            HomeSource::parse("jar:/a/b.jar!/x/Home.xml", jar).unwrap(),
-            HomeSource::Jar { jar: "/a/b.jar".into(), entry: "x/Home.xml".into() }
-        );
+        assert_eq!(HomeSource::parse("example:Studio", jar).unwrap(), HomeSource::Jar { jar: jar.into(), entry: format!("{EXAMPLES_DIR}/Studio.xml") });
+        assert_eq!(HomeSource::parse("jar:/a/b.jar!/x/Home.xml", jar).unwrap(), HomeSource::Jar { jar: "/a/b.jar".into(), entry: "x/Home.xml".into() });
         assert_eq!(HomeSource::parse("h.sh3d", jar).unwrap(), HomeSource::Sh3d("h.sh3d".into()));
         assert_eq!(HomeSource::parse("d/Home.xml", jar).unwrap(), HomeSource::Xml("d/Home.xml".into()));
         assert_eq!(HomeSource::parse("d/Home.xml", jar).unwrap().stem(), "d");

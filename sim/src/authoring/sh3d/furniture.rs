@@ -107,13 +107,7 @@ pub fn load_model(archive: &Archive, name: &str, default_mtl: &str, warnings: &m
         if indices.is_empty() {
             continue;
         }
-        parts.push(ModelPart {
-            group: model.name,
-            positions,
-            uvs,
-            indices,
-            material: mesh.material_id.and_then(|i| mats.get(i)).map(|m| m.name.clone()),
-        });
+        parts.push(ModelPart { group: model.name, positions, uvs, indices, material: mesh.material_id.and_then(|i| mats.get(i)).map(|m| m.name.clone()) });
     }
     if parts.is_empty() {
         return Err(format!("{from}: the model has no faces"));
@@ -340,12 +334,7 @@ pub fn place(model: &Model, p: &Placement) -> Vec<PlacedPart> {
 
 /// Normals for a model without any (all of Sweet Home 3D's catalog): faces whose normals differ by less than
 /// `crease` share a smoothed vertex normal, others keep separate vertices (as Java 3D's NormalGenerator does).
-pub fn crease_normals(
-    positions: &[Vec3],
-    uvs: &[[f32; 2]],
-    indices: &[u32],
-    crease: f32,
-) -> (Vec<Vec3>, Vec<Vec3>, Vec<[f32; 2]>, Vec<u32>) {
+pub fn crease_normals(positions: &[Vec3], uvs: &[[f32; 2]], indices: &[u32], crease: f32) -> (Vec<Vec3>, Vec<Vec3>, Vec<[f32; 2]>, Vec<u32>) {
     let ntri = indices.len() / 3;
     let face: Vec<Vec3> = (0..ntri)
         .map(|t| {
@@ -511,7 +500,13 @@ mod tests {
         // A 1 m wide, 0.1 m deep door: frame posts at both ends, a leaf across the width hinged on the left.
         let part = |group: &str, lo: Vec3, hi: Vec3| {
             let m = crate::scene::shapes::box_mesh(lo, hi, 0, 0);
-            ModelPart { group: group.into(), positions: m.positions.iter().map(|p| Vec3::from(*p)).collect(), uvs: Vec::new(), indices: m.indices, material: None }
+            ModelPart {
+                group: group.into(),
+                positions: m.positions.iter().map(|p| Vec3::from(*p)).collect(),
+                uvs: Vec::new(),
+                indices: m.indices,
+                material: None,
+            }
         };
         let model = Model {
             parts: vec![

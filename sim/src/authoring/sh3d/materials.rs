@@ -98,12 +98,7 @@ fn lab(c: [f32; 3]) -> [f32; 3] {
 pub fn color_name(c: [f32; 3]) -> String {
     let l = lab(c);
     let d2 = |o: &[f32; 3]| (0..3).map(|i| (o[i] - l[i]).powi(2)).sum::<f32>();
-    data()
-        .0
-        .iter()
-        .min_by(|a, b| d2(&a.1).total_cmp(&d2(&b.1)))
-        .map(|(n, _)| n.clone())
-        .unwrap_or_default()
+    data().0.iter().min_by(|a, b| d2(&a.1).total_cmp(&d2(&b.1))).map(|(n, _)| n.clone()).unwrap_or_default()
 }
 
 /// A material word in a catalog name (`Wooden chair` → `wood`), per `sim/data/sh3d.toml`.

@@ -45,8 +45,7 @@ use xml::Element;
 pub const IMPORTER_VERSION: &str = "mcnav-sh3d-1";
 
 /// The five single-level example homes of Debian's `sweethome3d` package: the bundled default scene set.
-pub const EXAMPLE_HOMES: [&str; 5] =
-    ["Studio", "1BedroomApartmentWithRoundWall", "2BedroomApartment", "2BedroomApartmentWithBowWindow", "3BedroomApartment"];
+pub const EXAMPLE_HOMES: [&str; 5] = ["Studio", "1BedroomApartmentWithRoundWall", "2BedroomApartment", "2BedroomApartmentWithBowWindow", "3BedroomApartment"];
 
 #[derive(Clone, Debug)]
 pub struct ImportOptions {
@@ -86,7 +85,6 @@ pub struct StoredCamera {
 
 /// A stored camera whose centre ray hits something nearer than this is marked [`StoredCamera::blocked_by`].
 pub const BLOCKED_VIEW_M: f32 = 0.6;
-
 
 impl StoredCamera {
     pub fn pose(&self) -> Pose {
@@ -205,13 +203,9 @@ impl Ctx<'_> {
     fn num(&self, el: &Element, key: &str) -> Result<Option<f32>, SceneError> {
         match el.attr(key) {
             None => Ok(None),
-            Some(v) => v
-                .trim()
-                .parse::<f32>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .map(Some)
-                .ok_or_else(|| self.err(el, format!("attribute {key}='{v}' is not a number"))),
+            Some(v) => {
+                v.trim().parse::<f32>().ok().filter(|x| x.is_finite()).map(Some).ok_or_else(|| self.err(el, format!("attribute {key}='{v}' is not a number")))
+            }
         }
     }
     fn req(&self, el: &Element, key: &str) -> Result<f32, SceneError> {
@@ -277,7 +271,11 @@ const DEFAULT_PIECE: [f32; 3] = [0.8, 0.8, 0.8];
 fn wrap_angle(a: f32) -> f32 {
     let t = std::f32::consts::TAU;
     let w = a - t * (a / t).round();
-    if w <= -std::f32::consts::PI { w + t } else { w }
+    if w <= -std::f32::consts::PI {
+        w + t
+    } else {
+        w
+    }
 }
 
 fn is_true(el: &Element, key: &str) -> bool {
@@ -319,10 +317,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
             format!("multi-level homes are not supported ({} levels: {}); import a single-level home", levels.len(), names.join(", ")),
         ));
     }
-    let default_mtl = archive
-        .read_class(materials::OBJ_LOADER_CLASS)
-        .and_then(|c| materials::default_mtl_from_class(&c))
-        .unwrap_or_default();
+    let default_mtl = archive.read_class(materials::OBJ_LOADER_CLASS).and_then(|c| materials::default_mtl_from_class(&c)).unwrap_or_default();
     let mut cx = Ctx {
         archive: &archive,
         home: home_path.clone(),
@@ -346,10 +341,8 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
     };
     let wall_height = cx.num(&root, "wallHeight")?.unwrap_or(250.0) / 100.0;
     let ceiling_y = level_y + level_height.unwrap_or(wall_height);
-    let properties: BTreeMap<String, String> = root
-        .children_named("property")
-        .filter_map(|p| Some((p.attr("name")?.to_string(), p.attr("value").unwrap_or("").to_string())))
-        .collect();
+    let properties: BTreeMap<String, String> =
+        root.children_named("property").filter_map(|p| Some((p.attr("name")?.to_string(), p.attr("value").unwrap_or("").to_string()))).collect();
 
     // Walls.
     let wall_els: Vec<&Element> = root.children_named("wall").collect();

@@ -49,10 +49,7 @@ fn element(reader: &Reader<&[u8]>, e: &BytesStart, line: usize) -> Result<Elemen
     for a in e.attributes() {
         let a = a.map_err(|err| format!("line {line}: bad attribute in <{name}>: {err}"))?;
         let key = String::from_utf8_lossy(a.key.as_ref()).into_owned();
-        let value = a
-            .decode_and_unescape_value(reader.decoder())
-            .map_err(|err| format!("line {line}: bad value of {key} in <{name}>: {err}"))?
-            .into_owned();
+        let value = a.decode_and_unescape_value(reader.decoder()).map_err(|err| format!("line {line}: bad value of {key} in <{name}>: {err}"))?.into_owned();
         attrs.push((key, value));
     }
     Ok(Element { name, attrs, children: Vec::new(), line })

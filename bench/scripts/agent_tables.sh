@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Reruns the agent tables of BENCHMARKS.md (bundled benchmark, oracle perception, image-grounded oracle VLM) and
+# prints them with 95 % intervals and failure modes. Usage: bench/scripts/agent_tables.sh [OUT] [JOBS]
+# Resumable: rerunning skips finished episodes. Needs a release build (cargo build --release).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+OUT="${1:-results/tables}"
+J="${2:-2}"
+BIN=./target/release/mcnav
+for task in on iin tn; do
+  "$BIN" eval --profile "mcnav-$task" --episodes "episodes/$task/val" --agent mcnav-base --set oracle.perception=true -j "$J" --quiet --out "$OUT/base-$task"
+  "$BIN" eval --profile "mcnav-$task" --episodes "episodes/$task/val" --agent mcnav --set oracle.perception=true --set oracle.vlm=true -j "$J" --quiet --out "$OUT/mcnav-$task"
+done
+python3 bench/scripts/table.py "$OUT"/base-* "$OUT"/mcnav-*
