@@ -150,7 +150,12 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
 fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
     let tick = |b: bool| if b { "✓" } else { "" };
     let ci = |c: [f64; 2]| format!("[{:.1}, {:.1}]", c[0], c[1]);
-    let mut md = format!("# MCNav ablations on {} ({})\n\nSR / SPL (%) with 95 % intervals on this dataset. Each row is a run in `{}/<run>/`.\n", a.run.profile, a.run.episodes.display(), a.out.display());
+    let mut md = format!(
+        "# MCNav ablations on {} ({})\n\nSR / SPL (%) with 95 % intervals on this dataset. Each row is a run in `{}/<run>/`.\n",
+        a.run.profile,
+        a.run.episodes.display(),
+        a.out.display()
+    );
     if rows.iter().any(|r| r.upper_bound) {
         md.push_str("\n**Upper bound (oracle perception/VLM):** components of these runs were given ground truth (`[oracle]` in each run's `config.toml`).\n");
     }
@@ -196,7 +201,13 @@ fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
          dataset, detector, matcher or VLM, so these are for orientation, not comparison.\n\n| Exp | paper SR | paper SPL |\n|---|---|---|\n",
     );
     for r in rows {
-        md.push_str(&format!("| {} ({}) | {:.1} | {:.1} |\n", r.id, if r.table == 2 { format!("row {}", r.row) } else { format!("τ_rev={}, τ_ree={}", r.tau_rev, r.tau_ree) }, r.paper_sr, r.paper_spl));
+        md.push_str(&format!(
+            "| {} ({}) | {:.1} | {:.1} |\n",
+            r.id,
+            if r.table == 2 { format!("row {}", r.row) } else { format!("τ_rev={}, τ_ree={}", r.tau_rev, r.tau_ree) },
+            r.paper_sr,
+            r.paper_spl
+        ));
     }
     let mut reasons: std::collections::BTreeSet<&str> = Default::default();
     for r in rows {

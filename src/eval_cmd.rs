@@ -110,6 +110,9 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
     let probe = make_agent(&a.agent, &profile).map_err(|e| anyhow!(e))?;
     let mut backends = crate::agents::backends(&a.agent, &profile);
     backends.insert("oracle".into(), if profile.oracle.any() { format!("{} (upper bound)", profile.oracle.granted().join(", ")) } else { "none".into() });
+    // Which of the agent's components receive ground truth (its declared needs, all granted or it was refused).
+    let received: Vec<&str> = if probe.needs_follower() { vec!["follower"] } else { probe.oracle_needs().names() };
+    backends.insert("oracle_received".into(), if received.is_empty() { "none".into() } else { received.join(", ") });
     backends.insert("renderer_requested".into(), a.run.backend.as_str().into());
     drop(probe);
     let config = RunConfig {

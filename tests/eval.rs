@@ -353,7 +353,20 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
     let o = mcnav(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(out.join("ablation.md")).unwrap();
-    for needle in ["## Table 2", "## Table 3", "| a |", "| f |", "55.8", "61.4", "τ_rev=0.5, τ_ree=0.3", "54.3", "60.1", "Upper bound (oracle perception/VLM)", "settings differ", "SR 95 %"] {
+    for needle in [
+        "## Table 2",
+        "## Table 3",
+        "| a |",
+        "| f |",
+        "55.8",
+        "61.4",
+        "τ_rev=0.5, τ_ree=0.3",
+        "54.3",
+        "60.1",
+        "Upper bound (oracle perception/VLM)",
+        "settings differ",
+        "SR 95 %",
+    ] {
         assert!(md.contains(needle), "{needle} missing:\n{md}");
     }
     let cfg = |run: &str| std::fs::read_to_string(out.join(run).join("config.toml")).unwrap();

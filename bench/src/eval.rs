@@ -107,6 +107,33 @@ pub struct Aggregate {
     pub soft_spl_ci95: [f64; 2],
 }
 
+/// One measure over a run's episodes: the mean over the episodes where it is finite, with a 95 % bootstrap interval.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeasureSummary {
+    pub episodes: usize,
+    pub mean: f64,
+    pub ci95: [f64; 2],
+}
+
+/// Every measure the records carry ([`crate::task::measures::registered`]), by name.
+pub fn measure_summaries<'a>(recs: impl Iterator<Item = &'a EpisodeRecord>) -> BTreeMap<String, MeasureSummary> {
+    let mut by: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for r in recs {
+        for (k, v) in &r.measures {
+            let e = by.entry(k.clone()).or_default();
+            if let Some(v) = v {
+                e.push(*v);
+            }
+        }
+    }
+    by.into_iter()
+        .map(|(k, v)| {
+            let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+            (k, MeasureSummary { episodes: v.len(), mean, ci95: crate::intervals::bootstrap_mean(&v, 2) })
+        })
+        .collect()
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub task: Option<TaskKind>,
@@ -114,6 +141,9 @@ pub struct Summary {
     pub profile: String,
     #[serde(flatten)]
     pub overall: Aggregate,
+    /// Every measure of the run's list, from the records ([`measure_summaries`]).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub measures: BTreeMap<String, MeasureSummary>,
     pub per_category: BTreeMap<String, Aggregate>,
     pub per_scene: BTreeMap<String, Aggregate>,
     pub outcomes: BTreeMap<String, usize>,
@@ -189,6 +219,7 @@ pub fn summarize(cfg: &RunConfig, recs: &[EpisodeRecord]) -> Summary {
         agent: cfg.agent.clone(),
         profile: cfg.profile_name.clone(),
         overall: aggregate(recs.iter()),
+        measures: measure_summaries(recs.iter()),
         per_category: by_cat.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
         per_scene: by_scene.into_iter().map(|(k, v)| (k, aggregate(v.into_iter()))).collect(),
         outcomes,
@@ -223,17 +254,20 @@ pub fn summary_markdown(s: &Summary) -> String {
     md.push_str("| Method | IIN SR | IIN SPL | TN SR | TN SPL | ON SR | ON SPL |\n|---|---|---|---|---|---|---|\n");
     md.push_str(&format!("| {} | {} |\n\n", s.agent, cols.join(" | ")));
     let ci = |c: [f64; 2]| format!("[{:.1}, {:.1}]", 100.0 * c[0], 100.0 * c[1]);
-    md.push_str(&format!(
-        "95 % intervals: SR {} (Wilson), SPL {} (bootstrap over episodes).\n\n",
-        ci(s.overall.success_ci95),
-        ci(s.overall.spl_ci95)
-    ));
+    md.push_str(&format!("95 % intervals: SR {} (Wilson), SPL {} (bootstrap over episodes).\n\n", ci(s.overall.success_ci95), ci(s.overall.spl_ci95)));
     md.push_str(&format!(
         "SoftSPL {:.3}, mean final distance to goal {:.2} m.\n\nBackends: {}\n\n",
         s.overall.soft_spl,
         s.overall.distance_to_goal,
         s.backends.iter().map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join("; ")
     ));
+    if !s.measures.is_empty() {
+        md.push_str("| measure | episodes | mean | 95 % |\n|---|---|---|---|\n");
+        for (k, m) in &s.measures {
+            md.push_str(&format!("| {k} | {} | {:.3} | [{:.3}, {:.3}] |\n", m.episodes, m.mean, m.ci95[0], m.ci95[1]));
+        }
+        md.push('\n');
+    }
     md.push_str("| category | episodes | SR | SR 95 % | SPL | SoftSPL |\n|---|---|---|---|---|---|\n");
     for (c, a) in &s.per_category {
         md.push_str(&format!("| {c} | {} | {} | {} | {} | {:.3} |\n", a.num_episodes, pct(a.success), ci(a.success_ci95), pct(a.spl), a.soft_spl));

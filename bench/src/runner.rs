@@ -68,6 +68,10 @@ pub struct EpisodeRecord {
     /// The agent's decisions and diagnostics, in order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<serde_json::Value>,
+    /// Every measure of the run's list ([`crate::task::measures::registered`]) at the end, by name (`null` when not
+    /// finite, e.g. the distance to an unreachable goal).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub measures: BTreeMap<String, Option<f64>>,
     /// Why a failed episode failed, diagnosed from ground truth the same way for every agent
     /// ([`crate::diagnosis`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -105,6 +109,7 @@ impl EpisodeRecord {
             actions: String::new(),
             error: None,
             events: Vec::new(),
+            measures: BTreeMap::new(),
             failure_mode: None,
             diagnosis: None,
             agent_reason: None,
@@ -426,12 +431,12 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
                 break;
             }
         };
-        sighting.observe(m.num_steps, &frame_obs.instance, world.sim.state.position);
+        sighting.observe(m.state.num_steps, &frame_obs.instance, world.sim.state.position);
         depth.clear();
         depth.extend(frame_obs.depth.iter().map(|d| d.clamp(min_d, max_d)));
         let state = world.sim.state;
         let obs = Observation {
-            step: m.num_steps,
+            step: m.state.num_steps,
             sensor: &profile.sensor,
             width: frame_obs.width,
             height: frame_obs.height,
@@ -468,12 +473,12 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
             Ok(a) => a,
             Err(e) => {
                 rec.outcome = Outcome::AgentError;
-                rec.error = Some(format!("step {}: {e}", m.num_steps));
+                rec.error = Some(format!("step {}: {e}", m.state.num_steps));
                 break;
             }
         };
         rec.actions.push(char::from(b'0' + action.id()));
-        let before = (m.num_steps, world.sim.state, dtg, collided, m.collisions, m.path_length);
+        let before = (m.state.num_steps, world.sim.state, dtg, collided, m.collisions(), m.state.path_length);
         let stop = action == Action::Stop;
         collided = if stop { false } else { world.sim.step(action).collided };
         sighting.acted(collided);
@@ -503,8 +508,8 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
             });
         }
         rec.events.extend(events);
-        if stop || m.num_steps >= profile.max_episode_steps {
-            rec.outcome = if m.success > 0.0 {
+        if stop || m.state.num_steps >= profile.max_episode_steps {
+            rec.outcome = if m.success() > 0.0 {
                 Outcome::Success
             } else if stop {
                 Outcome::StoppedFar
@@ -518,7 +523,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     let end_state = world.sim.state;
     let final_frame = world.sim.observe().ok().cloned();
     if let Some(f) = &final_frame {
-        sighting.observe(m.num_steps, &f.instance, end_state.position);
+        sighting.observe(m.state.num_steps, &f.instance, end_state.position);
     }
     if let Some(s) = sink {
         // The final frame: the pose the episode ended in, with its outcome.
@@ -526,14 +531,14 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         let agent_overlay = agent_overlay.map(|o| DebugOverlay { boxes: Vec::new(), ..o });
         if let Some(f) = &final_frame {
             s.frame(&StepFrame {
-                step: m.num_steps,
+                step: m.state.num_steps,
                 frame: f,
                 state: end_state,
                 action: None,
                 distance_to_goal: dtg,
                 collided,
-                collisions: m.collisions,
-                path_length: m.path_length,
+                collisions: m.collisions(),
+                path_length: m.state.path_length,
                 goal_ids: &goal_ids,
                 events: &events,
                 agent_map,
@@ -543,14 +548,15 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         }
     }
     rec.events.extend(events);
-    rec.success = m.success;
-    rec.spl = m.spl;
-    rec.soft_spl = m.soft_spl;
-    rec.distance_to_goal = m.distance_to_goal.is_finite().then_some(m.distance_to_goal);
-    rec.path_length = m.path_length;
-    rec.num_steps = m.num_steps;
-    rec.collisions = m.collisions;
-    rec.stop_called = m.stop_called;
+    rec.success = m.success();
+    rec.spl = m.spl();
+    rec.soft_spl = m.soft_spl();
+    rec.distance_to_goal = m.distance_to_goal().is_finite().then_some(m.distance_to_goal());
+    rec.measures = m.values().iter().map(|(n, v)| (n.to_string(), v.is_finite().then_some(*v))).collect();
+    rec.path_length = m.state.path_length;
+    rec.num_steps = m.state.num_steps;
+    rec.collisions = m.collisions();
+    rec.stop_called = m.state.stop_called;
     if rec.outcome != Outcome::Success {
         let stop_view = final_frame.as_ref().map(|f| (f.instance.as_slice(), f.depth.as_slice()));
         let d = sighting.diagnose(rec.outcome, stop_view, |id| world.instance(id).map(|i| i.category.as_str()));

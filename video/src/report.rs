@@ -226,6 +226,7 @@ mod tests {
             stop_called: true,
             actions: "110".into(),
             error: None,
+            measures: Default::default(),
             failure_mode: None,
             diagnosis: None,
             agent_reason: None,

@@ -1,5 +1,5 @@
-//! The oracle detector: the simulator's per-pixel instance ids (present only when the run enables the oracle
-//! sensor) turned into detections, degraded by the seeded noise model documented on
+//! The oracle detector: the per-pixel instance ids of the runner's [`OracleView`] of each observation (given
+//! only when the profile sets `oracle.perception = true`) turned into detections, degraded by the seeded noise model documented on
 //! [`OracleNoise`](crate::config::OracleNoise): distance- and occlusion-dependent misses, category
 //! confusions, false positives and mask erosion.
 
@@ -165,10 +165,10 @@ impl Detector for OracleDetector {
         // False positive: a vocabulary label on another visible object, or on a random box.
         if self.rng.random::<f32>() < c.p_false_positive && !vocabulary.is_empty() {
             let host = if hosts.is_empty() { None } else { Some(hosts[self.rng.random_range(0..hosts.len())].clone()) };
-            let (bbox, mask, own, _src) = match host {
+            let (bbox, mask, own) = match host {
                 Some((id, acc, cat)) => {
                     let mask: Vec<u32> = (acc.y0..acc.y1).flat_map(|y| (acc.x0..acc.x1).map(move |x| y * w + x)).filter(|&i| ids[i as usize] == id).collect();
-                    ([acc.x0, acc.y0, acc.x1, acc.y1], mask, cat, Some(id))
+                    ([acc.x0, acc.y0, acc.x1, acc.y1], mask, cat)
                 }
                 None => {
                     let bw = self.rng.random_range(w / 10..=w / 4).max(2);
@@ -176,7 +176,7 @@ impl Detector for OracleDetector {
                     let x0 = self.rng.random_range(0..w - bw);
                     let y0 = self.rng.random_range(0..h - bh);
                     let b = [x0, y0, x0 + bw, y0 + bh];
-                    (b, mask_from_box(b, obs.depth, w, min_d, max_d, 0.3), String::new(), None)
+                    (b, mask_from_box(b, obs.depth, w, min_d, max_d, 0.3), String::new())
                 }
             };
             let cands: Vec<&String> = vocabulary.iter().filter(|v| **v != own).collect();

@@ -76,7 +76,9 @@ pub fn run_check_image(vlm: &dyn Vlm, img: VlmImage) -> CheckReport {
                 run(kind, &mut || j(vlm.ask(&GoalRoomRequest { category: "chair".into(), image: Some(img.clone()), text: None, rooms: rooms.clone() }, &ctx)))
             }
             PromptKind::ObservationRoom => run(kind, &mut || j(vlm.ask(&ObservationRoomRequest { image: img.clone(), rooms: rooms.clone() }, &ctx))),
-            PromptKind::TargetCategory => run(kind, &mut || j(vlm.ask(&TargetCategoryRequest { image: Some(img.clone()), text: None, categories: cands.clone() }, &ctx))),
+            PromptKind::TargetCategory => {
+                run(kind, &mut || j(vlm.ask(&TargetCategoryRequest { image: Some(img.clone()), text: None, categories: cands.clone() }, &ctx)))
+            }
             PromptKind::InstanceVerification => {
                 run(
                     kind,

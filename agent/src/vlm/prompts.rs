@@ -624,7 +624,9 @@ fn parse_one_of(text: &str, allowed: &[String], keys: &[&str]) -> Result<String,
     if let Some(v) = json::extract(t, Want::Any) {
         let name = match &v {
             Value::Object(o) => field(o, keys).and_then(|v| v.as_str()).map(str::to_string),
-            Value::Array(a) => a.first().and_then(|x| x.as_str().map(str::to_string).or_else(|| x.as_object().and_then(|o| field(o, keys)).and_then(|v| v.as_str()).map(str::to_string))),
+            Value::Array(a) => a.first().and_then(|x| {
+                x.as_str().map(str::to_string).or_else(|| x.as_object().and_then(|o| field(o, keys)).and_then(|v| v.as_str()).map(str::to_string))
+            }),
             _ => None,
         };
         if let Some(n) = name {

@@ -605,7 +605,9 @@ fn vlm_oracle_answers_every_prompt_and_is_deterministic() {
     assert!(attrs.intrinsic.contains("brown") && attrs.extrinsic.contains("living room") && attrs.extrinsic.contains("table"), "{attrs:?}");
     let tc = perfect.ask(&TargetCategoryRequest { image: Some(v.clone()), text: None, categories: vec!["table".into(), "chair".into()] }, &ctx).unwrap();
     assert_eq!(tc.category.as_deref(), Some("chair"), "the instance under the goal image's centre");
-    let tc = perfect.ask(&TargetCategoryRequest { image: None, text: Some("The table by the brown chair.".into()), categories: vec!["chair".into(), "table".into()] }, &ctx).unwrap();
+    let tc = perfect
+        .ask(&TargetCategoryRequest { image: None, text: Some("The table by the brown chair.".into()), categories: vec!["chair".into(), "table".into()] }, &ctx)
+        .unwrap();
     assert_eq!(tc.category.as_deref(), Some("table"), "the first category the description names");
     let lm = perfect.ask(&KeyLandmarksRequest { image: v.clone(), target: Some("chair".into()), vocabulary: None }, &ctx).unwrap();
     assert_eq!(lm.objects, vec!["table".to_string()]);
@@ -704,7 +706,11 @@ fn vlm_templates_fill_every_placeholder() {
         ),
         (PromptKind::ObservationRoom, ObservationRoomRequest { image: img.clone(), rooms: rooms.clone() }.render().unwrap().text, 1),
         (PromptKind::TargetCategory, TargetCategoryRequest { image: Some(img.clone()), text: None, categories: vec!["bed".into()] }.render().unwrap().text, 1),
-        (PromptKind::TargetCategory, TargetCategoryRequest { image: None, text: Some("a white bed".into()), categories: vec!["bed".into()] }.render().unwrap().text, 0),
+        (
+            PromptKind::TargetCategory,
+            TargetCategoryRequest { image: None, text: Some("a white bed".into()), categories: vec!["bed".into()] }.render().unwrap().text,
+            0,
+        ),
         (
             PromptKind::InstanceVerification,
             InstanceVerificationRequest { category: "bed".into(), goal_image: img.clone(), observation: img.clone() }.render().unwrap().text,

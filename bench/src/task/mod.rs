@@ -8,5 +8,5 @@ pub mod profile;
 
 pub use dataset::{resolve_scene, Dataset, DatasetError};
 pub use episode::{DistanceTo, Episode, ObjectGoal, TextGoal};
-pub use measures::{MeasureConfig, Measures};
+pub use measures::{Measure, MeasureConfig, Measures};
 pub use profile::Profile;
