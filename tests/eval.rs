@@ -394,34 +394,32 @@ fn iin_keypoint_calibration_on_generated_episodes() {
     let opts = GenerateOptions { task: TaskKind::Iin, per_scene: 3, seed: 5, categories: vec!["chair".into()], ..Default::default() };
     let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
     ds.save(&out).unwrap();
-    let profile = Profile::resolve("mcnav-iin", &["sensor.width=320".into(), "sensor.height=240".into()]).unwrap();
-    // The harness labels the pairs from ground truth; the agent's matcher only scores them.
-    let kp = agent::config::KeypointConfig::default();
-    let po = bench::calibration::PairOptions { profile: &profile, views_per_instance: 2, sim: Default::default() };
-    let mut pairs = Vec::new();
-    bench::calibration::iin_view_pairs(
-        &out,
-        &Path::new(ROOT).join("scenes"),
-        &po,
-        &mut |p| {
-            let g = agent::calibrate::goal_features(p.goal_image, &kp);
-            let (matches, inliers) = agent::calibrate::score_pair(&g, p.view, p.region, &kp);
-            pairs.push(agent::calibrate::Pair {
-                episode: p.episode.into(),
-                goal_instance: p.goal_instance,
-                view_instance: p.view_instance,
-                positive: p.positive,
-                distance_m: p.distance_m,
-                coverage: p.coverage,
-                matches,
-                inliers,
-            });
-            Ok(())
-        },
-        &|_| {},
-    )
-    .unwrap();
-    let c = agent::calibrate::summarize(pairs, &agent::calibrate::Options { keypoints: kp, max_fpr: 0.05, max_fnr: 0.2 });
+    // `mcnav calibrate iin-keypoints`: the harness labels the pairs from ground truth, the agent's matcher only
+    // scores them. A profile file at 320×240 keeps the test short.
+    let text = std::fs::read_to_string(Path::new(ROOT).join("bench/profiles/mcnav-iin.toml"))
+        .unwrap()
+        .replace("width = 640", "width = 320")
+        .replace("height = 480", "height = 240");
+    let profile = tmp.path().join("iin-small.toml");
+    std::fs::write(&profile, text).unwrap();
+    let json = tmp.path().join("calibration.json");
+    let args = [
+        "calibrate",
+        "iin-keypoints",
+        "--episodes",
+        out.to_str().unwrap(),
+        "--scenes",
+        "scenes",
+        "--profile",
+        profile.to_str().unwrap(),
+        "--views",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+    ];
+    let o = mcnav(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: agent::calibrate::Calibration = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert!(c.positives > 0 && c.negatives > 0, "{} positives, {} negatives", c.positives, c.negatives);
     assert!(c.pairs.iter().all(|p| p.positive == (p.view_instance == p.goal_instance)));
     assert!(c.pairs.iter().all(|p| (0.5..=3.0).contains(&p.distance_m) && p.coverage >= 0.01 && p.inliers <= p.matches));

@@ -11,7 +11,7 @@ use api::RgbImage;
 use serde::Serialize;
 
 /// One matched (goal image, view) pair.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct Pair {
     pub episode: String,
     pub goal_instance: u32,
@@ -25,7 +25,7 @@ pub struct Pair {
 }
 
 /// The calibration result.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct Calibration {
     pub pairs: Vec<Pair>,
     pub positives: usize,

@@ -10,6 +10,7 @@
 
 mod action;
 mod agent;
+mod category;
 mod debug;
 mod frame;
 mod goal;
@@ -20,6 +21,7 @@ mod sensor;
 
 pub use action::Action;
 pub use agent::{Agent, AgentError, DebugViews};
+pub use category::is_structural;
 pub use debug::{DebugOverlay, MapFrame, MapLabel, OverlayBox};
 pub use frame::EpisodeFrame;
 pub use goal::{GoalSpec, TaskKind};

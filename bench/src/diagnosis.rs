@@ -111,11 +111,6 @@ pub struct Diagnosis {
     pub stop_object: Option<String>,
 }
 
-/// Building elements, never "the object the agent stopped at".
-pub fn structural(category: &str) -> bool {
-    ["wall", "floor", "ceiling", "door", "window", "stair", "railing", "beam", "column"].iter().any(|s| category.contains(s))
-}
-
 /// Goal visibility and approach over one episode.
 pub struct GoalSighting<'a> {
     goal_ids: Vec<u32>,
@@ -246,7 +241,7 @@ fn nearest_object<'c>(ids: &[u32], depth: &[f32], category_of: &impl Fn(u32) -> 
         .filter(|(_, v)| v.len() >= min_px.max(1))
         .filter_map(|(id, mut v)| {
             let c = category_of(id)?;
-            if structural(c) {
+            if api::is_structural(c) {
                 return None;
             }
             let mid = v.len() / 2;

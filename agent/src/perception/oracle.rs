@@ -26,10 +26,6 @@ struct Acc {
     y1: u32,
 }
 
-fn structural(category: &str) -> bool {
-    ["wall", "floor", "ceiling", "door", "window", "stair", "railing", "beam", "column"].iter().any(|s| category.contains(s))
-}
-
 impl OracleDetector {
     pub fn new(cfg: OracleNoise) -> OracleDetector {
         OracleDetector { cfg, rng: ChaCha8Rng::seed_from_u64(0) }
@@ -123,7 +119,7 @@ impl Detector for OracleDetector {
         let mut hosts: Vec<(u32, Acc, String)> = Vec::new();
         for (&id, &acc) in &accs {
             let Some(inst) = oracle.instance(id) else { continue };
-            if acc.count < c.min_pixels || structural(&inst.category) {
+            if acc.count < c.min_pixels || api::is_structural(&inst.category) {
                 continue;
             }
             hosts.push((id, acc, inst.category.clone()));

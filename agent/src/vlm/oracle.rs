@@ -196,8 +196,9 @@ impl OracleVlm {
     /// given), else the largest.
     fn target<'a>(&self, img: &'a VlmImage, category: Option<&str>) -> Option<&'a VisibleInstance> {
         let o = img.oracle.as_ref()?;
-        let ok =
-            |v: &VisibleInstance| !is_background(&v.category) && !structural(&v.category) && category.is_none_or(|c| c.is_empty() || same_name(&v.category, c));
+        let ok = |v: &VisibleInstance| {
+            !is_background(&v.category) && !api::is_structural(&v.category) && category.is_none_or(|c| c.is_empty() || same_name(&v.category, c))
+        };
         let centre = o.instance_ids.get((o.height / 2 * o.width + o.width / 2) as usize).copied().unwrap_or(0);
         o.visible.iter().find(|v| v.id == centre && ok(v)).or_else(|| o.visible.iter().filter(|v| ok(v)).max_by_key(|v| (v.pixels, std::cmp::Reverse(v.id))))
     }
@@ -234,7 +235,7 @@ impl OracleVlm {
         let shown_rooms: BTreeSet<String> = vis.iter().filter_map(|(v, _)| v.room.as_deref().map(room_type)).collect();
         let mut vocab: BTreeSet<String> = priors.categories().into_iter().chain(shown_cats.iter().cloned()).collect();
         vocab.remove(&norm_name(category));
-        vocab.retain(|c| !is_background(c) && !structural(c));
+        vocab.retain(|c| !is_background(c) && !api::is_structural(c));
         let rooms: BTreeSet<String> = priors.room_types.keys().cloned().chain(shown_rooms.iter().cloned()).collect();
         let named_cats: Vec<&String> = vocab.iter().filter(|c| mentions(&nt, c)).collect();
         let named_rooms: Vec<&String> = rooms.iter().filter(|r| mentions(&nt, r)).collect();
@@ -284,7 +285,7 @@ impl OracleVlm {
             // The strongest evidence the views give; the base rate only when they show nothing the priors know.
             let mut best = (-1.0f64, String::new());
             for (v, _) in &vis {
-                if is_background(&v.category) || structural(&v.category) {
+                if is_background(&v.category) || api::is_structural(&v.category) {
                     continue;
                 }
                 if let Some(p) = priors.p_with(&goal.category, &v.category) {
@@ -431,7 +432,7 @@ impl OracleVlm {
                 if let Some(t) = &r.target {
                     cats.retain(|x| norm_name(x) != norm_name(t));
                 }
-                cats.retain(|x| !is_background(x) && !structural(x));
+                cats.retain(|x| !is_background(x) && !api::is_structural(x));
                 if let Some(vocab) = &r.vocabulary {
                     cats.retain(|x| match_allowed(x, vocab).is_some());
                 }
@@ -456,7 +457,7 @@ impl OracleVlm {
                         .visible(&[img])
                         .iter()
                         .map(|(v, _)| *v)
-                        .filter(|v| v.id != g.id && !is_background(&v.category) && !structural(&v.category))
+                        .filter(|v| v.id != g.id && !is_background(&v.category) && !api::is_structural(&v.category))
                         .map(|v| v.category.replace('_', " "))
                         .collect();
                     dedup(&mut near);
@@ -485,7 +486,7 @@ impl OracleVlm {
                 if names.is_empty() {
                     return Err(VlmError::Unanswerable(format!("the priors have no room with a {}", r.category)));
                 }
-                let names: Vec<String> = names.into_iter().filter(|n| !is_background(n) && !structural(n)).collect();
+                let names: Vec<String> = names.into_iter().filter(|n| !is_background(n) && !api::is_structural(n)).collect();
                 json!({"objects": names.into_iter().take(r.max_objects.max(1)).collect::<Vec<_>>()}).to_string()
             }
             Request::DescriptionObjects(r) => {
@@ -532,11 +533,6 @@ const ATTRIBUTE_WORDS: &[&str] = &[
     "dark", "light", "wood", "wooden", "metal", "metallic", "fabric", "leather", "glass", "plastic", "stone", "marble", "velvet", "wicker", "steel", "chrome",
     "ceramic", "cotton",
 ];
-
-/// Building elements, never a goal, landmark or context object.
-fn structural(category: &str) -> bool {
-    ["wall", "floor", "ceiling", "door", "window", "stair", "railing", "beam", "column"].iter().any(|s| norm_name(category).contains(s))
-}
 
 /// Share of the target's annotated attributes the other instance has with the same value (0.5 when it has none).
 fn attr_agreement(c: &VisibleInstance, g: &VisibleInstance) -> f64 {

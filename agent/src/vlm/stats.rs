@@ -134,16 +134,8 @@ fn summarize(k: &KindStats, lat: &[f64]) -> KindSummary {
     }
 }
 
-/// Nearest-rank percentile (`q` in [0, 1]); `None` for no samples.
-pub fn percentile(samples: &[f64], q: f64) -> Option<f64> {
-    if samples.is_empty() {
-        return None;
-    }
-    let mut v = samples.to_vec();
-    v.sort_by(f64::total_cmp);
-    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    Some(v[rank - 1])
-}
+/// Nearest-rank percentile (`q` in [0, 1]); `None` for no samples (one definition for the workspace).
+pub use api::math::percentile;
 
 #[cfg(test)]
 mod tests {
