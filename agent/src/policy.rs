@@ -489,7 +489,7 @@ impl McnavBase {
     /// Whether the blacklisted frontiers may all be tried again: some frontier cluster remains, some were
     /// blacklisted, and the last reopening is at least a no-progress window ago.
     fn may_reopen_frontiers(&self) -> bool {
-        !self.blacklist.is_empty() && self.frontiers.len() > 0 && self.reopened_step.is_none_or(|s| self.step >= s + self.cfg.planner.no_progress_steps)
+        !self.blacklist.is_empty() && !self.frontiers.is_empty() && self.reopened_step.is_none_or(|s| self.step >= s + self.cfg.planner.no_progress_steps)
     }
 
     fn blacklist_ltg(&mut self, reason: &str) {

@@ -2,13 +2,8 @@
 
 use super::{Measure, StepState, Values};
 
+#[derive(Default)]
 pub struct Collisions(u32);
-
-impl Collisions {
-    pub fn new() -> Self {
-        Collisions(0)
-    }
-}
 
 impl Measure for Collisions {
     fn name(&self) -> &'static str {

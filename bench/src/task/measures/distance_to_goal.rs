@@ -6,8 +6,8 @@ use super::{Measure, StepState, Values};
 
 pub struct DistanceToGoal(f64);
 
-impl DistanceToGoal {
-    pub fn new() -> Self {
+impl Default for DistanceToGoal {
+    fn default() -> Self {
         DistanceToGoal(f64::INFINITY)
     }
 }

@@ -35,11 +35,11 @@ pub use success::Success;
 /// measure of this list.
 pub fn registered(config: &MeasureConfig) -> Vec<Box<dyn Measure>> {
     vec![
-        Box::new(DistanceToGoal::new()),
+        Box::new(DistanceToGoal::default()),
         Box::new(Success::new(config.success_distance)),
-        Box::new(Spl::new()),
-        Box::new(SoftSpl::new()),
-        Box::new(Collisions::new()),
+        Box::new(Spl::default()),
+        Box::new(SoftSpl::default()),
+        Box::new(Collisions::default()),
     ]
 }
 
@@ -255,7 +255,7 @@ mod tests {
         let m = Measures::reset(CFG, Vec3::ZERO, 1.0);
         let names: Vec<&str> = m.values().iter().map(|(n, _)| *n).collect();
         assert_eq!(names, ["distance_to_goal", "success", "spl", "soft_spl", "collisions"]);
-        let wrong: Vec<Box<dyn Measure>> = vec![Box::new(Spl::new()), Box::new(Success::new(0.2))];
+        let wrong: Vec<Box<dyn Measure>> = vec![Box::new(Spl::default()), Box::new(Success::new(0.2))];
         let e = Measures::with(wrong, Vec3::ZERO, 1.0).err().unwrap();
         assert!(e.contains("'spl' requires 'success'"), "{e}");
         assert!(m.get("nope").is_nan());

@@ -4,13 +4,8 @@
 use super::spl::path_ratio;
 use super::{Measure, StepState, Values};
 
+#[derive(Default)]
 pub struct SoftSpl(f64);
-
-impl SoftSpl {
-    pub fn new() -> Self {
-        SoftSpl(0.0)
-    }
-}
 
 impl Measure for SoftSpl {
     fn name(&self) -> &'static str {

@@ -4,13 +4,8 @@
 
 use super::{Measure, StepState, Values};
 
+#[derive(Default)]
 pub struct Spl(f64);
-
-impl Spl {
-    pub fn new() -> Self {
-        Spl(0.0)
-    }
-}
 
 /// `d₀ / max(d₀, path)` (1 for d₀ = path = 0); `None` when d₀ is not finite.
 pub fn path_ratio(s: &StepState) -> Option<f64> {
