@@ -425,29 +425,3 @@ fn iin_keypoint_calibration_on_generated_episodes() {
     assert!(c.pairs.iter().all(|p| (0.5..=3.0).contains(&p.distance_m) && p.coverage >= 0.01 && p.inliers <= p.matches));
     assert!(c.reject_inliers <= c.accept_inliers && c.fpr_at_accept <= 0.05 && (0.0..=1.0).contains(&c.auc));
 }
-
-/// Issue 20 on a bundled home: the full agent (oracle perception and VLM) on an ObjectNav episode of
-/// 3BedroomApartment, where it used to end the episode with `exploration_done` while 12 frontier clusters
-/// remained (all blacklisted). Exploration may end with frontiers left only after they were all reopened.
-#[test]
-fn objectnav_exploration_ends_only_when_no_frontier_is_left() {
-    let tmp = tempfile::tempdir().unwrap();
-    let mut ds = bench::task::Dataset::load(&Path::new(ROOT).join("episodes/on/val")).unwrap();
-    ds.episodes.retain(|e| e.key() == "3BedroomApartment:0");
-    assert_eq!(ds.episodes.len(), 1);
-    let split = tmp.path().join("on/val");
-    ds.save(&split).unwrap();
-    let out = tmp.path().join("run");
-    let extra = ["--set", "oracle.perception=true", "--set", "oracle.vlm=true", "--set", "sensor.width=320", "--set", "sensor.height=240"];
-    let o = mcnav(&eval_args(split.to_str().unwrap(), out.to_str().unwrap(), "mcnav", &extra));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rec = &read_records(&out.join("episodes.jsonl")).unwrap()[0];
-    let ev = &rec.events;
-    for (k, e) in ev.iter().enumerate() {
-        if e["event"] == "stop" && e["reason"] == "exploration_done" && e["frontiers"].as_u64().unwrap_or(0) > 0 {
-            let reopened = ev[..k].iter().any(|x| x["event"] == "frontiers_reopened");
-            assert!(reopened, "step {}: exploration ended with {} frontiers left and none reopened", e["step"], e["frontiers"]);
-        }
-    }
-    eprintln!("3BedroomApartment:0: {:?} after {} steps, failure mode {:?}", rec.outcome, rec.num_steps, rec.failure_mode);
-}

@@ -21,13 +21,12 @@
 //!    unreachable, or without progress (counting only steps the base steered) are blacklisted. No frontier left →
 //!    go to the best remaining candidate, else stop.
 //!
-//! **When exploration ends.** Exploration is exhausted only when no frontier cluster is left, or every one left
-//! was blacklisted and reopening them all (`frontiers_reopened`, at most once per `no_progress_steps`) left none
-//! reachable. No other rule ends an ObjectNav episode early: the full agent's strategies only choose where to go,
-//! and a STOP it vetoes (the double check) hands control back to exploration.
+//! **When exploration ends.** Exploration is exhausted when no frontier cluster is left that is not blacklisted.
+//! Only steps the base steered count against a frontier (`yield_control`): while the full agent's strategies
+//! drive, the base's frontier keeps its no-progress clock.
 //!
 //! Events (drained by the harness into the episode record): `reset`, `goal_seen`, `goal_detection`,
-//! `candidate_confirmed`, `candidate_rejected`, `long_term_goal`, `frontier_blacklisted`, `frontiers_reopened`,
+//! `candidate_confirmed`, `candidate_rejected`, `long_term_goal`, `frontier_blacklisted`,
 //! `stuck_recovery`, `goal_category`,
 //! `stop` (with its `reason`: `goal_reached`, `goal_close_unreachable`, `best_candidate_after_exploration`,
 //! `exploration_done`).
@@ -135,8 +134,6 @@ pub struct McnavBase {
     pursued: Option<usize>,
     /// The name its events and results carry (`mcnav-base`, or `mcnav` inside the full agent).
     name: &'static str,
-    /// When the blacklisted frontiers were last all reopened ([`McnavBase::may_reopen_frontiers`]).
-    reopened_step: Option<u32>,
 }
 
 fn fnv1a(bytes: impl IntoIterator<Item = u8>, mut h: u64) -> u64 {
@@ -186,7 +183,6 @@ impl McnavBase {
             frame_dets: Vec::new(),
             pursued: None,
             name: "mcnav-base",
-            reopened_step: None,
             cfg,
         }
     }
@@ -486,12 +482,6 @@ impl McnavBase {
         false
     }
 
-    /// Whether the blacklisted frontiers may all be tried again: some frontier cluster remains, some were
-    /// blacklisted, and the last reopening is at least a no-progress window ago.
-    fn may_reopen_frontiers(&self) -> bool {
-        !self.blacklist.is_empty() && !self.frontiers.is_empty() && self.reopened_step.is_none_or(|s| self.step >= s + self.cfg.planner.no_progress_steps)
-    }
-
     fn blacklist_ltg(&mut self, reason: &str) {
         if let Some(g) = self.ltg.take() {
             let p = self.cell_xz(g.cell);
@@ -529,16 +519,6 @@ impl McnavBase {
                             let n = self.frontiers.len();
                             self.emit(json!({"event": "long_term_goal", "step": self.step, "x": p.x, "z": p.y, "path_m": d, "frontiers": n}));
                         }
-                    }
-                    None if self.may_reopen_frontiers() => {
-                        // Frontiers remain but every one was given up: exploration is not exhausted, so they are
-                        // all tried again (at most once per no-progress window) before the episode may end.
-                        let n = self.blacklist.len();
-                        self.blacklist.clear();
-                        self.reopened_step = Some(self.step);
-                        self.ltg = None;
-                        self.emit(json!({"event": "frontiers_reopened", "step": self.step, "blacklisted": n, "frontiers": self.frontiers.len()}));
-                        continue;
                     }
                     None => {
                         self.ltg = None;
@@ -718,7 +698,6 @@ impl McnavBase {
         self.ltg = None;
         self.blacklist.clear();
         self.recovery = None;
-        self.reopened_step = None;
         self.last_pose = None;
         self.last_action = None;
         self.consecutive_collisions = 0;
@@ -1350,18 +1329,11 @@ mod overlay_tests {
         assert_eq!(run(true).0, 0, "steps another strategy steered do not count against the base's frontier");
     }
 
-    /// Issue 20: frontiers given up are tried again before exploration may end while frontiers remain. A body
-    /// that never moves gives up one frontier after another; once all are blacklisted they are reopened (at most
-    /// once a no-progress window) instead of the episode ending with frontiers left.
     #[test]
-    fn blacklisted_frontiers_are_reopened_before_exploration_ends() {
-        let (_, events) = watchdog_run(false, 40);
-        let reopened: Vec<&Value> = events.iter().filter(|e| e["event"] == "frontiers_reopened").collect();
-        assert!(!reopened.is_empty(), "{:?}", events.iter().map(|e| e["event"].to_string()).collect::<Vec<_>>());
-        assert!(reopened.iter().all(|e| e["frontiers"].as_u64().unwrap() > 0 && e["blacklisted"].as_u64().unwrap() > 0));
-        let stop = events.iter().position(|e| e["event"] == "stop" && e["reason"] == "exploration_done");
-        let first = events.iter().position(|e| e["event"] == "frontiers_reopened").unwrap();
-        assert!(stop.is_none_or(|s| s > first), "exploration may end only after the frontiers were reopened");
+    fn steps_the_base_did_not_steer_never_blacklist_its_frontier() {
+        let run = |yielded: bool| watchdog_run(yielded, 3);
+        assert!(run(false).0 > 0, "the base steering and getting nowhere gives its frontier up");
+        assert_eq!(run(true).0, 0, "steps another strategy steered do not count against the base's frontier");
     }
 
     #[test]
