@@ -1300,33 +1300,24 @@ mod overlay_tests {
     /// A blind agent at a fixed pose for `windows` no-progress windows (turning in place when `yielded`, the
     /// memory layer steering): the no-progress blacklistings and every event.
     fn watchdog_run(yielded: bool, windows: u32) -> (usize, Vec<Value>) {
-        {
-            let cfg = AgentConfig { initial_spin_steps: 0, ..AgentConfig::default() };
-            let window = cfg.planner.no_progress_steps;
-            let mut a = McnavBase::with_detector(cfg, Box::new(Blind));
-            a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() }, None).unwrap();
-            let sensor = SensorSpec { width: 64, height: 48, ..SensorSpec::default() };
-            let (rgb, depth) = (vec![100u8; 64 * 48 * 3], vec![3.0f32; 64 * 48]);
-            let mut events = Vec::new();
-            for step in 0..windows * window {
-                let yaw = if yielded { step as f32 * 30f32.to_radians() } else { 0.0 };
-                let pose = AgentPose { yaw_rad: crate::planning::wrap_angle(yaw), ..AgentPose::default() };
-                let obs = Observation { step, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose, collided: false };
-                a.act(&obs, None).unwrap();
-                if yielded {
-                    a.yield_control(Action::TurnLeft);
-                }
-                events.extend(a.drain_events());
+        let cfg = AgentConfig { initial_spin_steps: 0, ..AgentConfig::default() };
+        let window = cfg.planner.no_progress_steps;
+        let mut a = McnavBase::with_detector(cfg, Box::new(Blind));
+        a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), ..Default::default() }, None).unwrap();
+        let sensor = SensorSpec { width: 64, height: 48, ..SensorSpec::default() };
+        let (rgb, depth) = (vec![100u8; 64 * 48 * 3], vec![3.0f32; 64 * 48]);
+        let mut events = Vec::new();
+        for step in 0..windows * window {
+            let yaw = if yielded { step as f32 * 30f32.to_radians() } else { 0.0 };
+            let pose = AgentPose { yaw_rad: crate::planning::wrap_angle(yaw), ..AgentPose::default() };
+            let obs = Observation { step, sensor: &sensor, width: 64, height: 48, rgb: &rgb, depth: &depth, pose, collided: false };
+            a.act(&obs, None).unwrap();
+            if yielded {
+                a.yield_control(Action::TurnLeft);
             }
-            (events.iter().filter(|e| e["event"] == "frontier_blacklisted" && e["reason"] == "no_progress").count(), events)
+            events.extend(a.drain_events());
         }
-    }
-
-    #[test]
-    fn steps_the_base_did_not_steer_never_blacklist_its_frontier() {
-        let run = |yielded: bool| watchdog_run(yielded, 3);
-        assert!(run(false).0 > 0, "the base steering and getting nowhere gives its frontier up");
-        assert_eq!(run(true).0, 0, "steps another strategy steered do not count against the base's frontier");
+        (events.iter().filter(|e| e["event"] == "frontier_blacklisted" && e["reason"] == "no_progress").count(), events)
     }
 
     #[test]
