@@ -96,7 +96,7 @@ pub fn plot_sr_spl(recs: &[EpisodeRecord]) -> Canvas {
     )
 }
 
-/// Episode counts per outcome and, for failed episodes, failure reason (the record's `failure_reason`), as
+/// Episode counts per outcome and, for failed episodes, failure mode (the record's ground-truth `failure_mode`), as
 /// `(label, outcome, count)` rows: `success`, `stopped_far: matched_wrong_instance`, `timeout`, …
 pub fn outcome_rows(recs: &[EpisodeRecord]) -> Vec<(String, Outcome, usize)> {
     let mut by: BTreeMap<(Outcome, Option<&str>), usize> = BTreeMap::new();
