@@ -116,24 +116,6 @@ pub fn fmm_grid(seed: u64) -> BenchGrid {
     BenchGrid { width: n, height: n, cells: g }
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v[v.len() / 2]
-    }
-}
-
-fn percentile(v: &mut [f64], p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        f64::NAN
-    } else {
-        v[((v.len() - 1) as f64 * p).round() as usize]
-    }
-}
-
 /// Time `runs` full-grid solves (after one warm-up) and print a report; returns the median (ms). With
 /// `write_field`, the last field is written as little-endian f32 (+∞ unreached).
 pub fn bench_fmm(grid: &BenchGrid, runs: usize, order: u8, write_field: Option<&Path>) -> Result<f64, String> {
@@ -157,10 +139,11 @@ pub fn bench_fmm(grid: &BenchGrid, runs: usize, order: u8, write_field: Option<&
         let bytes: Vec<u8> = field.iter().flat_map(|v| v.to_le_bytes()).collect();
         std::fs::write(p, bytes).map_err(|e| format!("{}: {e}", p.display()))?;
     }
-    let med = median(&mut times.clone());
+    let q = |p: f64| api::math::percentile(&times, p).unwrap_or(f64::NAN);
+    let med = q(0.5);
     println!("grid: {}x{} ({free} traversable cells, {} goal cells, {reached} reached)", grid.width, grid.height, src.len());
     println!("fmm: order {order}, bucket-queue narrow band, {} runs", times.len());
-    println!("fmm_ms: min {:.2}  median {med:.2}  max {:.2}", percentile(&mut times, 0.0), percentile(&mut times, 1.0));
+    println!("fmm_ms: min {:.2}  median {med:.2}  max {:.2}", q(0.0), q(1.0));
     println!("fmm_ms_median={med:.3}");
     Ok(med)
 }

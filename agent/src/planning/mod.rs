@@ -19,16 +19,8 @@ use api::AgentPose;
 use fmm::{Fmm, StopAt};
 use glam::Vec2;
 
-/// Wrap an angle into (−π, π].
-pub fn wrap_angle(a: f32) -> f32 {
-    use std::f32::consts::{PI, TAU};
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI {
-        w + TAU
-    } else {
-        w
-    }
-}
+/// Wrap an angle into (−π, π] (the workspace's one definition).
+pub use api::math::wrap_angle;
 
 /// The heading (yaw, CCW from −Z) of a horizontal direction `(dx, dz)`.
 pub fn yaw_of(dx: f32, dz: f32) -> f32 {

@@ -7,9 +7,10 @@ mod urdf;
 
 use crate::physics::{BodyShape, CollisionWorld};
 use crate::sensor::{Pose, SensorSpec};
+use api::math::wrap_angle;
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
-use std::f32::consts::{FRAC_PI_2, PI, TAU};
+use std::f32::consts::FRAC_PI_2;
 use std::path::PathBuf;
 
 /// Body dimensions and action amounts (defaults: habitat-lab ObjectNav).
@@ -103,16 +104,6 @@ pub struct BodyState {
     pub yaw_rad: f32,
     /// Camera tilt about its local X, positive up, within ±π/2.
     pub pitch_rad: f32,
-}
-
-/// Wrap an angle into (−π, π].
-fn wrap_angle(a: f32) -> f32 {
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI {
-        w + TAU
-    } else {
-        w
-    }
 }
 
 impl BodyState {
