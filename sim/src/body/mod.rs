@@ -170,6 +170,7 @@ impl BodyState {
 mod tests {
     use super::*;
     use crate::physics::test_scenes::floor_with;
+    use std::f32::consts::PI;
 
     fn world() -> CollisionWorld {
         // A wall whose face is the plane z = -2.
