@@ -120,6 +120,17 @@ impl TestWorld {
         (rec, agent)
     }
 
+    /// Floor-plane distance from the body's current position to the nearest box of an instance of `category`.
+    pub fn distance_to_nearest(&self, category: &str) -> f32 {
+        let p = self.world.sim.state.position;
+        let d = |b: &sim::scene::Aabb| {
+            let dx = (b.min.x - p.x).max(0.0).max(p.x - b.max.x);
+            let dz = (b.min.z - p.z).max(0.0).max(p.z - b.max.z);
+            (dx * dx + dz * dz).sqrt()
+        };
+        self.world.sim.scene.semantics.instances.iter().filter(|i| i.category == category).map(|i| d(&i.aabb)).fold(f32::INFINITY, f32::min)
+    }
+
     /// Render one observation from a pose: (RGB, depth clipped as the runner clips it, instance ids).
     pub fn observe(&mut self, position: Vec3, yaw_rad: f32) -> (Vec<u8>, Vec<f32>, Vec<u32>) {
         self.world.sim.set_state(position, yaw_rad);

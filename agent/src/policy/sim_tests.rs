@@ -175,17 +175,7 @@ fn objectnav_in_the_bundled_flat() {
             let ep = w.episode(TaskKind::On, start, 1.0, cat, None, None);
             let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 500, n);
             let actions = actions_of(&rec);
-            let end = w.world.sim.state.position;
-            let dist = w
-                .world
-                .sim
-                .scene
-                .semantics
-                .instances
-                .iter()
-                .filter(|i| i.category == cat)
-                .map(|i| aabb_distance_2d(&i.aabb, end))
-                .fold(f32::INFINITY, f32::min);
+            let dist = w.distance_to_nearest(cat);
             let stop = rec.events.iter().find(|e| e["event"] == "stop").map(|e| e["reason"].clone());
             let success = actions.last() == Some(&Action::Stop) && dist < 1.0;
             eprintln!("{cat:>10} from {start}: {} steps, {dist:.2} m, stop {stop:?}, success {success}, failure mode {:?}", actions.len(), rec.failure_mode);
@@ -311,17 +301,7 @@ fn objectnav_in_a_sweet_home_3d_home() {
             let ep = w.episode(TaskKind::On, start, 0.5, cat, None, None);
             let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::On, 500, n as u64);
             let actions = actions_of(&rec);
-            let end = w.world.sim.state.position;
-            let dist = w
-                .world
-                .sim
-                .scene
-                .semantics
-                .instances
-                .iter()
-                .filter(|i| i.category == cat)
-                .map(|i| aabb_distance_2d(&i.aabb, end))
-                .fold(f32::INFINITY, f32::min);
+            let dist = w.distance_to_nearest(cat);
             let events = rec.events.clone();
             let stop = events.iter().find(|e| e["event"] == "stop").map(|e| (e["reason"].clone(), e["detail"]["candidate"].clone()));
             let seen = events.iter().any(|e| e["event"] == "goal_seen");
