@@ -51,9 +51,10 @@ pub struct EvalArgs {
     /// Output folder `results/RUN`; rerunning with the same options resumes it.
     #[arg(long)]
     pub out: PathBuf,
-    /// `I/N`: run every N-th episode starting at I (combine shards with `mcnav merge`).
-    #[arg(long, value_parser = parse_shard)]
-    pub shard: Option<[usize; 2]>,
+    /// `I/N`: run every N-th episode starting at I (combine shards with `mcnav merge`). `auto`: I and N from a
+    /// Slurm array task's environment; `auto/N`: I from a Kubernetes Indexed Job's `JOB_COMPLETION_INDEX`.
+    #[arg(long, value_parser = crate::cluster::parse_shard)]
+    pub shard: Option<crate::cluster::ShardSpec>,
     /// Print the summary table when done (on by default).
     #[arg(long, default_value_t = false)]
     pub quiet: bool,
@@ -64,16 +65,6 @@ pub struct EvalArgs {
     /// `hm3d_annotated_basis.scene_dataset_config.json`); an episode's `scene_dataset_config` overrides it.
     #[arg(long)]
     pub scene_dataset: Option<PathBuf>,
-}
-
-fn parse_shard(s: &str) -> Result<[usize; 2], String> {
-    let (i, n) = s.split_once('/').ok_or_else(|| format!("--shard '{s}' must be I/N"))?;
-    let (i, n): (usize, usize) =
-        (i.parse().map_err(|_| format!("--shard '{s}': I is not a number"))?, n.parse().map_err(|_| format!("--shard '{s}': N is not a number"))?);
-    if n == 0 || i >= n {
-        return Err(format!("--shard '{s}' needs 0 <= I < N"));
-    }
-    Ok([i, n])
 }
 
 /// Build agents by name: the harness agents, or the MCNav agents from the `agent` crate.
@@ -106,6 +97,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
         overrides.push("oracle.follower=true".into());
     }
     let profile = Profile::resolve(&a.run.profile, &overrides).map_err(|e| anyhow!(e))?;
+    let shard = a.shard.map(|s| s.resolve(&|k| std::env::var(k).ok())).transpose().map_err(|e| anyhow!(e))?;
     // Fail early on an unknown agent or a bad agent config.
     let probe = make_agent(&a.agent, &profile).map_err(|e| anyhow!(e))?;
     let mut backends = crate::agents::backends(&a.agent, &profile);
@@ -123,7 +115,8 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
         scene_dataset: a.scene_dataset.as_ref().map(|p| p.display().to_string()),
         seed: a.run.seed,
         limit: a.run.limit,
-        shard: a.shard,
+        shard,
+        renderers: Vec::new(),
         backends,
         profile: profile.clone(),
     };
@@ -152,11 +145,13 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
         navmesh_cache: crate::cli_util::navmesh_cache_dir(),
         backend_stats: Some(backend_stats),
     };
+    // Ctrl-C, and SIGTERM (what Slurm and Kubernetes send before they stop or requeue a task): stop starting
+    // episodes, keep every finished one; a second signal quits at once.
     let _ = ctrlc::set_handler(|| {
         if INTERRUPT.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\ninterrupt: finishing the episodes in flight is skipped; finished episodes are saved. Ctrl-C again to quit at once.");
+        eprintln!("\ninterrupt: finishing the episodes in flight is skipped; finished episodes are saved. Interrupt again to quit at once.");
     });
     let name = a.agent.clone();
     let progress = |p: &Progress| {
@@ -185,8 +180,8 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
     Ok(s)
 }
 
-pub fn merge_cmd(runs: &[PathBuf], out: &std::path::Path) -> Result<()> {
-    let s = merge(runs, out).map_err(|e| anyhow!(e))?;
+pub fn merge_cmd(runs: &[PathBuf], out: &std::path::Path, partial: bool) -> Result<()> {
+    let s = merge(runs, out, partial).map_err(|e| anyhow!(e))?;
     print!("{}", bench::eval::summary_markdown(&s));
     Ok(())
 }

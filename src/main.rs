@@ -4,6 +4,7 @@ mod ablate_cmd;
 mod agents;
 mod bench_cmd;
 mod cli_util;
+mod cluster;
 mod eval_cmd;
 mod scenes_cmd;
 mod video_cmd;
@@ -126,11 +127,20 @@ enum Cmd {
         #[command(subcommand)]
         cmd: CalibrateCmd,
     },
-    /// Combine shard runs (`--shard I/N`) into one run; refuses mismatched configs.
+    /// Combine shard runs (`--shard I/N`) into one run; refuses mismatched configs, and an incomplete set
+    /// (a shard or episode missing, named) unless --partial.
     Merge {
         runs: Vec<PathBuf>,
         #[arg(long)]
         out: PathBuf,
+        /// Merge even if shards or episodes are missing (the summary says how many).
+        #[arg(long)]
+        partial: bool,
+    },
+    /// Run an evaluation as scheduler jobs.
+    Submit {
+        #[command(subcommand)]
+        cmd: SubmitCmd,
     },
     /// List the bundled evaluation profiles.
     Profiles,
@@ -202,6 +212,14 @@ enum ScenesCmd {
         #[arg(long, default_value = "auto")]
         backend: Backend,
     },
+}
+
+#[derive(Subcommand)]
+enum SubmitCmd {
+    /// A Slurm array job of `mcnav eval --shard auto` tasks (OUT/shards/<i>, resumed on requeue) and a merge job
+    /// after them (`--dependency=afterok`): scripts in OUT/slurm/, submitted with --submit.
+    /// Example: `mcnav submit slurm --tasks 8 --out results/nightly-on --submit -- --profile mcnav-on --episodes episodes/on/val --agent mcnav -j 2`.
+    Slurm(cluster::SlurmArgs),
 }
 
 #[derive(Subcommand)]
@@ -410,7 +428,8 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Calibrate { cmd: CalibrateCmd::IinKeypoints { episodes, scenes, profile, views, max_fpr, max_fnr, json, backend } } => {
             bench_cmd::calibrate_iin(&episodes, &scenes, &profile, views, max_fpr, max_fnr, json.as_deref(), backend)?
         }
-        Cmd::Merge { runs, out } => eval_cmd::merge_cmd(&runs, &out)?,
+        Cmd::Merge { runs, out, partial } => eval_cmd::merge_cmd(&runs, &out, partial)?,
+        Cmd::Submit { cmd: SubmitCmd::Slurm(a) } => cluster::submit_slurm(&a)?,
         Cmd::Profiles => eval_cmd::profiles(),
         Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
         Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, render } } => bench_sim(&scene, steps, seed, &render)?,

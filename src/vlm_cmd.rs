@@ -136,8 +136,8 @@ pub enum VlmCmd {
         /// Image to send (PNG/JPEG). Default: a frame rendered from the bundled scene.
         #[arg(long)]
         image: Option<PathBuf>,
-        /// Scene to render the default frame from.
-        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/synthetic_flat/synthetic_flat.obj"))]
+        /// Scene to render the default frame from (relative to the working directory).
+        #[arg(long, default_value = "scenes/synthetic_flat/synthetic_flat.obj")]
         scene: PathBuf,
         /// Print the report as JSON instead of a table.
         #[arg(long)]

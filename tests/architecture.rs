@@ -82,3 +82,44 @@ fn layers_point_one_way() {
     }
     assert!(!closure("video").contains("agent"), "video reaches the agent");
 }
+
+/// Every `.rs` file under `dir`, recursively.
+fn rust_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn no_shipped_code_looks_up_files_in_the_build_tree() {
+    // A binary copied to a cluster node must not look for data where it was built: compile-time paths
+    // (`env!("CARGO_MANIFEST_DIR")`) are for tests only. Files of tests, and the text after a file's first
+    // `#[cfg(test)]`, are test code.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    for krate in ["src", "api/src", "sim/src", "bench/src", "video/src", "agent/src"] {
+        rust_files(&root.join(krate), &mut files);
+    }
+    assert!(files.len() > 50, "found the sources");
+    let test_file = |p: &std::path::Path| {
+        let n = p.file_name().unwrap().to_string_lossy();
+        n == "tests.rs" || n.ends_with("_tests.rs") || n == "testing.rs" || p.components().any(|c| c.as_os_str() == "tests")
+    };
+    let needle = ["CARGO_MANIFEST", "_DIR"].concat();
+    let offenders: Vec<String> = files
+        .iter()
+        .filter(|p| !test_file(p))
+        .filter(|p| {
+            let text = std::fs::read_to_string(p).unwrap();
+            let shipped = text.split("#[cfg(test)]").next().unwrap_or("");
+            shipped.contains(&needle)
+        })
+        .map(|p| p.strip_prefix(root).unwrap().display().to_string())
+        .collect();
+    assert!(offenders.is_empty(), "shipped code names the build tree: {offenders:?}");
+}

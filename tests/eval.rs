@@ -172,6 +172,7 @@ fn run_config(agent: &str, profile: Profile) -> RunConfig {
         seed: 0,
         limit: Some(3),
         shard: None,
+        renderers: Vec::new(),
         backends: Default::default(),
         profile,
     }

@@ -270,7 +270,8 @@ impl Default for OracleNoise {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NanodetConfig {
-    /// ONNX file; `None`: `$MCNAV_NANODET`, else the vendored `agent/models/nanodet-coco-416.onnx`.
+    /// ONNX file; `None`: `$MCNAV_NANODET`, else the vendored `agent/models/nanodet-coco-416.onnx`, compiled into
+    /// the binary.
     pub model: Option<PathBuf>,
     /// Minimum class score (the scores are sigmoid outputs; PROVENANCE: true chairs/plants score 0.4–0.5 on
     /// flat renders, false toilet/bed hits ~0.35).

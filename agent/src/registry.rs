@@ -105,18 +105,26 @@ pub fn build(name: &str, table: &toml::Table, body: BodyParams) -> Option<Result
 }
 
 /// What backends an agent will use (perception, VLM with its description), for the run's record.
+/// The detector for run records, with the weights it loads: `nanodet (embedded nanodet-coco-416.onnx (… bytes))`.
+fn perception_name(p: &crate::config::PerceptionConfig) -> String {
+    match p.kind {
+        crate::config::PerceptionKind::Nanodet => format!("nanodet ({})", crate::perception::nanodet::model_source(&p.nanodet).describe()),
+        k => k.as_str().to_string(),
+    }
+}
+
 pub fn backends(name: &str, table: &toml::Table, body: BodyParams) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     m.insert("agent".to_string(), name.to_string());
     if name == "mcnav-base" {
         if let Ok(cfg) = agent_config(table, body) {
-            m.insert("perception".to_string(), cfg.perception.kind.as_str().to_string());
+            m.insert("perception".to_string(), perception_name(&cfg.perception));
             m.insert("matcher".to_string(), "keypoints".to_string());
         }
     }
     if name == "mcnav" {
         if let Ok(cfg) = mcnav_config(table, body) {
-            m.insert("perception".to_string(), cfg.base.perception.kind.as_str().to_string());
+            m.insert("perception".to_string(), perception_name(&cfg.base.perception));
             m.insert("matcher".to_string(), "keypoints".to_string());
         }
         if let Ok(v) = vlm_config(table) {

@@ -13,6 +13,7 @@ mod agent;
 mod category;
 mod debug;
 mod frame;
+pub mod fsutil;
 mod goal;
 pub mod math;
 mod observation;

@@ -5,8 +5,9 @@
 //! - [`runner`]: **the one episode runner**: reset, observe → act → step, measures, ground-truth oracle views
 //!   for the components a profile grants them to, frame sinks (videos), and the episode record.
 //! - [`diagnosis`]: why a failed episode failed, from ground truth, the same way for every agent.
-//! - [`eval`]: parallel, resumable evaluation runs, shards and merge, records and summaries (with 95 %
-//!   [`intervals`]).
+//! - [`eval`]: parallel, resumable evaluation runs and their records; [`run_config`] (`config.toml`),
+//!   [`summary`] (`summary.json`/`.md`, with 95 % [`intervals`]), [`merge`] (shards into one run, checked
+//!   complete).
 //! - [`calibration`]: labelled view pairs for calibrating an IIN matcher, rendered from ground truth.
 //! - [`agents`]: the harness's own agents (`shortest-path`, `random`, `forward`).
 //! - [`validate`]: scene checks (`mcnav scenes validate`).
@@ -18,6 +19,9 @@ pub mod calibration;
 pub mod diagnosis;
 pub mod eval;
 pub mod intervals;
+pub mod merge;
+pub mod run_config;
 pub mod runner;
+pub mod summary;
 pub mod task;
 pub mod validate;

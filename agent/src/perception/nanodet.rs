@@ -1,5 +1,6 @@
 //! The NanoDet COCO-80 detector (`agent/models/nanodet-coco-416.onnx`, provenance beside it) run with
-//! tract-onnx.
+//! tract-onnx. The vendored model is compiled into the binary ([`EMBEDDED_MODEL`]), so a `mcnav` copied to a
+//! cluster node needs no file from the build tree; `perception.nanodet.model` or `$MCNAV_NANODET` loads another.
 //!
 //! Input `[1, 3, 416, 416]` RGB in [0, 1] (the view is resized bilinearly, not letterboxed). Six outputs, two
 //! per stride 32/16/8 (grids 13/26/52): class scores `[1, N, 80]` (already sigmoid) and side distributions
@@ -11,7 +12,7 @@
 use super::{mask_from_box, Detection, Detector};
 use crate::config::NanodetConfig;
 use api::{AgentError, Observation, OracleView};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use tract_onnx::prelude::*;
 
 pub const INPUT: usize = 416;
@@ -26,21 +27,42 @@ type Model = std::sync::Arc<TypedRunnableModel>;
 pub struct NanodetDetector {
     cfg: NanodetConfig,
     model: Model,
-    pub path: PathBuf,
+    pub source: ModelSource,
     input: Vec<f32>,
 }
 
-/// Where the model is: the config's path, else `$MCNAV_NANODET`, else the vendored copy.
-pub fn model_path(cfg: &NanodetConfig) -> PathBuf {
-    if let Some(p) = &cfg.model {
-        return p.clone();
-    }
-    if let Ok(p) = std::env::var("MCNAV_NANODET") {
-        if !p.is_empty() {
-            return PathBuf::from(p);
+/// The vendored model's bytes, compiled in.
+pub const EMBEDDED_MODEL: &[u8] = include_bytes!("../../models/nanodet-coco-416.onnx");
+/// Its file name in the repository (`agent/models/`).
+pub const EMBEDDED_NAME: &str = "nanodet-coco-416.onnx";
+
+/// Where the detector's weights come from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ModelSource {
+    /// [`EMBEDDED_MODEL`].
+    Embedded,
+    File(PathBuf),
+}
+
+impl ModelSource {
+    /// For run records: `embedded nanodet-coco-416.onnx (15168664 bytes)` or the file's path.
+    pub fn describe(&self) -> String {
+        match self {
+            ModelSource::Embedded => format!("embedded {EMBEDDED_NAME} ({} bytes)", EMBEDDED_MODEL.len()),
+            ModelSource::File(p) => p.display().to_string(),
         }
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("models/nanodet-coco-416.onnx")
+}
+
+/// Where the model is: the config's path, else `$MCNAV_NANODET`, else the embedded copy.
+pub fn model_source(cfg: &NanodetConfig) -> ModelSource {
+    if let Some(p) = &cfg.model {
+        return ModelSource::File(p.clone());
+    }
+    match std::env::var("MCNAV_NANODET") {
+        Ok(p) if !p.is_empty() => ModelSource::File(PathBuf::from(p)),
+        _ => ModelSource::Embedded,
+    }
 }
 
 /// A raw decoded box before the project mapping: input-pixel box, COCO class, score.
@@ -145,13 +167,18 @@ pub fn preprocess(rgb: &[u8], w: usize, h: usize, out: &mut Vec<f32>) {
 
 impl NanodetDetector {
     pub fn load(cfg: &NanodetConfig) -> Result<NanodetDetector, AgentError> {
-        let path = model_path(cfg);
-        if !path.is_file() {
-            return Err(AgentError(format!("NanoDet model not found at {} (set perception.nanodet.model or $MCNAV_NANODET)", path.display())));
-        }
-        let err = |e: TractError| AgentError(format!("{}: {e:#}", path.display()));
-        let model = tract_onnx::onnx()
-            .model_for_path(&path)
+        let source = model_source(cfg);
+        let err = |e: TractError| AgentError(format!("NanoDet model {}: {e:#}", source.describe()));
+        let proto = match &source {
+            ModelSource::Embedded => tract_onnx::onnx().model_for_read(&mut std::io::Cursor::new(EMBEDDED_MODEL)),
+            ModelSource::File(path) => {
+                if !path.is_file() {
+                    return Err(AgentError(format!("NanoDet model not found at {} (set perception.nanodet.model or $MCNAV_NANODET)", path.display())));
+                }
+                tract_onnx::onnx().model_for_path(path)
+            }
+        };
+        let model = proto
             .map_err(err)?
             .with_input_fact(0, f32::fact([1, 3, INPUT, INPUT]).into())
             .map_err(err)?
@@ -159,7 +186,7 @@ impl NanodetDetector {
             .map_err(err)?
             .into_runnable()
             .map_err(err)?;
-        Ok(NanodetDetector { cfg: cfg.clone(), model, path, input: Vec::new() })
+        Ok(NanodetDetector { cfg: cfg.clone(), model, source, input: Vec::new() })
     }
 
     /// Raw boxes (input pixels) for an RGB8 image of `w × h`: classes of interest with score ≥ `thr`, after NMS.

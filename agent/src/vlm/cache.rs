@@ -9,7 +9,6 @@ use super::{PromptKind, VlmError, VlmImage};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 const VERSION: u32 = 1;
 
@@ -59,8 +58,6 @@ pub struct ResponseCache {
     dir: PathBuf,
 }
 
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
 impl ResponseCache {
     pub fn open(dir: &Path) -> Result<Self, VlmError> {
         std::fs::create_dir_all(dir).map_err(|e| VlmError::Config(format!("cannot create the VLM cache {}: {e}", dir.display())))?;
@@ -93,9 +90,7 @@ impl ResponseCache {
         let p = self.path(key);
         let parent = p.parent().expect("cache path has a parent");
         std::fs::create_dir_all(parent)?;
-        let tmp = parent.join(format!(".{key}.{}.{}.tmp", std::process::id(), TMP_COUNTER.fetch_add(1, Ordering::Relaxed)));
-        std::fs::write(&tmp, serde_json::to_vec_pretty(entry).map_err(std::io::Error::other)?)?;
-        std::fs::rename(&tmp, &p)
+        api::fsutil::write_atomic(&p, &serde_json::to_vec_pretty(entry).map_err(std::io::Error::other)?)
     }
 
     pub fn entry(backend: &str, model: &str, kind: PromptKind, response: &str) -> CacheEntry {

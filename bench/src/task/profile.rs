@@ -131,8 +131,32 @@ impl Profile {
     }
 
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_default()
+        toml_text(self).unwrap_or_default()
     }
+}
+
+/// Pretty TOML for a config, every float printed as it was written. `f32` fields widen to `f64` when serialized
+/// (`0.2f32` would print `0.20000000298023224`); a float that is exactly an `f32` is printed by its shortest
+/// `f32` spelling instead, which reads back to the same `f32`.
+pub fn toml_text<T: Serialize>(v: &T) -> Result<String, String> {
+    fn tidy(v: &mut toml::Value) {
+        match v {
+            toml::Value::Float(f) => {
+                let narrow = *f as f32;
+                if f.is_finite() && narrow as f64 == *f {
+                    if let Ok(short) = narrow.to_string().parse::<f64>() {
+                        *f = short;
+                    }
+                }
+            }
+            toml::Value::Array(a) => a.iter_mut().for_each(tidy),
+            toml::Value::Table(t) => t.iter_mut().for_each(|(_, v)| tidy(v)),
+            _ => {}
+        }
+    }
+    let mut value = toml::Value::try_from(v).map_err(|e| e.to_string())?;
+    tidy(&mut value);
+    toml::to_string_pretty(&value).map_err(|e| e.to_string())
 }
 
 /// `a.b.c=value`: set a nested key; the value is parsed as TOML (bare words become strings).

@@ -1,13 +1,18 @@
 //! On-disk navmesh cache: a small versioned binary file keyed by scene geometry hash and bake settings.
+//!
+//! Layout: magic, the settings (JSON), the grid, then a SHA-256 of everything before it. A file whose checksum,
+//! settings or structure (lengths, node and island indices) does not hold is not trusted: the caller rebuilds
+//! the navmesh and rewrites the file. Files are replaced atomically ([`api::fsutil::write_atomic`]), so many
+//! evaluation tasks can share one cache folder on a cluster file system.
 
-use super::{NavMesh, NavMeshSettings};
-use std::io::{Read, Write};
+use super::{NavMesh, NavMeshSettings, NONE};
+use sha2::{Digest, Sha256};
+use std::io::Read;
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"MCNAVNM2";
+const MAGIC: &[u8; 8] = b"MCNAVNM3";
 
 pub(super) fn key(geometry_hash: &str, s: &NavMeshSettings) -> String {
-    use sha2::{Digest, Sha256};
     let mut h = Sha256::new();
     h.update(geometry_hash.as_bytes());
     h.update(serde_json::to_string(s).unwrap_or_default().as_bytes());
@@ -38,39 +43,88 @@ pub(super) fn save(nm: &NavMesh, dir: &Path, key: &str) -> std::io::Result<()> {
     put_u32s(&mut w, &nm.node_clearance.iter().map(|y| y.to_bits()).collect::<Vec<_>>());
     put_u32s(&mut w, &nm.island);
     put_u32s(&mut w, &nm.island_sizes);
-    // Write to a temporary name then rename, so a crash never leaves a truncated cache file.
-    let tmp = dir.join(format!("{key}.navcache.tmp{}", std::process::id()));
-    std::fs::File::create(&tmp)?.write_all(&w)?;
-    std::fs::rename(&tmp, dir.join(format!("{key}.navcache")))
+    let sum = Sha256::digest(&w);
+    w.extend_from_slice(&sum);
+    api::fsutil::write_atomic(&dir.join(format!("{key}.navcache")), &w)
 }
 
+/// The cached navmesh at `path`, or `None` when there is none, or it was baked with other settings, or it is
+/// damaged (then with a warning naming the file; the caller rebuilds and overwrites it).
 pub(super) fn load(path: &Path, expect: &NavMeshSettings) -> Option<NavMesh> {
     let mut buf = Vec::new();
     std::fs::File::open(path).ok()?.read_to_end(&mut buf).ok()?;
-    let mut r = Reader { b: &buf, i: 0 };
-    if r.take(8)? != MAGIC {
-        return None;
+    match parse(&buf, expect) {
+        Ok(nm) => Some(nm),
+        Err(Skip::OtherSettings) => None,
+        Err(Skip::OtherVersion) => {
+            log::info!("navmesh cache {} was written by another mcnav version; rebuilding it", path.display());
+            None
+        }
+        Err(Skip::Damaged(why)) => {
+            log::warn!("navmesh cache {} is damaged ({why}); rebuilding it", path.display());
+            None
+        }
     }
-    let slen = r.u64()? as usize;
-    let settings: NavMeshSettings = serde_json::from_slice(r.take(slen)?).ok()?;
+}
+
+enum Skip {
+    OtherSettings,
+    OtherVersion,
+    Damaged(&'static str),
+}
+
+fn parse(buf: &[u8], expect: &NavMeshSettings) -> Result<NavMesh, Skip> {
+    if buf.len() >= 8 && buf[..7] == MAGIC[..7] && buf[7] != MAGIC[7] {
+        return Err(Skip::OtherVersion);
+    }
+    let body_len = buf.len().checked_sub(32).ok_or(Skip::Damaged("shorter than its checksum"))?;
+    let (body, sum) = buf.split_at(body_len);
+    if body.get(..8) != Some(&MAGIC[..]) {
+        return Err(Skip::Damaged("not a navmesh cache of this version"));
+    }
+    if Sha256::digest(body).as_slice() != sum {
+        return Err(Skip::Damaged("checksum mismatch"));
+    }
+    parse_body(&body[8..], expect).map_err(|e| e.unwrap_or(Skip::Damaged("malformed")))
+}
+
+/// `Err(None)`: malformed (after a good checksum only a writer bug or a forged file gets here).
+fn parse_body(buf: &[u8], expect: &NavMeshSettings) -> Result<NavMesh, Option<Skip>> {
+    let mut r = Reader { b: buf, i: 0 };
+    let slen = r.u64().ok_or(None)? as usize;
+    let settings: NavMeshSettings = serde_json::from_slice(r.take(slen).ok_or(None)?).map_err(|_| None)?;
     if &settings != expect {
-        return None;
+        return Err(Some(Skip::OtherSettings));
     }
-    let origin = [f32::from_bits(r.u32()?), f32::from_bits(r.u32()?)];
-    let dims = [r.u32()?, r.u32()?];
-    let col_start = r.u32s()?;
-    let node_y: Vec<f32> = r.u32s()?.into_iter().map(f32::from_bits).collect();
-    let node_col = r.u32s()?;
-    let flat = r.u32s()?;
-    let node_clearance: Vec<f32> = r.u32s()?.into_iter().map(f32::from_bits).collect();
-    let island = r.u32s()?;
-    let island_sizes = r.u32s()?;
+    let mut next = || r.u32().ok_or(None);
+    let origin = [f32::from_bits(next()?), f32::from_bits(next()?)];
+    let dims = [next()?, next()?];
+    let col_start = r.u32s().ok_or(None)?;
+    let node_y: Vec<f32> = r.u32s().ok_or(None)?.into_iter().map(f32::from_bits).collect();
+    let node_col = r.u32s().ok_or(None)?;
+    let flat = r.u32s().ok_or(None)?;
+    let node_clearance: Vec<f32> = r.u32s().ok_or(None)?.into_iter().map(f32::from_bits).collect();
+    let island = r.u32s().ok_or(None)?;
+    let island_sizes = r.u32s().ok_or(None)?;
     let n = node_y.len();
-    if col_start.len() != (dims[0] * dims[1]) as usize + 1 || node_col.len() != n || flat.len() != n * 8 || island.len() != n || node_clearance.len() != n {
-        return None;
+    let cells = (dims[0] as usize).checked_mul(dims[1] as usize).ok_or(None)?;
+    if col_start.len() != cells + 1 || node_col.len() != n || flat.len() != n * 8 || island.len() != n || node_clearance.len() != n || r.i != buf.len() {
+        return Err(None);
+    }
+    // Every index must point inside its table, so no query can index out of bounds.
+    let in_range = col_start.first() == Some(&0)
+        && col_start.windows(2).all(|w| w[0] <= w[1])
+        && col_start.last().is_some_and(|&l| l as usize == n)
+        && node_col.iter().all(|&c| (c as usize) < cells)
+        && flat.iter().all(|&l| l == NONE || (l as usize) < n)
+        && island.iter().all(|&i| (i as usize) < island_sizes.len())
+        && origin.iter().chain(&node_y).all(|v| v.is_finite())
+        && node_clearance.iter().all(|v| !v.is_nan()); // a node far from every edge has clearance ∞
+    if !in_range {
+        return Err(None);
     }
     let links = flat.chunks_exact(8).map(|c| c.try_into().unwrap()).collect();
-    Some(NavMesh { settings, origin, dims, col_start, node_y, node_col, links, node_clearance, island, island_sizes })
+    Ok(NavMesh { settings, origin, dims, col_start, node_y, node_col, links, node_clearance, island, island_sizes })
 }
 
 struct Reader<'a> {

@@ -153,3 +153,35 @@ fn cache_round_trip() {
     let p = (Vec3::new(0.5, 0.0, 0.5), Vec3::new(5.5, 0.0, -4.5));
     assert_eq!(a.geodesic_distance(p.0, &[p.1]), b.geodesic_distance(p.0, &[p.1]));
 }
+
+#[test]
+fn a_damaged_cache_file_is_rebuilt_never_trusted() {
+    let s = l_corridor();
+    let dir = tempfile::tempdir().unwrap();
+    let settings = NavMeshSettings::default();
+    let fresh = NavMesh::for_scene(&s, &settings, Some(dir.path())).unwrap();
+    let path = std::fs::read_dir(dir.path()).unwrap().next().unwrap().unwrap().path();
+    assert!(cache::load(&path, &settings).is_some(), "the file just written is read back");
+    let good = std::fs::read(&path).unwrap();
+    // Bit flips across the whole file (header, settings, grid, checksum) and truncations.
+    let step = (good.len() / 97).max(1);
+    let mut damaged: Vec<Vec<u8>> = (0..good.len())
+        .step_by(step)
+        .map(|i| {
+            let mut b = good.clone();
+            b[i] ^= 0x10;
+            b
+        })
+        .collect();
+    damaged.extend([0, 7, 40, good.len() / 2, good.len() - 1].map(|n| good[..n].to_vec()));
+    for bytes in damaged {
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(cache::load(&path, &settings).is_none(), "a damaged file is refused");
+        let rebuilt = NavMesh::for_scene(&s, &settings, Some(dir.path())).unwrap();
+        assert_eq!(rebuilt.node_y, fresh.node_y);
+        assert_eq!(rebuilt.links, fresh.links);
+        assert_eq!(std::fs::read(&path).unwrap(), good, "the rebuild rewrites the file");
+    }
+    let other = NavMeshSettings { agent_radius_m: settings.agent_radius_m + 0.05, ..settings.clone() };
+    assert!(cache::load(&path, &other).is_none(), "a file baked with other settings is not used");
+}
