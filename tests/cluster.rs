@@ -67,25 +67,61 @@ fn log_field(log: &str, tag: &str, name: &str) -> Option<f64> {
     log.lines().filter(|l| l.starts_with(tag)).flat_map(|l| l.split_whitespace()).find_map(|w| w.strip_prefix(&format!("{name}=")).and_then(|v| v.parse().ok()))
 }
 
+/// Run `cmd` with the cluster's config; its stdout.
+fn slurm_cmd(cluster: &LocalSlurm, args: &[&str]) -> (bool, String) {
+    let o = Command::new(args[0]).args(&args[1..]).env("SLURM_CONF", &cluster.conf).output().unwrap();
+    (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr))
+}
+
 #[test]
-fn slurm_array_of_three_tasks_merges_to_the_single_process_run() {
+fn slurm_array_of_three_tasks_survives_a_requeue_and_merges_to_the_single_process_run() {
     let tmp = tempfile::tempdir().unwrap();
     let cluster = LocalSlurm::start(&tmp.path().join("slurm"));
     let single = tmp.path().join("single");
-    let t0 = Instant::now();
     let mut args = vec!["eval"];
     args.extend_from_slice(EVAL);
     args.extend(["--quiet", "--out", single.to_str().unwrap()]);
     let out = common::mcnav(&args);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let single_s = t0.elapsed().as_secs_f64();
 
+    // One task at a time (`--max-running 1`), so the merge cannot start before task 0 is requeued and rerun.
     let array = tmp.path().join("array");
-    let t1 = Instant::now();
-    let mut args = vec!["submit", "slurm", "--tasks", "3", "--cpus-per-task", "1", "--out", array.to_str().unwrap(), "--submit", "--wait", "--"];
+    let mut args =
+        vec!["submit", "slurm", "--tasks", "3", "--cpus-per-task", "1", "--max-running", "1", "--out", array.to_str().unwrap(), "--submit", "--wait", "--"];
     args.extend_from_slice(EVAL);
-    let out = common::command().args(&args).env("SLURM_CONF", &cluster.conf).output().unwrap();
-    let array_s = t1.elapsed().as_secs_f64();
+    let child = common::command()
+        .args(&args)
+        .env("SLURM_CONF", &cluster.conf)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+
+    // Requeue task 0 once it has finished its first episode (as a preemption would): Slurm sends SIGTERM,
+    // mcnav keeps the finished episode, and the rerun resumes the shard.
+    let shard0 = array.join("shards/0/episodes.jsonl");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&shard0).map(|t| t.lines().count()).unwrap_or(0) == 0 {
+        assert!(t0.elapsed().as_secs() < 300, "task 0 wrote no record in 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let jobs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(array.join("slurm/jobs.json")).unwrap()).unwrap();
+    let task0 = format!("{}_0", jobs["array"].as_str().unwrap());
+    let (ok, msg) = slurm_cmd(&cluster, &["scontrol", "requeue", &task0]);
+    assert!(ok, "scontrol requeue {task0}: {msg}");
+    // Slurm holds a requeued job back for a while (its begin time); let it start again now.
+    let t1 = Instant::now();
+    loop {
+        let (_, state) = slurm_cmd(&cluster, &["squeue", "-h", "-j", &task0, "-o", "%t %r"]);
+        if state.trim().starts_with("PD") && state.contains("BeginTime") {
+            slurm_cmd(&cluster, &["scontrol", "update", &format!("JobId={task0}"), "StartTime=now"]);
+        } else if !state.trim().starts_with("CG") && !state.trim().starts_with("PD") {
+            break;
+        }
+        assert!(t1.elapsed().as_secs() < 120, "the requeued task did not start again: {state}");
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let out = child.wait_with_output().unwrap();
     let logs = array.join("slurm/logs");
     let log = |name: &str| std::fs::read_to_string(logs.join(name)).unwrap_or_else(|e| format!("({name}: {e})"));
     assert!(
@@ -101,30 +137,21 @@ fn slurm_array_of_three_tasks_merges_to_the_single_process_run() {
         std::fs::read(single.join("episodes.jsonl")).unwrap(),
         "the merged array run has byte-identical records to the single-process run"
     );
-    // Every shard ran its share, each task logged its start and exit status, and the merge ran after them.
-    let mut starts = Vec::new();
+    // Every shard ran its share and each task logged its exit status; task 0 ran twice, its log appended.
     for i in 0..3 {
         let recs = std::fs::read_to_string(array.join(format!("shards/{i}/episodes.jsonl"))).unwrap();
         assert_eq!(recs.lines().count(), 2, "shard {i}");
         let l = log(&format!("task-{i}.log"));
-        assert_eq!(log_field(&l, "mcnav-task", "rc"), Some(0.0), "{l}");
-        starts.push(log_field(&l, "mcnav-task", "start").unwrap());
+        assert_eq!(l.lines().rfind(|x| x.starts_with("mcnav-task end=")).and_then(|x| x.split_whitespace().last()), Some("rc=0"), "{l}");
     }
+    let l0 = log("task-0.log");
+    assert!(l0.contains("restart=0") && l0.contains("restart=1"), "task 0 started twice:\n{l0}");
+    assert!(l0.contains("finished episodes are saved"), "the requeue's SIGTERM was handled:\n{l0}");
     let merge_log = log("merge.log");
     assert_eq!(log_field(&merge_log, "mcnav-merge", "rc"), Some(0.0), "{merge_log}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(array.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["num_episodes"], 6);
     assert!(summary.get("missing_episodes").is_none(), "{summary}");
-    let jobs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(array.join("slurm/jobs.json")).unwrap()).unwrap();
-    let submitted = jobs["submitted_unix_s"].as_f64().unwrap();
-    let first_start = starts.iter().cloned().fold(f64::INFINITY, f64::min) - submitted;
-    let merge_start = log_field(&merge_log, "mcnav-merge", "start").unwrap();
-    let last_end = (0..3).filter_map(|i| log_field(&log(&format!("task-{i}.log")), "mcnav-task", "end")).fold(0.0, f64::max);
-    eprintln!(
-        "slurm: single process {single_s:.1} s; 3-task array (submit → merged) {array_s:.1} s; first task started {first_start:.1} s after submit; \
-         merge started {:.1} s after the last task ended",
-        merge_start - last_end
-    );
 }
 
 #[test]

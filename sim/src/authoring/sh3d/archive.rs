@@ -105,9 +105,8 @@ impl Container {
                 Some(buf)
             }
             Container::Dir(d) => {
-                let rel = Path::new(name);
-                let p = if rel.is_absolute() { rel.to_path_buf() } else { d.join(rel) };
-                std::fs::read(p).ok()
+                // `name` is normalised (relative, no `..`): it stays inside the folder.
+                std::fs::read(d.join(name)).ok()
             }
         }
     }
@@ -208,8 +207,14 @@ fn normalize_name(name: &str) -> Result<String, String> {
         None => n,
     };
     let n = n.strip_prefix("file:").unwrap_or(n);
+    // Catalogs and Sweet Home 3D write entry names with a leading `/` (`/blendswap-cc-0/bed1/bed1.obj`): an
+    // entry of the home's archive or folder, never a path from the file-system root.
+    let n = n.trim_start_matches('/');
     if n.is_empty() {
         return Err("empty file name".into());
+    }
+    if n.split(['/', '\\']).any(|c| c == "..") || n.contains(':') {
+        return Err(format!("'{name}': model and texture paths must stay inside the home (no '..' or drive letters)"));
     }
     Ok(n.to_string())
 }

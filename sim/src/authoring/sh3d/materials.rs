@@ -101,6 +101,47 @@ pub fn color_name(c: [f32; 3]) -> String {
     data().0.iter().min_by(|a, b| d2(&a.1).total_cmp(&d2(&b.1))).map(|(n, _)| n.clone()).unwrap_or_default()
 }
 
+/// The mean sRGB colour (0..1) a texture shows on a mesh: the texel under each triangle's UV centroid, weighted
+/// by the triangle's UV area (repeat wrapping), so the parts of the image no face maps (atlas padding, unused
+/// regions) do not count. Without usable UVs, the mean over the texels that are not transparent. `None` for an
+/// empty or fully transparent texture.
+pub fn texture_mean(tex: &crate::scene::Texture, uvs: &[[f32; 2]], indices: &[u32]) -> Option<[f32; 3]> {
+    let (w, h) = (tex.width as usize, tex.height as usize);
+    if w == 0 || h == 0 || tex.rgba.len() < w * h * 4 {
+        return None;
+    }
+    let texel = |u: f32, v: f32| {
+        let x = ((u.rem_euclid(1.0) * w as f32) as usize).min(w - 1);
+        let y = ((v.rem_euclid(1.0) * h as f32) as usize).min(h - 1);
+        &tex.rgba[(y * w + x) * 4..(y * w + x) * 4 + 4]
+    };
+    // (sum of colour × weight, sum of weights)
+    let mut acc = ([0f64; 3], 0f64);
+    let add = |acc: &mut ([f64; 3], f64), px: &[u8], wgt: f64| {
+        if px[3] > 0 && wgt > 0.0 && wgt.is_finite() {
+            for i in 0..3 {
+                acc.0[i] += px[i] as f64 / 255.0 * wgt;
+            }
+            acc.1 += wgt;
+        }
+    };
+    for t in indices.chunks_exact(3) {
+        let Some([a, b, c]) = t.iter().map(|&i| uvs.get(i as usize).copied()).collect::<Option<Vec<_>>>().and_then(|v| <[[f32; 2]; 3]>::try_from(v).ok())
+        else {
+            continue;
+        };
+        let area = 0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])).abs() as f64;
+        add(&mut acc, texel((a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0), area);
+    }
+    if acc.1 == 0.0 {
+        for px in tex.rgba.chunks_exact(4) {
+            add(&mut acc, px, 1.0);
+        }
+    }
+    let (sum, weight) = acc;
+    (weight > 0.0).then(|| sum.map(|s| (s / weight) as f32))
+}
+
 /// A material word in a catalog name (`Wooden chair` → `wood`), per `sim/data/sh3d.toml`.
 pub fn material_word(name: &str) -> Option<String> {
     let lower = name.to_lowercase();

@@ -42,7 +42,7 @@ use std::path::{Path, PathBuf};
 use xml::Element;
 
 /// Bumped whenever the importer's output for the same home changes.
-pub const IMPORTER_VERSION: &str = "mcnav-sh3d-1";
+pub const IMPORTER_VERSION: &str = "mcnav-sh3d-2";
 
 /// The five single-level example homes of Debian's `sweethome3d` package: the bundled default scene set.
 pub const EXAMPLE_HOMES: [&str; 5] = ["Studio", "1BedroomApartmentWithRoundWall", "2BedroomApartment", "2BedroomApartmentWithBowWindow", "3BedroomApartment"];
@@ -192,6 +192,8 @@ struct Ctx<'a> {
     material_index: HashMap<([u32; 4], Option<usize>, bool), usize>,
     textures: Vec<Texture>,
     texture_index: HashMap<String, usize>,
+    /// Model textures that could not be read (warned once each).
+    missing_textures: std::collections::BTreeSet<String>,
     default_mtl: String,
     warnings: Vec<String>,
 }
@@ -242,6 +244,23 @@ impl Ctx<'_> {
         self.textures.push(Texture { width: img.width(), height: img.height(), rgba: img.into_raw() });
         self.texture_index.insert(image.to_string(), self.textures.len() - 1);
         Ok(self.textures.len() - 1)
+    }
+    /// A texture a model's material names (`map_Kd`). Catalog models name files that were never shipped
+    /// (`C:/Documents and Settings/…/WoodFine.jpg`): such a part keeps its material's colour, with one warning
+    /// naming the model and the texture.
+    fn model_texture(&mut self, el: &Element, model: &str, image: &str) -> Option<usize> {
+        if self.missing_textures.contains(image) {
+            return None;
+        }
+        match self.texture(el, image) {
+            Ok(i) => Some(i),
+            Err(e) => {
+                self.missing_textures.insert(image.to_string());
+                let piece = el.attr("name").unwrap_or("?");
+                self.warnings.push(format!("model {model} (piece '{piece}'): texture '{image}' unavailable ({e}); using its material's colour"));
+                None
+            }
+        }
     }
     /// `<texture attribute='…' image='…' width='…' height='…'>` child → (texture, size in metres).
     fn texture_child(&mut self, el: &Element, attribute: Option<&str>) -> Result<Option<(usize, [f32; 2])>, SceneError> {
@@ -325,6 +344,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         material_index: HashMap::new(),
         textures: Vec::new(),
         texture_index: HashMap::new(),
+        missing_textures: Default::default(),
         default_mtl,
         warnings: Vec::new(),
     };
@@ -536,7 +556,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         let piece_texture = cx.texture_child(el, None)?;
         let mut sink = MeshSink::new(id);
         let mut aabb = Aabb::EMPTY;
-        let mut color_area: Vec<([f32; 3], f32)> = Vec::new();
+        let mut color_area: Vec<(String, f32)> = Vec::new();
         for part in parts {
             let obj = part.material.as_ref().and_then(|n| model.materials.get(n)).cloned();
             let alpha = obj.as_ref().map(|o| o.alpha).unwrap_or(1.0);
@@ -552,7 +572,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
                 }
             } else if let Some(o) = &obj {
                 let tex = match &o.texture {
-                    Some(t) => Some(cx.texture(el, t)?),
+                    Some(t) => cx.model_texture(el, model_name, t),
                     None => None,
                 };
                 (if tex.is_some() { [1.0; 3] } else { o.diffuse }, tex)
@@ -574,9 +594,16 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
                 aabb.extend(*v);
             }
             mesh.indices.extend(part.indices.iter().map(|i| i + base));
-            match color_area.iter_mut().find(|(c, _)| *c == rgb) {
+            // A textured part's colour is its texture's mean over the texels its faces show.
+            let rgb = match tex {
+                Some(t) => materials::texture_mean(&cx.textures[t], &part.uvs, &part.indices).map(|m| [0, 1, 2].map(|i| m[i] * rgb[i])).unwrap_or(rgb),
+                None => rgb,
+            };
+            // Areas add up per colour name, so the shades of one wood outweigh a differently coloured cane seat.
+            let name = materials::color_name(rgb);
+            match color_area.iter_mut().find(|(c, _)| *c == name) {
                 Some((_, a)) => *a += area,
-                None => color_area.push((rgb, area)),
+                None => color_area.push((name, area)),
             }
         }
         meshes.extend(sink.finish());
@@ -584,9 +611,9 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         let catalog_id = el.attr("catalogId");
         let category = crate::scene::categories::project_category_with_catalog(&name, catalog_id);
         let mut attributes = BTreeMap::new();
-        let dominant = piece_color.or_else(|| color_area.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map(|(c, _)| *c));
+        let dominant = piece_color.map(materials::color_name).or_else(|| color_area.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map(|(c, _)| c.clone()));
         if let Some(c) = dominant {
-            attributes.insert("color".to_string(), materials::color_name(c));
+            attributes.insert("color".to_string(), c);
         }
         attributes.insert("type".to_string(), name.to_lowercase());
         if let Some(id) = catalog_id {
@@ -626,7 +653,9 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
             stored,
             StoredCamera {
                 name: c.attr("name").unwrap_or("observer").to_string(),
-                position: [cx.req(c, "x")? / 100.0, level_y + cx.req(c, "z")? / 100.0, cx.req(c, "y")? / 100.0],
+                // A camera's z is its elevation above the ground, not above its level (Sweet Home 3D's
+                // ObserverCamera: z = level elevation + eye height).
+                position: [cx.req(c, "x")? / 100.0, cx.req(c, "z")? / 100.0, cx.req(c, "y")? / 100.0],
                 // Sweet Home 3D looks along (−sin yaw·cos pitch, −sin pitch, cos yaw·cos pitch).
                 yaw_rad: wrap_angle(std::f32::consts::PI - yaw),
                 pitch_rad: -pitch,
