@@ -205,6 +205,9 @@ enum ScenesCmd {
         /// Keep doors closed as modelled (by default doors and floor-level windows are opened).
         #[arg(long)]
         closed_doors: bool,
+        /// Import one level (name or id) of a multi-level home, e.g. `--level "2nd floor"`.
+        #[arg(long)]
+        level: Option<String>,
     },
     /// Check every scene under DIR: loads, renders, has a navmesh with one main island, lists ObjectNav instances.
     Validate {
@@ -400,8 +403,8 @@ fn run(cli: Cli) -> Result<()> {
             sim::authoring::export::write_obj(&s, &out)?;
             println!("wrote {} ({} triangles, {} instances)", out.display(), s.triangle_count(), s.semantics.instances.len());
         }
-        Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors } } => {
-            scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors)?
+        Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors, level } } => {
+            scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors, level)?
         }
         Cmd::Scenes { cmd: ScenesCmd::Validate { dir, backend } } => scenes_cmd::validate_dir(&dir, backend, cli_util::navmesh_cache_dir())?,
         Cmd::Geodesic { scene, from, to, radius_m, height_m, path } => {

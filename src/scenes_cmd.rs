@@ -7,8 +7,8 @@ use sim::render::{Backend, RenderContext};
 use std::path::{Path, PathBuf};
 
 /// Import a Sweet Home 3D home into `out/NAME.{glb,semantic.json,sh3d.json}`. Nothing is written on error.
-pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path, closed_doors: bool) -> Result<()> {
-    let opts = sh3d::ImportOptions { sh3d_jar: sh3d_jar.to_path_buf(), open_doors: !closed_doors };
+pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path, closed_doors: bool, level: Option<String>) -> Result<()> {
+    let opts = sh3d::ImportOptions { sh3d_jar: sh3d_jar.to_path_buf(), open_doors: !closed_doors, level, ..Default::default() };
     let imported = sh3d::import(input, &opts)?;
     let name = match name {
         Some(n) => n.to_string(),

@@ -199,7 +199,7 @@ fn every_room_floor_is_on_the_main_island() {
         let nm = NavMesh::for_scene(&s, &NavMeshSettings::default(), None).unwrap();
         let main = nm.main_island().expect("a navmesh");
         assert!(nm.area_m2(Some(main)) > 0.5 * nm.area_m2(None), "{name}: one main island");
-        let reach = bench::validate::room_reachability(&rec.rooms, &nm);
+        let reach = sim::authoring::sh3d::reach::room_reachability(&rec.rooms, &nm);
         assert_eq!(reach.len(), rec.rooms.iter().filter(|r| r.floor_visible).count());
         for r in reach {
             let excepted = UNREACHABLE_ROOMS.contains(&(name, r.name.as_str()));
@@ -573,7 +573,7 @@ fn room_polygons_contain_their_centroid_probe() {
         &[[0.5; 4]],
     );
     let nm = NavMesh::for_scene(&floor, &NavMeshSettings { agent_radius_m: 0.1, ..Default::default() }, None).unwrap();
-    let reach = bench::validate::room_reachability(&[r], &nm);
+    let reach = sim::authoring::sh3d::reach::room_reachability(&[r], &nm);
     assert!(reach[0].on_main_island, "{:?}", reach[0]);
     let p = reach[0].probe.unwrap();
     assert!(p[0] < 1.0 || p[2] < 1.0, "probe inside the L: {p:?}");

@@ -1,9 +1,11 @@
 //! Scene-set checks (`mcnav scenes validate DIR`): every scene loads, renders a frame, has a navmesh with one
-//! main island and ObjectNav goal instances; rooms (from an import record) are checked for reachability.
+//! main island and ObjectNav goal instances; rooms (from an import record) are checked for reachability, and a
+//! room holding goal objects off the main island fails the scene, naming the room and the objects.
 
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 use serde::Serialize;
-use sim::authoring::sh3d::{self, RoomRecord};
+use sim::authoring::sh3d;
+use sim::authoring::sh3d::reach::{room_reachability, RoomReach};
 use sim::nav::{NavMesh, NavMeshSettings};
 use sim::render::{RenderContext, SceneRenderer, SensorTarget};
 use sim::scene::categories::OBJECTNAV_CATEGORIES;
@@ -38,54 +40,6 @@ pub fn find_scenes(dir: &Path) -> Vec<PathBuf> {
         walk(dir, &mut out);
     }
     out
-}
-
-/// Whether a room's floor is reachable: `probe` is the navigable floor point nearest the room's centroid
-/// (within the room, on its floor), `None` when the room has no navigable floor at all.
-#[derive(Clone, Debug, Serialize)]
-pub struct RoomReach {
-    pub region: u32,
-    pub name: String,
-    pub probe: Option<[f32; 3]>,
-    pub on_main_island: bool,
-}
-
-/// For each room with a visible floor: the navigable point nearest its centroid (searched on a 10 cm grid inside
-/// the polygon, nearest first) and whether it lies on the navmesh's main island.
-pub fn room_reachability(rooms: &[RoomRecord], nm: &NavMesh) -> Vec<RoomReach> {
-    let main = nm.main_island();
-    rooms
-        .iter()
-        .filter(|r| r.floor_visible)
-        .map(|r| {
-            let c = r.centroid();
-            let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-            for p in &r.polygon {
-                lo = lo.min(Vec2::from(*p));
-                hi = hi.max(Vec2::from(*p));
-            }
-            let step = 0.1;
-            let mut grid = Vec::new();
-            let (nx, nz) = (((hi.x - lo.x) / step).ceil() as i32, ((hi.y - lo.y) / step).ceil() as i32);
-            for i in 0..=nx {
-                for k in 0..=nz {
-                    let p = Vec2::new(lo.x + i as f32 * step, lo.y + k as f32 * step);
-                    if r.contains(p.x, p.y) {
-                        grid.push(p);
-                    }
-                }
-            }
-            grid.push(c);
-            grid.sort_by(|a, b| a.distance_squared(c).total_cmp(&b.distance_squared(c)));
-            let probe = grid.iter().find_map(|p| {
-                let q = Vec3::new(p.x, r.floor_y, p.y);
-                let (_, s) = nm.project(q)?;
-                (Vec2::new(s.x - q.x, s.z - q.z).length() <= 0.05 && (s.y - q.y).abs() <= 0.25 && r.contains(s.x, s.z)).then_some(s)
-            });
-            let on_main_island = probe.is_some_and(|p| main.is_some() && nm.island_of(p) == main);
-            RoomReach { region: r.region, name: r.name.clone(), probe: probe.map(|p| p.to_array()), on_main_island }
-        })
-        .collect()
 }
 
 #[derive(Clone, Debug, Default, Serialize)]
@@ -160,6 +114,19 @@ pub fn validate_scene(path: &Path, ctx: &RenderContext, settings: &NavMeshSettin
         }
         if let Some(r) = &record {
             rep.rooms = room_reachability(&r.rooms, nm);
+            // A goal object in a room the agent cannot enter makes episodes that no agent can finish.
+            for room in rep.rooms.iter().filter(|r| !r.on_main_island) {
+                let goals: Vec<&str> = scene
+                    .semantics
+                    .instances
+                    .iter()
+                    .filter(|i| i.region == Some(room.region) && OBJECTNAV_CATEGORIES.contains(&i.category.as_str()))
+                    .map(|i| i.name.as_str())
+                    .collect();
+                if !goals.is_empty() {
+                    rep.reasons.push(format!("room '{}' holds goal objects ({}) but is off the main navigable island", room.name, goals.join(", ")));
+                }
+            }
         }
     }
     // One frame: from the first stored camera, else from a main-island point at eye height.

@@ -183,6 +183,9 @@ pub struct Placement {
     /// Sashes to open (doors): parts named `sweethome3d_opening_on_hinge_N…` turn about sash N's hinge to its end
     /// angle; parts `…_on_rail_1…` slide over rail 2. Empty: the model is placed as modelled.
     pub open_sashes: Vec<Sash>,
+    /// Leave the turning leaves out (a door whose open leaf would stand in another doorway: see
+    /// [`super::leaves_blocking_doorways`]).
+    pub without_leaves: bool,
 }
 
 /// A placed part: world-space triangles, ready for a mesh.
@@ -192,6 +195,8 @@ pub struct PlacedPart {
     pub uvs: Vec<[f32; 2]>,
     pub indices: Vec<u32>,
     pub material: Option<String>,
+    /// A door leaf or window sash turned to its open position (a part that moved).
+    pub leaf: bool,
 }
 
 /// `sweethome3d_opening_on_hinge_2_door` → ("hinge", 2).
@@ -296,6 +301,9 @@ pub fn place(model: &Model, p: &Placement) -> Vec<PlacedPart> {
     let flip = p.mirrored;
     let mut out = Vec::with_capacity(model.parts.len());
     for part in &model.parts {
+        if p.without_leaves && matches!(opening_of(&part.group), Some(("hinge", _))) {
+            continue;
+        }
         // Opening motion of this part (local frame, before mirroring).
         let mut motion: Option<(Vec3, Mat3, Vec3)> = None; // (pivot, rotation, shift)
         if !p.open_sashes.is_empty() {
@@ -327,7 +335,7 @@ pub fn place(model: &Model, p: &Placement) -> Vec<PlacedPart> {
             }
         }
         let (positions, normals, uvs, indices) = crease_normals(&positions, &part.uvs, &indices, 45f32.to_radians());
-        out.push(PlacedPart { positions, normals, uvs, indices, material: part.material.clone() });
+        out.push(PlacedPart { positions, normals, uvs, indices, material: part.material.clone(), leaf: motion.is_some() });
     }
     out
 }
@@ -426,6 +434,7 @@ mod tests {
             mirrored: false,
             model_rotation: None,
             open_sashes: Vec::new(),
+            without_leaves: false,
         }
     }
 

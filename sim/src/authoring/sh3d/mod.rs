@@ -20,12 +20,14 @@
 //! `size_m`, and `material` when the name says it. Rooms become [`Region`]s.
 //!
 //! Conventions (verified against renders of the example homes): cm → m; world X = plan x, Y = elevation, Z = plan
-//! y. Homes with more than one level are refused.
+//! y. Homes with more than one level are refused unless one level is chosen ([`ImportOptions::level`]): then that
+//! level's walls, rooms and furniture are imported at its elevation.
 
 pub mod archive;
 pub mod furniture;
 pub mod geometry;
 pub mod materials;
+pub mod reach;
 pub mod xml;
 
 pub use archive::{HomeSource, DEFAULT_SH3D_JAR, EXAMPLES_DIR};
@@ -53,11 +55,16 @@ pub struct ImportOptions {
     pub sh3d_jar: PathBuf,
     /// Open doors and floor-level windows (see the module docs).
     pub open_doors: bool,
+    /// The level to import (its name or id) from a multi-level home; `None`: the home must have one level.
+    pub level: Option<String>,
+    /// Pieces (by index in document order) whose door leaves are left out. Filled by [`import_source`] for doors
+    /// whose open leaf cuts rooms off the main navigable island; give it to force the same.
+    pub leafless_doors: Vec<usize>,
 }
 
 impl Default for ImportOptions {
     fn default() -> Self {
-        ImportOptions { sh3d_jar: PathBuf::from(DEFAULT_SH3D_JAR), open_doors: true }
+        ImportOptions { sh3d_jar: PathBuf::from(DEFAULT_SH3D_JAR), open_doors: true, level: None, leafless_doors: Vec::new() }
     }
 }
 
@@ -145,6 +152,8 @@ pub struct ImportRecord {
 pub struct Imported {
     pub scene: Scene,
     pub record: ImportRecord,
+    /// Opened doors: (piece index, name, Home.xml line).
+    pub opened_doors: Vec<(usize, String, usize)>,
 }
 
 /// `scenes/Studio/Studio.glb` → `scenes/Studio/Studio.sh3d.json`.
@@ -321,7 +330,45 @@ struct Room {
     area: f32,
 }
 
+/// Import a home. With `open_doors`, a door whose open leaf cuts rooms off the main navigable island (a WC door
+/// swinging out across a narrow corridor) is imported without its leaf, with a warning naming it and the rooms:
+/// after the first import, the rooms' reachability is checked on a navmesh baked with habitat's default agent
+/// ([`reach::unreachable_rooms`]); while rooms are cut off, each opened door is tried without its leaf in
+/// document order and kept so when that reconnects rooms.
 pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, SceneError> {
+    let mut best = import_once(src, opts)?;
+    if !opts.open_doors || best.opened_doors.is_empty() {
+        return Ok(best);
+    }
+    let settings = crate::nav::NavMeshSettings::default();
+    let cut_off = |imp: &Imported| crate::nav::NavMesh::for_scene(&imp.scene, &settings, None).map(|nm| reach::unreachable_rooms(&imp.record.rooms, &nm));
+    let mut lost = cut_off(&best).map_err(|e| SceneError::new(&best.scene.source, e))?;
+    let mut opts = opts.clone();
+    for (k, name, line) in best.opened_doors.clone() {
+        if lost.is_empty() {
+            break;
+        }
+        if opts.leafless_doors.contains(&k) {
+            continue;
+        }
+        let mut trial_opts = opts.clone();
+        trial_opts.leafless_doors.push(k);
+        let mut trial = import_once(src, &trial_opts)?;
+        let trial_lost = cut_off(&trial).map_err(|e| SceneError::new(&trial.scene.source, e))?;
+        if trial_lost.len() < lost.len() {
+            let freed: Vec<String> = lost.iter().filter(|r| !trial_lost.contains(r)).map(|r| format!("'{r}'")).collect();
+            let w = format!("door '{name}' (line {line}): its open leaf cut off {} from the main navigable area; imported without its leaf", freed.join(", "));
+            trial.scene.warnings.push(w.clone());
+            trial.record.warnings.push(w);
+            opts = trial_opts;
+            best = trial;
+            lost = trial_lost;
+        }
+    }
+    Ok(best)
+}
+
+fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, SceneError> {
     let archive = Archive::open(src, &opts.sh3d_jar).map_err(|e| SceneError::new(Path::new(&src.describe()), e))?;
     let home_path = PathBuf::from(&archive.home_label);
     let root = xml::parse(&archive.home_xml).map_err(|e| SceneError::new(&home_path, e))?;
@@ -329,13 +376,29 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         return Err(SceneError::new(&home_path, format!("root element is <{}>, expected <home> (not a Sweet Home 3D Home.xml)", root.name)));
     }
     let levels: Vec<&Element> = root.children_named("level").collect();
-    if levels.len() > 1 {
-        let names: Vec<String> = levels.iter().map(|l| l.attr("name").unwrap_or("?").to_string()).collect();
-        return Err(SceneError::new(
-            &home_path,
-            format!("multi-level homes are not supported ({} levels: {}); import a single-level home", levels.len(), names.join(", ")),
-        ));
-    }
+    let names = || levels.iter().map(|l| l.attr("name").unwrap_or("?").to_string()).collect::<Vec<_>>().join(", ");
+    let level: Option<&Element> = match &opts.level {
+        Some(want) => Some(
+            *levels
+                .iter()
+                .find(|l| l.attr("name") == Some(want.as_str()) || l.attr("id") == Some(want.as_str()))
+                .ok_or_else(|| SceneError::new(&home_path, format!("no level named '{want}' (levels: {})", names())))?,
+        ),
+        None if levels.len() > 1 => {
+            return Err(SceneError::new(
+                &home_path,
+                format!(
+                    "multi-level homes are not supported ({} levels: {}); import one level with --level NAME, or a single-level home",
+                    levels.len(),
+                    names()
+                ),
+            ))
+        }
+        None => levels.first().copied(),
+    };
+    // With a chosen level, only its walls, rooms and furniture are imported (elements name their level by id).
+    let level_id = opts.level.as_ref().and(level).and_then(|l| l.attr("id"));
+    let on_level = |el: &Element| level_id.is_none() || el.attr("level").is_none() || el.attr("level") == level_id;
     let default_mtl = archive.read_class(materials::OBJ_LOADER_CLASS).and_then(|c| materials::default_mtl_from_class(&c)).unwrap_or_default();
     let mut cx = Ctx {
         archive: &archive,
@@ -355,7 +418,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
             materials::OBJ_LOADER_CLASS
         ));
     }
-    let (level_y, level_height) = match levels.first() {
+    let (level_y, level_height) = match level {
         Some(l) => (cx.num(l, "elevation")?.unwrap_or(0.0) / 100.0, cx.num(l, "height")?.map(|h| h / 100.0)),
         None => (0.0, None),
     };
@@ -365,7 +428,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         root.children_named("property").filter_map(|p| Some((p.attr("name")?.to_string(), p.attr("value").unwrap_or("").to_string()))).collect();
 
     // Walls.
-    let wall_els: Vec<&Element> = root.children_named("wall").collect();
+    let wall_els: Vec<&Element> = root.children_named("wall").filter(|w| on_level(w)).collect();
     let ids: HashMap<&str, usize> = wall_els.iter().enumerate().filter_map(|(i, w)| Some((w.attr("id")?, i))).collect();
     let mut specs = Vec::new();
     for w in &wall_els {
@@ -392,7 +455,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
     let mut rooms = Vec::new();
     let mut floors = MeshSink::new(0);
     let mut ceilings = MeshSink::new(0);
-    for r in root.children_named("room") {
+    for r in root.children_named("room").filter(|r| on_level(r)) {
         let mut poly = Vec::new();
         for pt in r.children_named("point") {
             poly.push(Vec2::new(cx.req(pt, "x")? / 100.0, cx.req(pt, "y")? / 100.0));
@@ -416,9 +479,10 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
     // Pieces: validate and load every model before building anything.
     let mut piece_els = Vec::new();
     collect_pieces(&root, &mut piece_els);
+    piece_els.retain(|el| on_level(el));
     let mut placements = Vec::new();
     let mut models: HashMap<String, Model> = HashMap::new();
-    for el in &piece_els {
+    for (piece_index, el) in piece_els.iter().enumerate() {
         let model = el.attr("model").ok_or_else(|| cx.err(el, "has no model attribute"))?.to_string();
         let m = |k: &str| cx.req(el, k).map(|v| v / 100.0);
         let (width, depth, height) = (m("width")?, m("depth")?, m("height")?);
@@ -464,6 +528,7 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
             height,
             mirrored: is_true(el, "modelMirrored"),
             model_rotation,
+            without_leaves: !open_sashes.is_empty() && opts.leafless_doors.contains(&piece_index),
             open_sashes,
         };
         if !models.contains_key(&model) {
@@ -647,6 +712,13 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         if !stored && c.attr("attribute") != Some("observerCamera") {
             continue;
         }
+        // Cameras name no level: with a chosen level, keep those whose eye is between its floor and ceiling.
+        if level_id.is_some() {
+            let z = cx.req(c, "z")? / 100.0;
+            if z < level_y || z > level_y + level_height.unwrap_or(2.5) {
+                continue;
+            }
+        }
         let yaw = cx.req(c, "yaw")?;
         let pitch = cx.req(c, "pitch")?;
         cameras.push((
@@ -729,5 +801,12 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
         geometry_hash: scene.geometry_hash(),
         warnings: cx.warnings,
     };
-    Ok(Imported { scene, record })
+    let opened_doors = piece_els
+        .iter()
+        .zip(&placements)
+        .enumerate()
+        .filter(|(_, (_, (_, p)))| !p.open_sashes.is_empty() && p.open_sashes.iter().any(|s| s.start_angle != s.end_angle))
+        .map(|(k, (el, _))| (k, el.attr("name").unwrap_or("door").to_string(), el.line))
+        .collect();
+    Ok(Imported { scene, record, opened_doors })
 }
