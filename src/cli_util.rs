@@ -14,6 +14,15 @@ pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
     }
 }
 
+/// A finite number (`nan`, `inf` are refused: they would render nothing and exit 0).
+pub fn finite_f32(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(format!("'{s}' is not a finite number")),
+        Err(_) => Err(format!("'{s}' is not a number")),
+    }
+}
+
 /// Cache directory for baked navmeshes: `$MCNAV_CACHE` or `$XDG_CACHE_HOME/mcnav` or `~/.cache/mcnav`.
 pub fn navmesh_cache_dir() -> Option<PathBuf> {
     let base = std::env::var_os("MCNAV_CACHE").map(PathBuf::from).or_else(|| {

@@ -13,7 +13,7 @@ mod vlm_cmd;
 use anyhow::{bail, Context, Result};
 use api::Action;
 use clap::{Parser, Subcommand};
-use cli_util::{parse_vec3, write_frame_pngs};
+use cli_util::{finite_f32, parse_vec3, write_frame_pngs};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use sim::render::Backend;
@@ -41,10 +41,10 @@ struct RenderOpts {
     #[arg(long, default_value_t = 480)]
     height: u32,
     /// Horizontal field of view in degrees.
-    #[arg(long, default_value_t = 79.0)]
+    #[arg(long, default_value_t = 79.0, value_parser = finite_f32, allow_hyphen_values = true)]
     hfov_deg: f32,
     /// Camera height above the body's floor contact point (metres).
-    #[arg(long, default_value_t = 0.88)]
+    #[arg(long, default_value_t = 0.88, value_parser = finite_f32, allow_hyphen_values = true)]
     camera_height_m: f32,
     /// Robot description: body radius/height from its collision geometry, camera from `--camera-link`.
     #[arg(long)]
@@ -80,10 +80,10 @@ enum Cmd {
         #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
         position: Vec3,
         /// Heading in degrees, counter-clockwise from −Z seen from above.
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
         yaw_deg: f32,
         /// Camera tilt in degrees (positive looks up).
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = finite_f32)]
         pitch_deg: f32,
         #[arg(long)]
         out: PathBuf,
@@ -109,9 +109,9 @@ enum Cmd {
         /// Target X,Y,Z; repeat `--to` for several: the distance to the nearest.
         #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, required = true)]
         to: Vec<Vec3>,
-        #[arg(long, default_value_t = 0.18)]
+        #[arg(long, default_value_t = 0.18, value_parser = finite_f32)]
         radius_m: f32,
-        #[arg(long, default_value_t = 0.88)]
+        #[arg(long, default_value_t = 0.88, value_parser = finite_f32)]
         height_m: f32,
         /// Also print the path's waypoints.
         #[arg(long)]
@@ -170,9 +170,9 @@ enum SceneCmd {
     /// Triangles, bounds, instances per category, navigable area.
     Info {
         path: PathBuf,
-        #[arg(long, default_value_t = 0.18)]
+        #[arg(long, default_value_t = 0.18, value_parser = finite_f32)]
         radius_m: f32,
-        #[arg(long, default_value_t = 0.88)]
+        #[arg(long, default_value_t = 0.88, value_parser = finite_f32)]
         height_m: f32,
     },
 }

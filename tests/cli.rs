@@ -68,3 +68,38 @@ fn bad_input_gives_clear_errors() {
     assert!(!o.status.success() && e.contains(&*broken.path().to_string_lossy()) && !e.contains("panicked"), "{e}");
     assert!(Path::new(FLAT).exists() || Path::new(env!("CARGO_MANIFEST_DIR")).join(FLAT).exists());
 }
+
+#[test]
+fn nan_and_infinity_are_refused_naming_the_file_and_element() {
+    let dir = tempfile::tempdir().unwrap();
+    // An OBJ floor with one vertex of NaN: it used to shrink the navigable area silently.
+    let obj = dir.path().join("nan.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 4 0 0\nv 4 0 4\nv nan nan nan\nf 1 3 2\nf 1 4 3\n").unwrap();
+    let o = mcnav(&["scene", "info", obj.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("nan.obj") && err.contains("vertex 3") && err.contains("finite"), "{err}");
+
+    let out = dir.path().join("r");
+    let render = |extra: &[&str]| {
+        let mut a = vec!["render", "--scene", "scenes/Studio/Studio.glb", "--position", "2.5,0,3.5", "--out", out.to_str().unwrap()];
+        a.extend_from_slice(extra);
+        mcnav(&a)
+    };
+    for (flag, v) in [("--yaw-deg", "nan"), ("--pitch-deg", "inf"), ("--camera-height-m", "nan"), ("--hfov-deg", "-inf")] {
+        let o = render(&[flag, v]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(flag) && err.contains("not a finite number"), "{flag} {v}: {err}");
+    }
+    // A URDF whose camera joint has a NaN origin.
+    let urdf = dir.path().join("bot.urdf");
+    std::fs::write(
+        &urdf,
+        r#"<robot name="bot"><link name="base_link"><collision><geometry><cylinder radius="0.2" length="0.9"/></geometry></collision></link>
+<link name="camera_link"/><joint name="cam" type="fixed"><parent link="base_link"/><child link="camera_link"/><origin xyz="0 0 nan"/></joint></robot>"#,
+    )
+    .unwrap();
+    let o = render(&["--body", urdf.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("bot.urdf") && err.contains("joint 'cam'") && err.contains("finite"), "{err}");
+    assert!(!out.exists(), "nothing rendered");
+}

@@ -128,6 +128,29 @@ fn resume_after_sigkill_finishes_every_episode_once() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("another configuration"));
 }
 
+#[test]
+fn a_second_eval_on_a_busy_run_folder_is_refused_and_the_first_loses_nothing() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = out.to_str().unwrap();
+    let mut first = common::command().args(eval_args(&ds, o, "forward", &[])).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while !out.join("config.toml").is_file() {
+        assert!(t0.elapsed().as_secs() < 120, "the first run never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let second = mcnav(&eval_args(&ds, o, "forward", &[]));
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "the second run must not share the folder");
+    assert!(err.contains("in use by another mcnav run") && err.contains(&format!("pid {}", first.id())), "{err}");
+    assert!(first.wait().unwrap().success());
+    let recs = read_records(&out.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.len(), 6, "the first run kept every episode");
+    // Once the first has finished, the folder is free again (a resume finds nothing left to run).
+    assert!(mcnav(&eval_args(&ds, o, "forward", &[])).status.success());
+}
+
 /// Fails in three ways on different episodes, and otherwise replays the actions the harness's shortest-path
 /// follower took on the same episode (a policy gets no follower: it only sees observations).
 struct Flaky {

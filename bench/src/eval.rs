@@ -150,6 +150,7 @@ pub fn evaluate(
     let episodes = select_episodes(&ds, cfg.limit, cfg.shard);
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let _lock = crate::run_lock::RunLock::acquire(dir)?;
     // The adapter this invocation renders with, as the driver names it (opened once here, so a machine without
     // a renderer fails before any episode; each scene opens its own).
     let renderer = sim::render::RenderContext::new(opts.backend).map_err(|e| format!("renderer ({}): {e}", opts.backend.as_str()))?.describe();

@@ -21,6 +21,7 @@ pub mod eval;
 pub mod intervals;
 pub mod merge;
 pub mod run_config;
+pub mod run_lock;
 pub mod runner;
 pub mod summary;
 pub mod task;

@@ -102,6 +102,9 @@ impl Profile {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
+        if let Some(key) = non_finite_key(&toml::Value::Table(table.clone()), "") {
+            return Err(format!("{origin}: {key} is not a finite number (nan and inf are refused)"));
+        }
         let p: Profile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| format!("{origin}: {}", e.message()))?;
         p.validate().map_err(|e| format!("{origin}: {e}"))?;
         Ok(p)
@@ -159,6 +162,16 @@ pub fn toml_text<T: Serialize>(v: &T) -> Result<String, String> {
     toml::to_string_pretty(&value).map_err(|e| e.to_string())
 }
 
+/// The dotted key of the first NaN or infinite float in `v`, if any.
+fn non_finite_key(v: &toml::Value, at: &str) -> Option<String> {
+    match v {
+        toml::Value::Float(f) if !f.is_finite() => Some(at.to_string()),
+        toml::Value::Table(t) => t.iter().find_map(|(k, v)| non_finite_key(v, &if at.is_empty() { k.clone() } else { format!("{at}.{k}") })),
+        toml::Value::Array(a) => a.iter().enumerate().find_map(|(i, v)| non_finite_key(v, &format!("{at}[{i}]"))),
+        _ => None,
+    }
+}
+
 /// `a.b.c=value`: set a nested key; the value is parsed as TOML (bare words become strings).
 pub fn apply_override(table: &mut toml::Table, o: &str) -> Result<(), String> {
     let (key, raw) = o.split_once('=').ok_or_else(|| format!("override '{o}' must look like key.path=value"))?;
@@ -182,6 +195,16 @@ pub fn apply_override(table: &mut toml::Table, o: &str) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nan_and_inf_are_refused_naming_the_key() {
+        for v in ["nan", "inf", "-inf"] {
+            let e = Profile::resolve("mcnav-on", &[format!("body.radius_m={v}")]).unwrap_err();
+            assert!(e.contains("body.radius_m is not a finite number"), "{e}");
+        }
+        let e = Profile::resolve("mcnav-on", &["agent.base.perception.oracle.score_sigma=nan".into()]).unwrap_err();
+        assert!(e.contains("agent.base.perception.oracle.score_sigma"), "{e}");
+    }
 
     #[test]
     fn bundled_profiles_load_with_the_documented_values() {

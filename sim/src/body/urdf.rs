@@ -62,6 +62,20 @@ pub(super) fn from_urdf(path: &Path, camera_link: &str) -> Result<(BodySpec, [f3
     if robot.links.is_empty() {
         return Err(err("the robot has no links".into()));
     }
+    // NaN or ∞ in any origin would place the camera or the body nowhere (an all-zero depth image, silently).
+    let finite = |o: &urdf_rs::Pose| o.xyz.iter().chain(o.rpy.iter()).all(|v| v.is_finite());
+    for j in &robot.joints {
+        if !finite(&j.origin) {
+            return Err(err(format!("joint '{}': <origin xyz=\"{:?}\" rpy=\"{:?}\"> must be finite numbers", j.name, &j.origin.xyz[..], &j.origin.rpy[..])));
+        }
+    }
+    for l in &robot.links {
+        for c in &l.collision {
+            if !finite(&c.origin) {
+                return Err(err(format!("link '{}': a <collision> <origin> is not finite ({:?} {:?})", l.name, &c.origin.xyz[..], &c.origin.rpy[..])));
+            }
+        }
+    }
 
     // The kinematic tree: the root link is the one that is nobody's child.
     let link_names: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();

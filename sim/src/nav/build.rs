@@ -29,7 +29,7 @@ pub(super) fn build(tris: &[[Vec3; 3]], s: &NavMeshSettings) -> NavMesh {
     }
     let origin = [lo.x - cs, lo.z - cs];
     let dims = [((hi.x - origin[0]) / cs).ceil() as u32 + 2, ((hi.z - origin[1]) / cs).ceil() as u32 + 2];
-    let ncols = (dims[0] * dims[1]) as usize;
+    let ncols = dims[0] as usize * dims[1] as usize;
     let mut cols: Vec<Vec<Span>> = vec![Vec::new(); ncols];
     let walkable_ny = s.agent_max_slope_deg.to_radians().cos();
 

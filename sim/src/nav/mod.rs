@@ -94,10 +94,53 @@ pub struct NavMesh {
     pub(crate) island_sizes: Vec<u32>,
 }
 
+/// Largest number of heightfield columns a bake may allocate: 16 M (a 200 m × 200 m floor plan at 5 cm cells, a few
+/// hundred MB); HM3D's largest homes need about 2 M. A scene beyond it is refused before any allocation.
+pub const MAX_CELLS: u64 = 16_000_000;
+
+/// Refuse geometry whose horizontal extent needs more than [`MAX_CELLS`] columns at `cell_size_m`, naming the vertex
+/// farthest from the median vertex (a single stray vertex far away is the usual cause).
+pub fn check_extent(tris: &[[Vec3; 3]], settings: &NavMeshSettings) -> Result<(), String> {
+    let finite = || tris.iter().flatten().filter(|v| v.is_finite());
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for v in finite() {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    if !lo.is_finite() {
+        return Ok(());
+    }
+    let cs = settings.cell_size_m as f64;
+    let cells = (((hi.x - lo.x) as f64 / cs).ceil() + 4.0) * (((hi.z - lo.z) as f64 / cs).ceil() + 4.0);
+    if cells <= MAX_CELLS as f64 {
+        return Ok(());
+    }
+    let median = |f: fn(&Vec3) -> f32| {
+        let mut v: Vec<f32> = finite().map(f).collect();
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    let m = Vec3::new(median(|v| v.x), median(|v| v.y), median(|v| v.z));
+    let far = finite().max_by(|a, b| a.distance_squared(m).total_cmp(&b.distance_squared(m))).copied().unwrap_or(hi);
+    Err(format!(
+        "the geometry spans {:.0} m × {:.0} m, which needs {:.0} M navmesh cells at {} m (limit {} M); the vertex farthest from the others is ({:.1}, {:.1}, {:.1}), {:.0} m from the median vertex",
+        hi.x - lo.x,
+        hi.z - lo.z,
+        cells / 1e6,
+        settings.cell_size_m,
+        MAX_CELLS / 1_000_000,
+        far.x,
+        far.y,
+        far.z,
+        far.distance(m)
+    ))
+}
+
 impl NavMesh {
     /// Bake from world-space triangles.
     pub fn build(tris: &[[Vec3; 3]], settings: &NavMeshSettings) -> Result<NavMesh, String> {
         settings.validate()?;
+        check_extent(tris, settings)?;
         Ok(build::build(tris, settings))
     }
 
@@ -111,6 +154,7 @@ impl NavMesh {
             }
         }
         let tris: Vec<[Vec3; 3]> = scene.triangles().collect();
+        check_extent(&tris, settings).map_err(|e| format!("{}: {e}", scene.source.display()))?;
         let nm = build::build(&tris, settings);
         if let Some(dir) = cache_dir {
             if let Err(e) = cache::save(&nm, dir, &key) {

@@ -185,3 +185,19 @@ fn a_damaged_cache_file_is_rebuilt_never_trusted() {
     let other = NavMeshSettings { agent_radius_m: settings.agent_radius_m + 0.05, ..settings.clone() };
     assert!(cache::load(&path, &other).is_none(), "a file baked with other settings is not used");
 }
+
+#[test]
+fn one_far_off_vertex_is_refused_before_the_bake_allocates() {
+    // A room, plus one vertex 200 km away (one flipped exponent bit in a real file did this).
+    let mut s = l_corridor();
+    let m = &mut s.meshes[0];
+    let i = m.positions.len() as u32;
+    m.positions.extend([[200_000.0, 0.0, 0.0], [200_000.0, 0.0, 0.1], [200_000.1, 0.0, 0.0]]);
+    m.normals.extend([[0.0, 1.0, 0.0]; 3]);
+    m.uvs.extend([[0.0, 0.0]; 3]);
+    m.indices.extend([i, i + 1, i + 2]);
+    let e = NavMesh::for_scene(&s, &NavMeshSettings::default(), None).unwrap_err();
+    assert!(e.contains("navmesh cells") && e.contains("(200000.1, 0.0, 0.0)"), "{e}");
+    // The room alone bakes.
+    assert!(NavMesh::for_scene(&l_corridor(), &NavMeshSettings::default(), None).is_ok());
+}

@@ -322,7 +322,24 @@ pub fn load_with(path: &Path, dataset: Option<&SceneDatasetConfig>) -> Result<Sc
     if scene.triangle_count() == 0 {
         return Err(SceneError::new(path, "scene has no triangles"));
     }
+    check_finite(&scene).map_err(|e| SceneError::new(path, e))?;
     Ok(scene)
+}
+
+/// Every vertex position and instance box must be finite: one `v nan nan nan` in an OBJ would otherwise shrink the
+/// navmesh silently (NaN compares false everywhere). Names the mesh, the vertex and the value.
+pub fn check_finite(scene: &Scene) -> Result<(), String> {
+    for (mi, m) in scene.meshes.iter().enumerate() {
+        if let Some((vi, p)) = m.positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
+            return Err(format!("mesh {mi}: vertex {vi} is ({}, {}, {}); coordinates must be finite numbers", p[0], p[1], p[2]));
+        }
+    }
+    for i in &scene.semantics.instances {
+        if !(i.aabb.min.is_finite() && i.aabb.max.is_finite()) && !i.aabb.is_empty() {
+            return Err(format!("instance {} ({}): its box {:?} is not finite", i.id, i.name, i.aabb));
+        }
+    }
+    Ok(())
 }
 
 /// The scene's short name, from its file name.
