@@ -335,7 +335,7 @@ pub fn check_finite(scene: &Scene) -> Result<(), String> {
         }
     }
     for i in &scene.semantics.instances {
-        if !(i.aabb.min.is_finite() && i.aabb.max.is_finite()) && !i.aabb.is_empty() {
+        if !(i.aabb.is_empty() || i.aabb.min.is_finite() && i.aabb.max.is_finite()) {
             return Err(format!("instance {} ({}): its box {:?} is not finite", i.id, i.name, i.aabb));
         }
     }
