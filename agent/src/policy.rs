@@ -21,13 +21,17 @@
 //!    unreachable, or without progress (counting only steps the base steered) are blacklisted. No frontier left →
 //!    go to the best remaining candidate, else stop.
 //!
-//! **When exploration ends.** Exploration is exhausted when no frontier cluster is left that is not blacklisted.
+//! **When exploration ends.** Exploration is exhausted when no frontier cluster is left that is not blacklisted,
+//! and no frontier is left without a path (given up as `unreachable` or `no_step`, or with no path now): those may
+//! be walled off by the agent's own collision marks, so the marks are cleared and they are retried first (`exploration_reopened`, at
+//! most [`REOPENINGS`] times an episode). A frontier with a path but no step from the agent's cell gets a recovery
+//! (`no_step`) before it is given up; one is `reached` only when the agent stands in its goal disk.
 //! Only steps the base steered count against a frontier (`yield_control`): while the full agent's strategies
 //! drive, the base's frontier keeps its no-progress clock.
 //!
 //! Events (drained by the harness into the episode record): `reset`, `goal_seen`, `goal_detection`,
 //! `candidate_confirmed`, `candidate_rejected`, `long_term_goal`, `frontier_blacklisted`,
-//! `stuck_recovery`, `goal_category`,
+//! `stuck_recovery`, `no_step`, `exploration_reopened`, `goal_category`,
 //! `stop` (with its `reason`: `goal_reached`, `goal_close_unreachable`, `best_candidate_after_exploration`,
 //! `exploration_done`).
 
@@ -96,7 +100,20 @@ struct LongTermGoal {
     chosen_step: u32,
     /// Since when this cell has been the goal with the base steering: the no-progress watchdog counts from here.
     since_step: u32,
+    /// Recoveries started because a path to it existed but no step from the agent's cell improved on it.
+    no_step_recoveries: u8,
 }
+
+/// A frontier the planner has a path to but no step toward (the straight-line check of every ring cell fails, as
+/// in a tight doorway seen at an angle) is not the frontier's fault: the agent backs off along its trajectory and
+/// tries again, and only after this many such recoveries for one frontier is it blacklisted (`no_step`).
+const NO_STEP_RECOVERIES: u8 = 2;
+
+/// Exploration is not over while frontier clusters remain that no path leads to (given up for it, or unreachable
+/// now): the paths may be blocked by the agent's own collision marks (a bump in a doorway marks cells in front of it for
+/// good). Then, up to this many times an episode, the marks are cleared and those frontiers retried
+/// (`exploration_reopened`) before the episode can end with `exploration_done`.
+const REOPENINGS: u8 = 2;
 
 #[derive(Clone, Copy, Debug)]
 struct Recovery {
@@ -115,7 +132,11 @@ pub struct McnavBase {
     goal_features: Option<Features>,
     candidates: Vec<Candidate>,
     ltg: Option<LongTermGoal>,
-    blacklist: Vec<Vec2>,
+    /// Blacklisted frontier targets, and whether the cause may be the agent's own collision marks (`unreachable`,
+    /// `no_step`: retried when exploration is reopened) rather than the frontier (`reached…`, no progress).
+    blacklist: Vec<(Vec2, bool)>,
+    /// How often exploration was reopened this episode (see [`REOPENINGS`]).
+    reopened: u8,
     recovery: Option<Recovery>,
     events: Vec<Value>,
     last_pose: Option<AgentPose>,
@@ -168,6 +189,7 @@ impl McnavBase {
             candidates: Vec::new(),
             ltg: None,
             blacklist: Vec::new(),
+            reopened: 0,
             recovery: None,
             events: Vec::new(),
             last_pose: None,
@@ -232,7 +254,7 @@ impl McnavBase {
 
     fn blacklisted(&self, p: Vec2) -> bool {
         let r = self.cfg.frontier.blacklist_radius_m;
-        self.blacklist.iter().any(|b| (*b - p).length() <= r)
+        self.blacklist.iter().any(|(b, _)| (*b - p).length() <= r)
     }
 
     /// Merge one goal-category detection into the candidates; returns the candidate index (None: too few
@@ -485,7 +507,7 @@ impl McnavBase {
     fn blacklist_ltg(&mut self, reason: &str) {
         if let Some(g) = self.ltg.take() {
             let p = self.cell_xz(g.cell);
-            self.blacklist.push(p);
+            self.blacklist.push((p, matches!(reason, "unreachable" | "no_step")));
             self.emit(json!({"event": "frontier_blacklisted", "step": self.step, "x": p.x, "z": p.y, "reason": reason}));
         }
     }
@@ -510,11 +532,11 @@ impl McnavBase {
                     Some((cell, d)) => {
                         let p = self.cell_xz(cell);
                         let changed = self.ltg.is_none_or(|g| g.cell != cell);
-                        let since_step = match self.ltg {
-                            Some(g) if !changed => g.since_step,
-                            _ => self.step,
+                        let (since_step, no_step_recoveries) = match self.ltg {
+                            Some(g) if !changed => (g.since_step, g.no_step_recoveries),
+                            _ => (self.step, 0),
                         };
-                        self.ltg = Some(LongTermGoal { cell, chosen_step: self.step, since_step });
+                        self.ltg = Some(LongTermGoal { cell, chosen_step: self.step, since_step, no_step_recoveries });
                         if changed {
                             let n = self.frontiers.len();
                             self.emit(json!({"event": "long_term_goal", "step": self.step, "x": p.x, "z": p.y, "path_m": d, "frontiers": n}));
@@ -522,6 +544,15 @@ impl McnavBase {
                     }
                     None => {
                         self.ltg = None;
+                        let retryable = self.blacklist.iter().filter(|(_, r)| *r).count();
+                        let marks = self.planner.collision.iter().filter(|&&c| c != 0).count();
+                        if (retryable > 0 || marks > 0) && self.reopened < REOPENINGS && self.frontiers.len() > 0 {
+                            self.reopened += 1;
+                            self.planner.collision.fill(0);
+                            self.blacklist.retain(|(_, r)| !*r);
+                            self.emit(json!({"event": "exploration_reopened", "step": self.step, "frontiers": retryable, "collision_cells_cleared": marks}));
+                            continue;
+                        }
                         // Exploration is over: the best remaining candidate, else stop.
                         // (For IIN, when every candidate was rejected, the best-matching one is revisited:
                         // the keypoint check is the weakest link and the task is lost anyway otherwise.)
@@ -556,10 +587,20 @@ impl McnavBase {
             let plan = self.planner.plan(&self.map, pose, &[g.cell], 3.0, self.cfg.turn_deg, &self.cfg.planner);
             match plan.action {
                 Some(a) => return a,
-                None if plan.distance_m.is_finite() => {
-                    // Inside the goal disk: treat as reached.
-                    self.blacklist_ltg("reached_no_step");
+                // Inside the goal disk: reached.
+                None if plan.distance_m <= self.map.resolution_m => self.blacklist_ltg("reached_no_step"),
+                None if plan.distance_m.is_finite() && g.no_step_recoveries < NO_STEP_RECOVERIES => {
+                    if let Some(l) = self.ltg.as_mut() {
+                        l.no_step_recoveries += 1;
+                    }
+                    self.emit(json!({"event": "no_step", "step": self.step, "path_m": plan.distance_m}));
+                    self.start_recovery(pose);
+                    if let Some(a) = self.recovery_action(pose) {
+                        return a;
+                    }
+                    return if self.rng.random::<bool>() { Action::TurnLeft } else { Action::TurnRight };
                 }
+                None if plan.distance_m.is_finite() => self.blacklist_ltg("no_step"),
                 None => self.blacklist_ltg("unreachable"),
             }
             let _ = attempt;
@@ -697,6 +738,7 @@ impl McnavBase {
         self.candidates.clear();
         self.ltg = None;
         self.blacklist.clear();
+        self.reopened = 0;
         self.recovery = None;
         self.last_pose = None;
         self.last_action = None;

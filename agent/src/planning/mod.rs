@@ -272,7 +272,11 @@ impl Planner {
         }
         let distance_m = d_agent * self.res;
         let agent_xz = Vec2::new(pose.position.x, pose.position.z);
-        for radius in [ring, 2] {
+        // Rings: a whole forward step whose segment is clear, then the same toward a 2-cell ring; last, in a
+        // bend too tight for any clear straight step (a doorway entered at an angle), the best 2-cell neighbour
+        // whose own short segment is clear: the body's collision handling slides it along (without this the
+        // agent stood still with a path in front of it, and gave up its frontiers one after another).
+        for (radius, whole_step) in [(ring, true), (2, true), (2, false)] {
             let mut best: Option<(f32, i32, i32)> = None;
             let r2_in = ((radius - 1) * (radius - 1)) as f32;
             let r2_out = (radius * radius) as f32 + 1e-3;
@@ -291,7 +295,7 @@ impl Planner {
                     // the cell must be clear, also for the small fallback ring.
                     let reach = (ring as f32 / (d2.sqrt())).max(1.0);
                     let far = (agent.0 + (dr as f32 * reach).round() as i32, agent.1 + (dc as f32 * reach).round() as i32);
-                    if v.is_finite() && best.is_none_or(|b| v < b.0) && self.line_clear(&w, agent, (r, c)) && self.line_clear(&w, agent, far) {
+                    if v.is_finite() && best.is_none_or(|b| v < b.0) && self.line_clear(&w, agent, (r, c)) && (!whole_step || self.line_clear(&w, agent, far)) {
                         best = Some((v, r, c));
                     }
                 }

@@ -1,0 +1,58 @@
+//! Issue 20's rule, asserted from the agents' events on a bundled home: no strategy ends an ObjectNav episode
+//! while reachable frontiers remain. The episode is 3BedroomApartment:0 of the bundled ObjectNav set, where the
+//! full agent once gave up nine frontiers in three steps as "reached" (a path existed but no step from its cell
+//! improved on it) and stopped with `exploration_done` and twelve frontier clusters left.
+
+use bench::task::Dataset;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+mod common;
+use common::mcnav;
+
+/// The one episode, as its own split (its key and seed are those of the bundled set: ObjectNav episode ids are
+/// indices within their scene's file, and it is the first).
+fn split(dir: &Path) -> String {
+    let mut ds = Dataset::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val")).unwrap();
+    ds.episodes.retain(|e| e.key() == "3BedroomApartment:0");
+    assert_eq!(ds.episodes.len(), 1);
+    let out = dir.join("on/val");
+    ds.save(&out).unwrap();
+    out.display().to_string()
+}
+
+fn events(run: &Path) -> (String, Vec<serde_json::Value>) {
+    let line = std::fs::read_to_string(run.join("episodes.jsonl")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    assert_eq!(r["key"], "3BedroomApartment:0");
+    (r["outcome"].as_str().unwrap().to_string(), r["events"].as_array().unwrap().clone())
+}
+
+#[test]
+fn no_agent_ends_an_objectnav_episode_while_reachable_frontiers_remain() {
+    let tmp = tempfile::tempdir().unwrap();
+    let eps = split(tmp.path());
+    for (agent, extra) in [("mcnav", vec!["--set", "oracle.vlm=true"]), ("mcnav-base", vec![])] {
+        let run = tmp.path().join(agent);
+        let mut args = vec!["eval", "--profile", "mcnav-on", "--episodes", &eps, "--agent", agent, "--set", "oracle.perception=true", "--quiet"];
+        args.extend(extra.iter().copied());
+        args.extend(["--out", run.to_str().unwrap()]);
+        let o = mcnav(&args);
+        assert!(o.status.success(), "{agent}: {}", String::from_utf8_lossy(&o.stderr));
+        let (outcome, ev) = events(&run);
+        let kind = |e: &serde_json::Value| e["event"].as_str().unwrap_or("").to_string();
+        // A frontier is "reached" only where the agent stands: never several in one step.
+        let mut reached: BTreeMap<u64, usize> = BTreeMap::new();
+        for e in ev.iter().filter(|e| kind(e) == "frontier_blacklisted" && e["reason"].as_str().is_some_and(|r| r.starts_with("reached"))) {
+            *reached.entry(e["step"].as_u64().unwrap()).or_default() += 1;
+        }
+        assert!(reached.values().all(|&n| n <= 1), "{agent}: several frontiers 'reached' in one step: {reached:?}");
+        // Exploration ends only when no frontier is left, or after the ones without a path were retried.
+        for (i, e) in ev.iter().enumerate().filter(|(_, e)| kind(e) == "stop" && e["reason"] == "exploration_done") {
+            let left = e["frontiers"].as_u64().unwrap_or(0);
+            let retried = ev[..i].iter().any(|x| kind(x) == "exploration_reopened");
+            assert!(left == 0 || retried, "{agent} ({outcome}): exploration_done at step {} with {left} frontier clusters left and none retried", e["step"]);
+        }
+        eprintln!("{agent}: {outcome}, {} events", ev.len());
+    }
+}
