@@ -546,7 +546,7 @@ impl McnavBase {
                         self.ltg = None;
                         let retryable = self.blacklist.iter().filter(|(_, r)| *r).count();
                         let marks = self.planner.collision.iter().filter(|&&c| c != 0).count();
-                        if (retryable > 0 || marks > 0) && self.reopened < REOPENINGS && self.frontiers.len() > 0 {
+                        if (retryable > 0 || marks > 0) && self.reopened < REOPENINGS && !self.frontiers.is_empty() {
                             self.reopened += 1;
                             self.planner.collision.fill(0);
                             self.blacklist.retain(|(_, r)| !*r);
