@@ -103,3 +103,33 @@ fn nan_and_infinity_are_refused_naming_the_file_and_element() {
     assert!(!o.status.success() && err.contains("bot.urdf") && err.contains("joint 'cam'") && err.contains("finite"), "{err}");
     assert!(!out.exists(), "nothing rendered");
 }
+
+#[test]
+fn referenced_devices_and_unbounded_files_are_refused_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // An OBJ whose material library is /dev/zero: refused (not read for ever); the scene loads untextured.
+    std::fs::write(d.join("zero.obj"), "mtllib /dev/zero\nv 0 0 0\nv 4 0 0\nv 4 0 4\nf 1 3 2\n").unwrap();
+    let o = mcnav(&["scene", "info", d.join("zero.obj").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("/dev/zero") && err.contains("not a regular file"), "{err}");
+    // glTF buffers and images naming devices.
+    for (name, json) in [
+        ("buffer", r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"/dev/zero","byteLength":64}]}"#),
+        ("image", r#"{"asset":{"version":"2.0"},"images":[{"uri":"/dev/urandom"}]}"#),
+    ] {
+        let p = d.join(format!("{name}.gltf"));
+        std::fs::write(&p, json).unwrap();
+        let o = mcnav(&["scene", "info", p.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(&format!("{name}.gltf")) && err.contains("not a regular file"), "{name}: {err}");
+    }
+    // A profile or a dataset that is a device.
+    let o = mcnav(&["eval", "--profile", "/dev/zero", "--episodes", "episodes/on/val", "--agent", "random", "--out", d.join("r").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("'/dev/zero'") && err.contains("nor a file"), "{err}");
+    let o = mcnav(&["eval", "--profile", "mcnav-on", "--episodes", "/dev/zero", "--agent", "random", "--out", d.join("r").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("/dev/zero") && err.contains("not a regular file"), "{err}");
+}

@@ -48,6 +48,43 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
 }
 
+/// Most bytes read from one scene asset (a GLB, an OBJ, a glTF buffer): 4 GiB (HM3D's largest GLBs are a few
+/// hundred MB).
+pub const MAX_ASSET_BYTES: u64 = 4 << 30;
+/// Most bytes read from one texture, material library, annotation, config or dataset file: 512 MiB.
+pub const MAX_TEXT_BYTES: u64 = 512 << 20;
+
+/// Check that `path` is a regular file of at most `cap` bytes (a device such as `/dev/zero`, a FIFO or a folder
+/// is refused before anything is read).
+pub fn check_regular(path: &Path, cap: u64) -> Result<u64, String> {
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
+    if !meta.is_file() {
+        return Err("not a regular file (a device, FIFO or folder)".into());
+    }
+    if meta.len() > cap {
+        return Err(format!("{} bytes, more than the {}-byte limit for such a file", meta.len(), cap));
+    }
+    Ok(meta.len())
+}
+
+/// Read a regular file of at most `cap` bytes; a file that grows past the cap while being read is refused too.
+pub fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let len = check_regular(path, cap)?;
+    let f = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut buf = Vec::with_capacity(len as usize);
+    f.take(cap + 1).read_to_end(&mut buf).map_err(|e| format!("cannot read: {e}"))?;
+    if buf.len() as u64 > cap {
+        return Err(format!("grew past the {cap}-byte limit while being read"));
+    }
+    Ok(buf)
+}
+
+/// [`read_capped`] as UTF-8 text.
+pub fn read_text_capped(path: &Path, cap: u64) -> Result<String, String> {
+    String::from_utf8(read_capped(path, cap)?).map_err(|_| "not UTF-8 text".to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -79,6 +116,19 @@ mod tests {
         });
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).collect();
         assert_eq!(left, vec![std::ffi::OsString::from("shared.bin")], "no temporary files left behind");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn devices_folders_and_oversized_files_are_refused_before_reading() {
+        assert!(read_capped(Path::new("/dev/zero"), 1 << 20).unwrap_err().contains("not a regular file"));
+        assert!(read_capped(Path::new("/tmp"), 1 << 20).unwrap_err().contains("not a regular file"));
+        let dir = std::env::temp_dir().join(format!("mcnav-fsutil-cap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("big");
+        std::fs::write(&p, vec![7u8; 1000]).unwrap();
+        assert!(read_capped(&p, 999).unwrap_err().contains("more than the 999-byte limit"));
+        assert_eq!(read_capped(&p, 1000).unwrap().len(), 1000);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -62,13 +62,19 @@ struct RawText {
 }
 
 pub fn read_json_gz<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, DatasetError> {
+    let cap = api::fsutil::MAX_TEXT_BYTES;
+    api::fsutil::check_regular(path, cap).map_err(|e| err(path, e))?;
     let f = std::fs::File::open(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
     let mut s = String::new();
     let gz = path.extension().is_some_and(|e| e == "gz");
+    // At most `cap` bytes of JSON, also after decompression (a small gzip can expand without bound).
     if gz {
-        flate2::read::GzDecoder::new(f).read_to_string(&mut s).map_err(|e| err(path, format!("not a valid gzip'd JSON file: {e}")))?;
+        flate2::read::GzDecoder::new(f).take(cap + 1).read_to_string(&mut s).map_err(|e| err(path, format!("not a valid gzip'd JSON file: {e}")))?;
     } else {
-        std::io::BufReader::new(f).read_to_string(&mut s).map_err(|e| err(path, format!("cannot read: {e}")))?;
+        std::io::BufReader::new(f).take(cap + 1).read_to_string(&mut s).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    }
+    if s.len() as u64 > cap {
+        return Err(err(path, format!("more than {cap} bytes of JSON (after decompression); split the dataset into content files")));
     }
     serde_json::from_str(&s).map_err(|e| err(path, format!("invalid JSON at line {}, column {}: {e}", e.line(), e.column())))
 }

@@ -95,7 +95,7 @@ impl Profile {
                     let names: Vec<&str> = BUNDLED.iter().map(|(n, _)| *n).collect();
                     return Err(format!("unknown profile '{name_or_path}': not a bundled profile ({}) nor a file", names.join(", ")));
                 }
-                (std::fs::read_to_string(p).map_err(|e| format!("{name_or_path}: {e}"))?, name_or_path.to_string())
+                (api::fsutil::read_text_capped(p, api::fsutil::MAX_TEXT_BYTES).map_err(|e| format!("{name_or_path}: {e}"))?, name_or_path.to_string())
             }
         };
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| format!("{origin}: {e}"))?;

@@ -57,7 +57,7 @@ impl Extent {
 
 pub(super) fn from_urdf(path: &Path, camera_link: &str) -> Result<(BodySpec, [f32; 3], f32), BodyError> {
     let err = |m: String| BodyError::Urdf { path: path.to_path_buf(), message: m };
-    let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
+    let text = api::fsutil::read_text_capped(path, api::fsutil::MAX_TEXT_BYTES).map_err(|e| err(format!("cannot read the file: {e}")))?;
     let robot = urdf_rs::read_from_string(&text).map_err(|e| err(format!("not a valid URDF: {e}")))?;
     if robot.links.is_empty() {
         return Err(err("the robot has no links".into()));

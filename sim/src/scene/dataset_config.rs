@@ -91,7 +91,8 @@ pub struct StageFiles {
 
 impl SceneDatasetConfig {
     pub fn load(path: &Path) -> Result<SceneDatasetConfig, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::new(path, format!("cannot read scene dataset config: {e}")))?;
+        let text = api::fsutil::read_text_capped(path, api::fsutil::MAX_TEXT_BYTES)
+            .map_err(|e| SceneError::new(path, format!("cannot read scene dataset config: {e}")))?;
         Self::parse(path, &text)
     }
 

@@ -29,8 +29,27 @@ pub fn default_frame(path: &Path) -> AssetFrame {
     }
 }
 
+/// `%20` and other percent escapes in a URI path, as the gltf crate decodes them.
+fn percent_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let Ok(v) = u8::from_str_radix(&uri[i + 1..i + 3], 16) {
+                out.push(v);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
 pub(crate) fn load(path: &Path, frame: AssetFrame) -> Result<Scene, SceneError> {
-    let bytes = std::fs::read(path).map_err(|e| SceneError::new(path, format!("cannot read: {e}")))?;
+    let bytes = api::fsutil::read_capped(path, api::fsutil::MAX_ASSET_BYTES).map_err(|e| SceneError::new(path, e))?;
     // The gltf crate indexes buffers by accessor offsets; guard against malformed files that slip past validation.
     match catch_unwind(AssertUnwindSafe(|| load_bytes(path, &bytes, frame))) {
         Ok(r) => r,
@@ -53,6 +72,24 @@ fn load_bytes(path: &Path, bytes: &[u8], frame: AssetFrame) -> Result<Scene, Sce
     let g = gltf::Gltf::from_slice(bytes).map_err(|e| SceneError::new(path, format!("invalid glTF: {}", shorten(&e.to_string()))))?;
     let doc = &g.document;
     let base = path.parent();
+    // Files the document refers to are checked before the decoder reads them: regular files within the caps.
+    let external = |uri: &str| (!uri.starts_with("data:")).then(|| base.unwrap_or(Path::new("")).join(percent_decode(uri)));
+    for b in doc.buffers() {
+        if let gltf::buffer::Source::Uri(uri) = b.source() {
+            if let Some(p) = external(uri) {
+                api::fsutil::check_regular(&p, api::fsutil::MAX_ASSET_BYTES)
+                    .map_err(|e| SceneError::new(path, format!("buffer {} ('{uri}'): {e}", b.index())))?;
+            }
+        }
+    }
+    for img in doc.images() {
+        if let gltf::image::Source::Uri { uri, .. } = img.source() {
+            if let Some(p) = external(uri) {
+                api::fsutil::check_regular(&p, api::fsutil::MAX_TEXT_BYTES)
+                    .map_err(|e| SceneError::new(path, format!("image {} ('{uri}'): {e}", img.index())))?;
+            }
+        }
+    }
     let buffers = gltf::import_buffers(doc, base, g.blob.clone()).map_err(|e| SceneError::new(path, format!("cannot load buffers: {e}")))?;
 
     let mut scene = Scene::default();

@@ -57,7 +57,7 @@ pub fn parse_semantic_txt(path: &Path, text: &str) -> Result<Vec<Hm3dObject>, Sc
 
 /// Attach `txt`'s objects and the ids painted in `sem_glb` (loaded in `frame`, the stage's frame).
 pub(super) fn attach(scene: &mut Scene, txt: &Path, sem_glb: &Path, frame: AssetFrame) -> Result<(), SceneError> {
-    let text = std::fs::read_to_string(txt).map_err(|e| SceneError::new(txt, format!("cannot read: {e}")))?;
+    let text = api::fsutil::read_text_capped(txt, api::fsutil::MAX_TEXT_BYTES).map_err(|e| SceneError::new(txt, e))?;
     let objects = parse_semantic_txt(txt, &text)?;
     let by_color: HashMap<u32, u32> = objects.iter().map(|o| (o.color, o.id)).collect();
     let mut instances: BTreeMap<u32, Instance> = BTreeMap::new();

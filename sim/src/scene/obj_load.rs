@@ -16,7 +16,20 @@ pub(super) fn load(path: &Path) -> Result<Scene, SceneError> {
 
 fn load_inner(path: &Path) -> Result<Scene, SceneError> {
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
-    let (models, mats) = tobj::load_obj(path, &opts).map_err(|e| SceneError::new(path, format!("invalid OBJ: {e}")))?;
+    let text = api::fsutil::read_capped(path, api::fsutil::MAX_ASSET_BYTES).map_err(|e| SceneError::new(path, e))?;
+    let obj_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    // Material libraries are read here, with the same checks (`mtllib /dev/zero` is refused, not read forever).
+    let (models, mats) = tobj::load_obj_buf(&mut std::io::BufReader::new(std::io::Cursor::new(text)), &opts, |p| {
+        let full = obj_dir.join(p);
+        match api::fsutil::read_capped(&full, api::fsutil::MAX_TEXT_BYTES) {
+            Ok(bytes) => tobj::load_mtl_buf(&mut std::io::BufReader::new(std::io::Cursor::new(bytes))),
+            Err(e) => {
+                log::warn!("{}: material library {}: {e}", path.display(), full.display());
+                Err(tobj::LoadError::OpenFileFailed)
+            }
+        }
+    })
+    .map_err(|e| SceneError::new(path, format!("invalid OBJ: {e}")))?;
     let mut scene = Scene::default();
     let mats = match mats {
         Ok(m) => m,
@@ -86,7 +99,8 @@ fn load_inner(path: &Path) -> Result<Scene, SceneError> {
 }
 
 fn load_texture(p: &Path) -> Result<Texture, String> {
-    let img = image::open(p).map_err(|e| e.to_string())?.to_rgba8();
+    let bytes = api::fsutil::read_capped(p, api::fsutil::MAX_TEXT_BYTES)?;
+    let img = image::load_from_memory(&bytes).map_err(|e| e.to_string())?.to_rgba8();
     Ok(Texture { width: img.width(), height: img.height(), rgba: img.into_raw() })
 }
 

@@ -65,7 +65,7 @@ pub(super) fn attach(scene: &mut Scene, path: &Path, frame: super::AssetFrame) -
     let json = path.with_file_name(format!("{stem}.semantic.json"));
     let txt = path.with_file_name(format!("{stem}.semantic.txt"));
     if json.is_file() {
-        let text = std::fs::read_to_string(&json).map_err(|e| SceneError::new(&json, format!("cannot read: {e}")))?;
+        let text = api::fsutil::read_text_capped(&json, api::fsutil::MAX_TEXT_BYTES).map_err(|e| SceneError::new(&json, e))?;
         scene.semantics = serde_json::from_str(&text)
             .map_err(|e| SceneError::new(&json, format!("invalid semantic JSON at line {}, column {}: {e}", e.line(), e.column())))?;
         for i in &scene.semantics.instances {

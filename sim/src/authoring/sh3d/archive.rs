@@ -106,7 +106,7 @@ impl Container {
             }
             Container::Dir(d) => {
                 // `name` is normalised (relative, no `..`): it stays inside the folder.
-                std::fs::read(d.join(name)).ok()
+                api::fsutil::read_capped(&d.join(name), api::fsutil::MAX_TEXT_BYTES).ok()
             }
         }
     }
@@ -127,7 +127,7 @@ pub struct Archive {
 }
 
 fn read_file(p: &Path) -> Result<Vec<u8>, String> {
-    std::fs::read(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))
+    api::fsutil::read_capped(p, api::fsutil::MAX_ASSET_BYTES).map_err(|e| format!("{}: {e}", p.display()))
 }
 
 impl Archive {
