@@ -15,7 +15,10 @@
 //!    when the base starts pursuing a candidate (category match): the VLM's double_check on the current view,
 //!    pass iff `is_match` and confidence ≥ `tau_t`; ON when the base is about to stop at a candidate: map
 //!    consistency (a confirmed node of the goal category within `dc_region_m` of the candidate). A failed check
-//!    rejects the candidate and the base decides again;
+//!    rejects the candidate and the base decides again. For ON, a candidate turned down only because the map had
+//!    not confirmed such a node *yet* (`double_check_deferred`) is re-opened when it does (`double_check_evidence`):
+//!    the check is re-evaluated as the map grows, once per candidate, rather than answered for good at the
+//!    first stop;
 //! 5. a base candidate being pursued has priority (the goal is matched). Otherwise an active temporary goal is
 //!    driven (go to the node, 360° scan, rematch); otherwise, at a decision point (every
 //!    `decision_interval_steps`, when a temporary goal ends, or when the base has no frontier left), Algorithm 1:
@@ -30,7 +33,8 @@
 //!
 //! Events (besides the base's): `memory_init`, `node_confirmed`, `decision` (strategy, per-node s_spa/s_int/s_ext/
 //! ℓ_rev and ℓ_ree), `temp_goal` (started / arrived / abandoned / done / handed_over), `blacklist` (from, to,
-//! reason), `double_check` (kind, candidate, passed, confidence), `vlm_error`. [`crate::reason`] derives the
+//! reason), `double_check` (kind, candidate, passed, confidence), `double_check_deferred`, `double_check_evidence`,
+//! `vlm_error`. [`crate::reason`] derives the
 //! agent's own reason for a failed episode from them.
 
 use crate::config::AgentConfig;
@@ -288,6 +292,11 @@ pub struct Mcnav {
     /// Base candidate → the node whose re-validation re-opened or confirmed it.
     handed: BTreeMap<u32, u32>,
     dc_done: BTreeSet<u32>,
+    /// ON candidates whose map-consistency check failed for want of a confirmed node: candidate → the step it was
+    /// set aside (each is set aside once; a second failure is final).
+    dc_waits: BTreeMap<u32, u32>,
+    /// Of those, the ones still waiting for map evidence: (candidate, centroid).
+    dc_pending: Vec<(u32, Vec2)>,
     last_pursued: Option<u32>,
     step: u32,
     /// Per-step wall time (ms) of the memory layer (cognitive-map update + double check + strategy selection,
@@ -330,6 +339,8 @@ impl Mcnav {
             cooldown: BTreeMap::new(),
             handed: BTreeMap::new(),
             dc_done: BTreeSet::new(),
+            dc_waits: BTreeMap::new(),
+            dc_pending: Vec::new(),
             last_pursued: None,
             step: 0,
             memory_ms: Vec::new(),
@@ -520,6 +531,23 @@ impl Mcnav {
                 }
             }
             _ => {
+                // Set-aside candidates whose region now holds a confirmed goal-category node: the check would
+                // pass, so they are pursued again.
+                if self.cfg.cmap && !self.dc_pending.is_empty() {
+                    let h = Vec2::splat(self.cfg.dc_region_m);
+                    let c = norm_name(&self.goal.category);
+                    let pending = std::mem::take(&mut self.dc_pending);
+                    for (id, p) in pending {
+                        let nodes: Vec<u32> = self.cogmap.in_region(p - h, p + h).filter(|n| norm_name(&n.category) == c).map(|n| n.id).collect();
+                        if nodes.is_empty() {
+                            self.dc_pending.push((id, p));
+                        } else {
+                            let step = self.step;
+                            self.emit(json!({"event": "double_check_evidence", "step": step, "candidate": id, "nodes": nodes}));
+                            self.base.reopen_candidates_near(p, 0.05);
+                        }
+                    }
+                }
                 if self.cfg.cmap && action == Action::Stop {
                     let stop = base_events.iter().rev().find(|e| e["event"] == "stop");
                     let cand = stop
@@ -528,6 +556,14 @@ impl Mcnav {
                     if let Some(id) = cand.map(|x| x as u32) {
                         let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid).unwrap_or(agent);
                         if !self.map_consistent(id, centroid) {
+                            // No confirmed goal node there *yet* is no evidence against the candidate: the
+                            // cognitive map confirms a node only after several sightings. The candidate is set
+                            // aside, and re-opened once the map confirms a goal-category node in its region.
+                            if self.dc_waits.insert(id, self.step).is_none() {
+                                let step = self.step;
+                                self.emit(json!({"event": "double_check_deferred", "step": step, "kind": "map_consistency", "candidate": id}));
+                                self.dc_pending.push((id, centroid));
+                            }
                             self.base.reject_candidate(id, "double_check_failed", json!({"kind": "map_consistency"}));
                             rejected = true;
                         }
@@ -925,6 +961,8 @@ impl Agent for Mcnav {
         self.cooldown.clear();
         self.handed.clear();
         self.dc_done.clear();
+        self.dc_waits.clear();
+        self.dc_pending.clear();
         self.last_pursued = None;
         self.blacklist = Blacklist::new(self.cfg.bl_fail_limit, self.cfg.bl_lift_margin);
         self.cogmap.reset(&self.cfg.c_base);
