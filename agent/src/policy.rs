@@ -110,7 +110,7 @@ struct LongTermGoal {
 const NO_STEP_RECOVERIES: u8 = 2;
 
 /// Exploration is not over while frontier clusters remain that no path leads to (given up for it, or unreachable
-/// now): the paths may be blocked by the agent's own collision marks (a bump in a doorway marks cells in front of it for
+/// now) and no candidate is left to go to instead: the paths may be blocked by the agent's own collision marks (a bump in a doorway marks cells in front of it for
 /// good). Then, up to this many times an episode, the marks are cleared and those frontiers retried
 /// (`exploration_reopened`) before the episode can end with `exploration_done`.
 const REOPENINGS: u8 = 2;
@@ -544,15 +544,6 @@ impl McnavBase {
                     }
                     None => {
                         self.ltg = None;
-                        let retryable = self.blacklist.iter().filter(|(_, r)| *r).count();
-                        let marks = self.planner.collision.iter().filter(|&&c| c != 0).count();
-                        if (retryable > 0 || marks > 0) && self.reopened < REOPENINGS && !self.frontiers.is_empty() {
-                            self.reopened += 1;
-                            self.planner.collision.fill(0);
-                            self.blacklist.retain(|(_, r)| !*r);
-                            self.emit(json!({"event": "exploration_reopened", "step": self.step, "frontiers": retryable, "collision_cells_cleared": marks}));
-                            continue;
-                        }
                         // Exploration is over: the best remaining candidate, else stop.
                         // (For IIN, when every candidate was rejected, the best-matching one is revisited:
                         // the keypoint check is the weakest link and the task is lost anyway otherwise.)
@@ -571,12 +562,22 @@ impl McnavBase {
                                 let id = self.candidates[k].id;
                                 self.emit(json!({"event": "candidate_revisited", "step": self.step, "candidate": id}));
                             }
-                        }
-                        if let Some(k) = best {
                             if let Some(a) = self.pursue(k, pose, true) {
                                 self.pursued = Some(k);
                                 return a;
                             }
+                        }
+                        // Nothing to go to: before the episode ends, frontiers without a path are retried.
+                        let retryable = self.blacklist.iter().filter(|(_, r)| *r).count();
+                        let marks = self.planner.collision.iter().filter(|&&c| c != 0).count();
+                        if (retryable > 0 || marks > 0) && self.reopened < REOPENINGS && !self.frontiers.is_empty() {
+                            self.reopened += 1;
+                            self.planner.collision.fill(0);
+                            self.blacklist.retain(|(_, r)| !*r);
+                            self.emit(json!({"event": "exploration_reopened", "step": self.step, "frontiers": retryable, "collision_cells_cleared": marks}));
+                            continue;
+                        }
+                        if best.is_some() {
                             continue;
                         }
                         return self.stop("exploration_done", json!({}));
