@@ -25,10 +25,11 @@ pub struct RunArgs {
     /// Root that episodes' `scene_id`s resolve under.
     #[arg(long, default_value = "scenes")]
     pub scenes: PathBuf,
-    #[arg(long)]
+    /// Run only the first N episodes (sorted by key).
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub limit: Option<usize>,
     /// Parallel episodes.
-    #[arg(short = 'j', long, default_value_t = 1)]
+    #[arg(short = 'j', long, default_value_t = 1, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub jobs: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

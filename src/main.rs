@@ -208,6 +208,9 @@ enum ScenesCmd {
         /// Import one level (name or id) of a multi-level home, e.g. `--level "2nd floor"`.
         #[arg(long)]
         level: Option<String>,
+        /// Replace the scene files already in --out (otherwise an existing scene there is refused).
+        #[arg(long)]
+        force: bool,
     },
     /// Check every scene under DIR: loads, renders, has a navmesh with one main island, lists ObjectNav instances.
     Validate {
@@ -403,8 +406,8 @@ fn run(cli: Cli) -> Result<()> {
             sim::authoring::export::write_obj(&s, &out)?;
             println!("wrote {} ({} triangles, {} instances)", out.display(), s.triangle_count(), s.semantics.instances.len());
         }
-        Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors, level } } => {
-            scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors, level)?
+        Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors, level, force } } => {
+            scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors, level, force)?
         }
         Cmd::Scenes { cmd: ScenesCmd::Validate { dir, backend } } => scenes_cmd::validate_dir(&dir, backend, cli_util::navmesh_cache_dir())?,
         Cmd::Geodesic { scene, from, to, radius_m, height_m, path } => {

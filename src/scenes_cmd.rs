@@ -7,7 +7,7 @@ use sim::render::{Backend, RenderContext};
 use std::path::{Path, PathBuf};
 
 /// Import a Sweet Home 3D home into `out/NAME.{glb,semantic.json,sh3d.json}`. Nothing is written on error.
-pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path, closed_doors: bool, level: Option<String>) -> Result<()> {
+pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path, closed_doors: bool, level: Option<String>, force: bool) -> Result<()> {
     let opts = sh3d::ImportOptions { sh3d_jar: sh3d_jar.to_path_buf(), open_doors: !closed_doors, level, ..Default::default() };
     let imported = sh3d::import(input, &opts)?;
     let name = match name {
@@ -21,6 +21,10 @@ pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path,
     };
     for w in &imported.record.warnings {
         eprintln!("warning: {w}");
+    }
+    let existing = out.join(format!("{name}.glb"));
+    if existing.exists() && !force {
+        bail!("{} already exists: pass --force to replace the scene (its semantics and import record too)", existing.display());
     }
     let glb = sh3d::write(&imported, out, &name)?;
     let s = &imported.scene;

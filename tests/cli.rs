@@ -133,3 +133,75 @@ fn referenced_devices_and_unbounded_files_are_refused_naming_them() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("/dev/zero") && err.contains("not a regular file"), "{err}");
 }
+
+#[test]
+fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r");
+    for flag in ["--limit", "-j"] {
+        let o = mcnav(&["eval", "--profile", "mcnav-on", "--episodes", "episodes/on/val", "--agent", "random", flag, "0", "--out", out.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(flag) && err.contains("0 is not in 1.."), "{flag}: {err}");
+    }
+    // A GLB without the magic is named as such, not as a JSON error; a decoder panic prints no backtrace.
+    let bad = dir.path().join("bad.glb");
+    std::fs::write(&bad, b"{\"asset\": {\"version\": \"2.0\"}}").unwrap();
+    let o = mcnav(&["scene", "info", bad.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("not a GLB file") && err.contains("'glTF' magic"), "{err}");
+    let glb = std::fs::read("scenes/Studio/Studio.glb").unwrap();
+    let mut broken = glb.clone();
+    // Overwrite the JSON chunk's accessor counts with nonsense by truncating the binary chunk.
+    broken.truncate(glb.len() / 2);
+    let p = dir.path().join("truncated.glb");
+    std::fs::write(&p, &broken).unwrap();
+    let o = mcnav(&["scene", "info", p.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("truncated.glb"), "{err}");
+    assert!(!err.contains("stack backtrace") && !err.contains("panicked at"), "no panic noise: {err}");
+    // Resuming with other options names the keys that differ.
+    let ds = "episodes/on/val";
+    assert!(mcnav(&[
+        "eval",
+        "--profile",
+        "mcnav-on",
+        "--episodes",
+        ds,
+        "--agent",
+        "forward",
+        "--limit",
+        "1",
+        "--quiet",
+        "--set",
+        "max_episode_steps=5",
+        "--out",
+        out.to_str().unwrap()
+    ])
+    .status
+    .success());
+    let o = mcnav(&[
+        "eval",
+        "--profile",
+        "mcnav-on",
+        "--episodes",
+        ds,
+        "--agent",
+        "forward",
+        "--limit",
+        "1",
+        "--quiet",
+        "--set",
+        "max_episode_steps=6",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("profile.max_episode_steps: 5 → 6"), "{err}");
+    // import-sh3d does not replace an existing scene without --force.
+    let scene = dir.path().join("Studio");
+    assert!(mcnav(&["scenes", "import-sh3d", "example:Studio", "--out", scene.to_str().unwrap()]).status.success());
+    let o = mcnav(&["scenes", "import-sh3d", "example:Studio", "--out", scene.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("already exists") && err.contains("--force"), "{err}");
+    assert!(mcnav(&["scenes", "import-sh3d", "example:Studio", "--out", scene.to_str().unwrap(), "--force"]).status.success());
+}

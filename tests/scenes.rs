@@ -58,7 +58,7 @@ fn bundled_homes_are_reproduced_by_reimporting_the_debian_package() {
         assert_eq!(
             committed.geometry_hash(),
             imp.scene.geometry_hash(),
-            "{name}: geometry hash (re-run `mcnav scenes import-sh3d example:{name} --out scenes/{name}`)"
+            "{name}: geometry hash (re-run `mcnav scenes import-sh3d example:{name} --out scenes/{name} --force`)"
         );
         let rec = sh3d::read_record(&path).expect("NAME.sh3d.json beside the scene").unwrap();
         assert_eq!(rec.geometry_hash, imp.record.geometry_hash, "{name}");

@@ -159,7 +159,12 @@ pub fn evaluate(
     if cfg_path.is_file() {
         let old = RunConfig::load(&cfg_path)?;
         if !old.same_config(cfg) {
-            return Err(format!("{} holds a run with another configuration; resume only with the same options, or choose a new --out", dir.display()));
+            let diff = old.differences(cfg);
+            return Err(format!(
+                "{} holds a run with another configuration ({}); resume only with the same options, or choose a new --out",
+                dir.display(),
+                diff.iter().take(5).cloned().collect::<Vec<_>>().join("; ") + if diff.len() > 5 { "; …" } else { "" }
+            ));
         }
         saved = old;
     }

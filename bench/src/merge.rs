@@ -36,7 +36,13 @@ pub fn merge(runs: &[PathBuf], out: &Path, allow_partial: bool) -> Result<Summar
         let c = RunConfig::load(&p)?;
         if let Some(c0) = &cfg {
             if !c0.same_run_as(&c) {
-                return Err(format!("{}: configuration differs from {} (only --shard may differ)", p.display(), runs[0].join("config.toml").display()));
+                let diff: Vec<String> = c0.differences(&c).into_iter().filter(|d| !d.starts_with("shard")).take(5).collect();
+                return Err(format!(
+                    "{}: configuration differs from {} (only --shard may differ): {}",
+                    p.display(),
+                    runs[0].join("config.toml").display(),
+                    diff.join("; ")
+                ));
             }
         }
         match c.shard {

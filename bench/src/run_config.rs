@@ -49,6 +49,29 @@ impl RunConfig {
         self.shard == o.shard && self.same_run_as(o)
     }
 
+    /// The keys whose values differ between two configs (renderers aside), as `key: old → new`, shard included.
+    pub fn differences(&self, new: &RunConfig) -> Vec<String> {
+        fn flat(v: &toml::Value, at: String, out: &mut std::collections::BTreeMap<String, String>) {
+            match v {
+                toml::Value::Table(t) => t.iter().for_each(|(k, v)| flat(v, if at.is_empty() { k.clone() } else { format!("{at}.{k}") }, out)),
+                other => {
+                    out.insert(at, other.to_string());
+                }
+            }
+        }
+        let map = |c: &RunConfig| {
+            let mut m = std::collections::BTreeMap::new();
+            if let Ok(v) = toml::Value::try_from(RunConfig { renderers: Vec::new(), ..c.clone() }) {
+                flat(&v, String::new(), &mut m);
+            }
+            m
+        };
+        let (a, b) = (map(self), map(new));
+        let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+        let show = |v: Option<&String>| v.cloned().unwrap_or_else(|| "(unset)".into());
+        keys.into_iter().filter(|k| a.get(*k) != b.get(*k)).map(|k| format!("{k}: {} → {}", show(a.get(k)), show(b.get(k)))).collect()
+    }
+
     /// Record a renderer; whether it was new.
     pub fn add_renderer(&mut self, r: &str) -> bool {
         if self.renderers.iter().any(|x| x == r) {
@@ -104,6 +127,18 @@ mod tests {
         let p = dir.path().join("config.toml");
         c.save(&p).unwrap();
         assert_eq!(RunConfig::load(&p).unwrap(), c);
+    }
+
+    #[test]
+    fn differences_name_the_keys_that_differ() {
+        let a = config();
+        let b = RunConfig {
+            seed: 3,
+            profile: Profile::resolve("mcnav-on", &["max_episode_steps=300".into(), "measures.success_distance=0.2".into()]).unwrap(),
+            ..config()
+        };
+        assert_eq!(a.differences(&b), vec!["profile.max_episode_steps: 500 → 300".to_string(), "seed: 0 → 3".to_string()]);
+        assert!(a.differences(&RunConfig { renderers: vec!["x".into()], ..config() }).is_empty());
     }
 
     #[test]

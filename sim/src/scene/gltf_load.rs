@@ -6,7 +6,6 @@
 
 use super::{AssetFrame, Material, Mesh, Scene, SceneError, Texture, NO_INSTANCE};
 use glam::{Mat3, Mat4, Vec3};
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
 /// Extensions whose data we cannot decode: loading fails with a clear message.
@@ -51,12 +50,14 @@ fn percent_decode(uri: &str) -> String {
 pub(crate) fn load(path: &Path, frame: AssetFrame) -> Result<Scene, SceneError> {
     let bytes = api::fsutil::read_capped(path, api::fsutil::MAX_ASSET_BYTES).map_err(|e| SceneError::new(path, e))?;
     // The gltf crate indexes buffers by accessor offsets; guard against malformed files that slip past validation.
-    match catch_unwind(AssertUnwindSafe(|| load_bytes(path, &bytes, frame))) {
+    let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    if is_glb && !bytes.starts_with(b"glTF") {
+        let head: String = bytes.iter().take(4).map(|b| if b.is_ascii_graphic() { *b as char } else { '.' }).collect();
+        return Err(SceneError::new(path, format!("not a GLB file: it starts with '{head}', not the 'glTF' magic (truncated or another format?)")));
+    }
+    match super::quiet_panic::catch_quietly(|| load_bytes(path, &bytes, frame)) {
         Ok(r) => r,
-        Err(p) => {
-            let msg = p.downcast_ref::<String>().cloned().or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()));
-            Err(SceneError::new(path, format!("malformed glTF (decoder failed: {})", msg.unwrap_or_else(|| "unknown".into()))))
-        }
+        Err(msg) => Err(SceneError::new(path, format!("malformed glTF (decoder failed: {msg})"))),
     }
 }
 

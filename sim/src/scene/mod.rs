@@ -8,6 +8,7 @@ pub mod dataset_config;
 mod gltf_load;
 pub mod hm3d;
 mod obj_load;
+pub(crate) mod quiet_panic;
 mod semantic;
 pub mod shapes;
 

@@ -4,13 +4,12 @@
 
 use super::{gltf_load::parse_instance_name, Material, Mesh, Scene, SceneError, Texture, NO_INSTANCE};
 use std::collections::HashMap;
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
 pub(super) fn load(path: &Path) -> Result<Scene, SceneError> {
-    match catch_unwind(AssertUnwindSafe(|| load_inner(path))) {
+    match super::quiet_panic::catch_quietly(|| load_inner(path)) {
         Ok(r) => r,
-        Err(_) => Err(SceneError::new(path, "malformed OBJ (the OBJ decoder failed)")),
+        Err(msg) => Err(SceneError::new(path, format!("malformed OBJ (the OBJ decoder failed: {msg})"))),
     }
 }
 

@@ -53,7 +53,7 @@ pub fn load_model(archive: &Archive, name: &str, default_mtl: &str, warnings: &m
     // Polygons are triangulated here (ear clipping in their plane): tobj's fans break concave faces such as the
     // Π-shaped front of a door frame, which would then close the doorway.
     let opts = tobj::LoadOptions { triangulate: false, single_index: true, ignore_points: true, ignore_lines: true };
-    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+    let loaded = crate::scene::quiet_panic::catch_quietly(|| {
         tobj::load_obj_buf(&mut BufReader::new(Cursor::new(full.as_bytes())), &opts, |p| {
             let p = p.to_string_lossy().to_string();
             let text = if p == DEFAULTS_MTL {
@@ -69,7 +69,7 @@ pub fn load_model(archive: &Archive, name: &str, default_mtl: &str, warnings: &m
             };
             tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(text.into_bytes())))
         })
-    }));
+    });
     let (models, mats) = match loaded {
         Ok(Ok(r)) => r,
         Ok(Err(e)) => return Err(format!("{from}: invalid OBJ: {e}")),
