@@ -205,3 +205,30 @@ fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
     assert!(!o.status.success() && err.contains("already exists") && err.contains("--force"), "{err}");
     assert!(mcnav(&["scenes", "import-sh3d", "example:Studio", "--out", scene.to_str().unwrap(), "--force"]).status.success());
 }
+
+#[test]
+fn duplicate_instance_ids_and_inverted_boxes_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string("scenes/Studio/Studio.semantic.json").unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for (case, edit) in [("dup", 0), ("inverted", 1)] {
+        let d = dir.path().join(case);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::copy("scenes/Studio/Studio.glb", d.join("Studio.glb")).unwrap();
+        let mut v = v.clone();
+        let inst = v["instances"].as_array_mut().unwrap();
+        if edit == 0 {
+            let id = inst[0]["id"].clone();
+            inst[1]["id"] = id;
+        } else {
+            let min = inst[0]["aabb"]["min"].clone();
+            inst[0]["aabb"]["min"] = inst[0]["aabb"]["max"].clone();
+            inst[0]["aabb"]["max"] = min;
+        }
+        std::fs::write(d.join("Studio.semantic.json"), serde_json::to_string(&v).unwrap()).unwrap();
+        let o = mcnav(&["scene", "info", d.join("Studio.glb").to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        let want = if edit == 0 { "is used twice" } else { "box is inverted" };
+        assert!(!o.status.success() && err.contains("Studio.semantic.json") && err.contains(want), "{case}: {err}");
+    }
+}

@@ -68,9 +68,18 @@ pub(super) fn attach(scene: &mut Scene, path: &Path, frame: super::AssetFrame) -
         let text = api::fsutil::read_text_capped(&json, api::fsutil::MAX_TEXT_BYTES).map_err(|e| SceneError::new(&json, e))?;
         scene.semantics = serde_json::from_str(&text)
             .map_err(|e| SceneError::new(&json, format!("invalid semantic JSON at line {}, column {}: {e}", e.line(), e.column())))?;
+        let mut seen = std::collections::BTreeMap::new();
         for i in &scene.semantics.instances {
             if i.id == super::NO_INSTANCE {
                 return Err(SceneError::new(&json, format!("instance '{}' has id 0 (reserved for 'no instance')", i.name)));
+            }
+            if let Some(first) = seen.insert(i.id, i.name.clone()) {
+                return Err(SceneError::new(&json, format!("instance id {} is used twice ('{first}' and '{}'); ids must be unique", i.id, i.name)));
+            }
+            let (lo, hi) = (i.aabb.min, i.aabb.max);
+            // (The empty box, min +∞ and max −∞, marks an instance without geometry and is fine.)
+            if lo.is_finite() && hi.is_finite() && i.aabb.is_empty() {
+                return Err(SceneError::new(&json, format!("instance {} ('{}'): its box is inverted (min {lo} > max {hi} on some axis)", i.id, i.name)));
             }
         }
     } else if txt.is_file() {
