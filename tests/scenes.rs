@@ -258,6 +258,12 @@ fn malformed_homes_fail_with_a_clear_error_and_write_nothing() {
         ),
         ("not_a_home", "<?xml version='1.0'?>\n<furnitureCatalog/>\n".to_string(), vec!["not_a_home.xml", "expected <home>"]),
         ("bad_number", home(&chair.replace("x='100'", "x='left'")), vec!["<pieceOfFurniture> 'Chair' (line 3)", "x='left' is not a number"]),
+        // 100,000 nested furniture groups: refused at once (every walk of the tree would recurse that deep).
+        (
+            "nested",
+            home(&("<furnitureGroup name='g'>".repeat(100_000) + chair + &"</furnitureGroup>".repeat(100_000))),
+            vec!["nested.xml", "line 3", "nested deeper than 256 levels"],
+        ),
     ];
     for (name, xml, expect) in &cases {
         let input = dir.path().join(format!("{name}.xml"));

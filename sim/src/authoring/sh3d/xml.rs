@@ -43,6 +43,30 @@ fn line_of(text: &str, byte: usize) -> usize {
     text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
+/// Line numbers of increasing byte positions, counting each newline once (a whole-prefix count per element made
+/// parsing quadratic in the document's size).
+struct Lines<'a> {
+    text: &'a [u8],
+    pos: usize,
+    line: usize,
+}
+
+impl Lines<'_> {
+    fn at(&mut self, byte: usize) -> usize {
+        let end = byte.min(self.text.len());
+        if end < self.pos {
+            return line_of(std::str::from_utf8(self.text).unwrap_or(""), end);
+        }
+        self.line += self.text[self.pos..end].iter().filter(|&&b| b == b'\n').count();
+        self.pos = end;
+        self.line
+    }
+}
+
+/// Deepest element nesting accepted. Sweet Home 3D homes nest furniture groups a few levels deep; far deeper
+/// input would make every recursive walk (and dropping the tree) overflow the stack.
+pub const MAX_DEPTH: usize = 256;
+
 fn element(reader: &Reader<&[u8]>, e: &BytesStart, line: usize) -> Result<Element, String> {
     let name = String::from_utf8_lossy(e.name().as_ref()).into_owned();
     let mut attrs = Vec::new();
@@ -61,16 +85,21 @@ pub fn parse(text: &str) -> Result<Element, String> {
     reader.config_mut().check_end_names = true;
     let mut stack: Vec<Element> = Vec::new();
     let mut root: Option<Element> = None;
+    let mut lines = Lines { text: text.as_bytes(), pos: 0, line: 1 };
     loop {
         let pos = reader.buffer_position() as usize;
         let ev = reader.read_event().map_err(|e| format!("line {}: malformed XML: {e}", line_of(text, reader.error_position() as usize)))?;
         match ev {
             Event::Start(e) => {
-                let el = element(&reader, &e, line_of(text, pos))?;
+                let line = lines.at(pos);
+                if stack.len() >= MAX_DEPTH {
+                    return Err(format!("line {line}: elements nested deeper than {MAX_DEPTH} levels"));
+                }
+                let el = element(&reader, &e, line)?;
                 stack.push(el);
             }
             Event::Empty(e) => {
-                let el = element(&reader, &e, line_of(text, pos))?;
+                let el = element(&reader, &e, lines.at(pos))?;
                 match stack.last_mut() {
                     Some(parent) => parent.children.push(el),
                     None if root.is_none() => root = Some(el),
@@ -107,6 +136,16 @@ mod tests {
         assert_eq!(room.attr("name"), Some("K&B"));
         assert_eq!(room.line, 3);
         assert_eq!(room.children[0].line, 4);
+    }
+
+    #[test]
+    fn line_numbers_stay_right_across_many_elements() {
+        let text = format!("<home>\n{}<room/>\n</home>", "<p/>\n".repeat(5000));
+        let r = super::parse(&text).unwrap();
+        assert_eq!(r.children.len(), 5001);
+        assert_eq!(r.children[0].line, 2);
+        assert_eq!(r.children[4999].line, 5001);
+        assert_eq!(r.children[5000].line, 5002);
     }
 
     #[test]
