@@ -232,3 +232,38 @@ fn duplicate_instance_ids_and_inverted_boxes_are_refused() {
         assert!(!o.status.success() && err.contains("Studio.semantic.json") && err.contains(want), "{case}: {err}");
     }
 }
+
+#[test]
+fn a_gltf_primitive_whose_data_does_not_fit_its_buffer_is_refused_not_dropped() {
+    let dir = tempfile::tempdir().unwrap();
+    // One triangle: 3 f32 positions (36 bytes) then 3 u16 indices (6 bytes, padded to 8).
+    let mut bin = Vec::new();
+    for v in [[0f32, 0., 0.], [1., 0., 0.], [0., 0., 1.]] {
+        for c in v {
+            bin.extend(c.to_le_bytes());
+        }
+    }
+    for i in [0u16, 1, 2, 0] {
+        bin.extend(i.to_le_bytes());
+    }
+    std::fs::write(dir.path().join("tri.bin"), &bin).unwrap();
+    let gltf = |index_count: u64| {
+        format!(
+            r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0}}],
+            "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],
+            "buffers":[{{"uri":"tri.bin","byteLength":44}}],
+            "bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":36}},{{"buffer":0,"byteOffset":36,"byteLength":8}}],
+            "accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,0,1]}},
+                         {{"bufferView":1,"componentType":5123,"count":{index_count},"type":"SCALAR"}}]}}"#
+        )
+    };
+    let ok = dir.path().join("ok.gltf");
+    std::fs::write(&ok, gltf(3)).unwrap();
+    let o = mcnav(&["scene", "info", ok.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bad = dir.path().join("bad.gltf");
+    std::fs::write(&bad, gltf(1 << 31)).unwrap();
+    let o = mcnav(&["scene", "info", bad.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("bad.gltf") && err.contains("indices accessor 1"), "{err}");
+}

@@ -258,6 +258,7 @@ fn malformed_homes_fail_with_a_clear_error_and_write_nothing() {
         ),
         ("not_a_home", "<?xml version='1.0'?>\n<furnitureCatalog/>\n".to_string(), vec!["not_a_home.xml", "expected <home>"]),
         ("bad_number", home(&chair.replace("x='100'", "x='left'")), vec!["<pieceOfFurniture> 'Chair' (line 3)", "x='left' is not a number"]),
+        ("huge_number", home(&chair.replace("x='100'", "x='1e38'")), vec!["<pieceOfFurniture> 'Chair' (line 3)", "x='1e38' is out of range"]),
         // 100,000 nested furniture groups: refused at once (every walk of the tree would recurse that deep).
         (
             "nested",

@@ -191,6 +191,14 @@ fn read_primitive(
     };
     let positions: Vec<Vec3> = pos.map(Vec3::from).collect();
     let n = positions.len();
+    if let Some(a) = prim.get(&gltf::Semantic::Positions) {
+        if a.count() != n {
+            return Err(SceneError::new(
+                path,
+                format!("mesh primitive {}: POSITION accessor {} declares {} vertices but its data holds {n}", prim.index(), a.index(), a.count()),
+            ));
+        }
+    }
     let normal_m = Mat3::from_mat4(world).inverse().transpose();
     let flip = Mat3::from_mat4(world).determinant() < 0.0;
     let mut m = Mesh {
@@ -207,9 +215,27 @@ fn read_primitive(
     if let Some(c) = reader.read_colors(0) {
         m.colors = c.into_rgba_u8().collect();
     }
-    let raw: Vec<u32> = match reader.read_indices() {
-        Some(i) => i.into_u32().collect(),
-        None => (0..n as u32).collect(),
+    let raw: Vec<u32> = match (reader.read_indices(), prim.indices()) {
+        (Some(i), Some(a)) => {
+            let v: Vec<u32> = i.into_u32().collect();
+            if v.len() != a.count() {
+                return Err(SceneError::new(
+                    path,
+                    format!("mesh primitive {}: indices accessor {} declares {} indices but its data holds {}", prim.index(), a.index(), a.count(), v.len()),
+                ));
+            }
+            v
+        }
+        (Some(i), None) => i.into_u32().collect(),
+        // Declared indices that cannot be read (a count past its buffer view) must not turn into a non-indexed
+        // primitive silently.
+        (None, Some(a)) => {
+            return Err(SceneError::new(
+                path,
+                format!("mesh primitive {}: indices accessor {} ({} indices) cannot be read from its buffer view", prim.index(), a.index(), a.count()),
+            ))
+        }
+        (None, None) => (0..n as u32).collect(),
     };
     let tris: Vec<u32> = match mode {
         Mode::Triangles => raw,

@@ -43,6 +43,9 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use xml::Element;
 
+/// Largest magnitude of any number in a Home.xml (cm): 100 km.
+const MAX_ABS_CM: f32 = 1.0e7;
+
 /// Bumped whenever the importer's output for the same home changes.
 pub const IMPORTER_VERSION: &str = "mcnav-sh3d-2";
 
@@ -215,7 +218,12 @@ impl Ctx<'_> {
         match el.attr(key) {
             None => Ok(None),
             Some(v) => {
-                v.trim().parse::<f32>().ok().filter(|x| x.is_finite()).map(Some).ok_or_else(|| self.err(el, format!("attribute {key}='{v}' is not a number")))
+                let x = v.trim().parse::<f32>().ok().filter(|x| x.is_finite()).ok_or_else(|| self.err(el, format!("attribute {key}='{v}' is not a number")))?;
+                // Sweet Home 3D works in cm: anything beyond 100 km is a corrupt file, not a home.
+                if x.abs() > MAX_ABS_CM {
+                    return Err(self.err(el, format!("attribute {key}='{v}' is out of range (|value| ≤ {MAX_ABS_CM} cm)")));
+                }
+                Ok(Some(x))
             }
         }
     }
