@@ -29,7 +29,7 @@ fn objectnav_v1_and_v2_val_mini_load() {
     }
     // The bed of TEEsavR23oF from the reference: object 16 with 329 view points.
     let ds = Dataset::load(&shared("objectnav_hm3d_v1/val_mini")).unwrap();
-    let bed = ds.episodes.iter().flat_map(|e| &e.goals).find(|g| g.object_name.as_deref() == Some("bed_16"));
+    let bed = ds.episodes.iter().flat_map(|e| e.goals.iter()).find(|g| g.object_name.as_deref() == Some("bed_16"));
     if let Some(bed) = bed {
         assert_eq!(bed.view_points.len(), 329);
     }
@@ -136,4 +136,20 @@ fn scene_ids_resolve_under_the_root_only() {
     assert!(resolve_scene(root, "../etc/passwd").is_err());
     assert!(resolve_scene(root, "/etc/passwd").is_err());
     assert!(resolve_scene(root, "a/../../b.glb").is_err());
+}
+
+#[test]
+fn episodes_share_their_goal_lists_instead_of_copying_them() {
+    // The goals with their view points are most of an episode's size: one copy per scene and category keeps a
+    // 100,000-episode split at about 3 KB an episode (BENCHMARKS.md) instead of about 116 KB.
+    let ds = Dataset::load(&shared("objectnav_hm3d_v2/val_mini/val_mini.json.gz")).unwrap();
+    let mut by_key: std::collections::BTreeMap<(String, String), Vec<&bench::task::Episode>> = Default::default();
+    for e in &ds.episodes {
+        by_key.entry((e.scene_stem(), e.object_category.clone())).or_default().push(e);
+    }
+    let multi = by_key.values().filter(|v| v.len() > 1).count();
+    assert!(multi > 0, "val_mini has scene categories with several episodes");
+    for v in by_key.values() {
+        assert!(v.windows(2).all(|w| std::sync::Arc::ptr_eq(&w[0].goals, &w[1].goals)), "one goal list per scene and category");
+    }
 }

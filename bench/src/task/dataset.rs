@@ -149,6 +149,8 @@ impl Dataset {
     fn absorb(&mut self, path: &Path, raw: RawFile) -> Result<(), DatasetError> {
         let is_on = raw.goals_by_category.is_some();
         let is_iin = raw.goals.is_some();
+        // One shared copy of each goal list (per goal key / per scene and category).
+        let mut shared: BTreeMap<String, std::sync::Arc<Vec<ObjectGoal>>> = BTreeMap::new();
         for (i, v) in raw.episodes.into_iter().enumerate() {
             let mut e: Episode = serde_json::from_value(v).map_err(|e| err(path, format!("episode #{i}: {e}")))?;
             check_episode(path, i, &e)?;
@@ -164,7 +166,7 @@ impl Dataset {
                         ));
                     }
                 }
-                e.goals = vec![g.clone()];
+                e.goals = shared.entry(format!("iin:{key}")).or_insert_with(|| std::sync::Arc::new(vec![g.clone()])).clone();
                 self.task.get_or_insert(TaskKind::Iin);
             } else {
                 // ObjectNav: habitat-lab resets episode_id to the index within the file.
@@ -177,7 +179,7 @@ impl Dataset {
                         .as_ref()
                         .and_then(|g| g.get(&key))
                         .ok_or_else(|| err(path, format!("episode {}: no goals_by_category entry '{key}'", e.episode_id)))?;
-                    e.goals = g.clone();
+                    e.goals = shared.entry(format!("on:{key}")).or_insert_with(|| std::sync::Arc::new(g.clone())).clone();
                 }
                 let _ = is_on;
                 self.task.get_or_insert(TaskKind::On);
@@ -210,7 +212,7 @@ impl Dataset {
                 let mut gbc: BTreeMap<String, Vec<ObjectGoal>> = BTreeMap::new();
                 for e in &eps {
                     let base = Path::new(&e.scene_id).file_name().and_then(|f| f.to_str()).unwrap_or("").to_string();
-                    gbc.entry(format!("{base}_{}", e.object_category)).or_insert_with(|| e.goals.clone());
+                    gbc.entry(format!("{base}_{}", e.object_category)).or_insert_with(|| e.goals.as_ref().clone());
                 }
                 raw.goals_by_category = Some(gbc);
                 raw.category_to_scene_annotation_category_id = self.category_to_scene_annotation_category_id.clone();
@@ -225,7 +227,7 @@ impl Dataset {
             }
             for e in eps {
                 let mut e = e.clone();
-                e.goals.clear();
+                e.goals = Default::default();
                 raw.episodes.push(serde_json::to_value(&e).map_err(|x| err(dir, x.to_string()))?);
             }
             write_json_gz(&dir.join("content").join(format!("{stem}.json.gz")), &raw)?;

@@ -103,9 +103,11 @@ pub struct Episode {
     pub start_rotation: [f64; 4],
     #[serde(default)]
     pub info: EpisodeInfo,
-    /// Filled at load time from `goals_by_category` (ObjectNav) or `goals[goal_key]` (IIN); empty on disk.
+    /// Filled at load time from `goals_by_category` (ObjectNav) or `goals[goal_key]` (IIN); empty on disk. Shared
+    /// by the episodes with the same goals (one copy per scene and category, not one per episode: the goals with
+    /// their view points are most of an episode's size).
     #[serde(default)]
-    pub goals: Vec<ObjectGoal>,
+    pub goals: std::sync::Arc<Vec<ObjectGoal>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_room: Option<serde_json::Value>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

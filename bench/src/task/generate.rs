@@ -254,7 +254,7 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
                 start_position: f64x3(start),
                 start_rotation: yaw_quat(yaw),
                 info: EpisodeInfo { geodesic_distance: Some(round4(d as f64)), euclidean_distance: Some(round4(euclid as f64)), closest_goal_object_id: None },
-                goals: vec![],
+                goals: Default::default(),
                 start_room: None,
                 shortest_paths: None,
                 object_category: String::new(),
@@ -263,7 +263,7 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
             };
             if opts.task == TaskKind::On {
                 ep.object_category = key.clone();
-                ep.goals = goals.iter().filter(|(i, _)| i.category == *key).map(|(_, g)| g.clone()).collect();
+                ep.goals = std::sync::Arc::new(goals.iter().filter(|(i, _)| i.category == *key).map(|(_, g)| g.clone()).collect());
                 ep.info.closest_goal_object_id = ep
                     .goals
                     .iter()
@@ -280,7 +280,7 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
                 ep.object_category = inst.category.clone();
                 ep.goal_object_id = Some(inst.id.to_string());
                 ep.goal_image_id = Some(rng.random_range(0..g.image_goals.len()));
-                ep.goals = vec![g.clone()];
+                ep.goals = std::sync::Arc::new(vec![g.clone()]);
                 if opts.task == TaskKind::Tn {
                     ds.text_goals.insert(format!("{stem}_{}", inst.id), describe(c.scene, inst));
                 }
