@@ -30,7 +30,7 @@ impl LocalSlurm {
         let cluster = LocalSlurm { dir: dir.to_path_buf(), conf: dir.join("slurm.conf") };
         assert!(
             out.status.success(),
-            "the local Slurm cluster did not start (it needs root and Debian's slurm-wlm and munge, which .ci/run installs):\n{}{}",
+            "the local Slurm cluster did not start (it needs Debian's slurm-wlm and munge, which .ci/run installs):\n{}{}",
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Wall time of an evaluation as a Slurm array vs one process, on a one-machine Slurm (tests/slurm/local-cluster.sh;
-# root, Debian's slurm-wlm and munge). Prints one line per measurement; BENCHMARKS.md records them.
+# Debian's slurm-wlm and munge). Prints one line per measurement; BENCHMARKS.md records them.
 #
 #   bench/scripts/slurm_bench.sh [MCNAV_BINARY] [TASKS] [EVAL ARGS…]
 #

@@ -5,8 +5,8 @@
 #   local-cluster.sh start DIR CTLD_PORT SLURMD_PORT   # prints `export SLURM_CONF=DIR/slurm.conf`
 #   local-cluster.sh stop DIR                          # stops the daemons it started (by their pid files)
 #
-# Runs as root (slurmd starts jobs as the submitting user). The jobs get this machine's CPUs; memory is not
-# enforced (no cgroups).
+# Runs as whoever starts it (root or not): the daemons and the jobs run as that user. The jobs get this machine's
+# CPUs; memory is not enforced (no cgroups).
 set -euo pipefail
 cmd=${1:?start|stop}; dir=${2:?DIR}
 mkdir -p "$dir"; dir=$(cd "$dir" && pwd)
@@ -32,7 +32,8 @@ ctld_port=${3:?CTLD_PORT}; slurmd_port=${4:?SLURMD_PORT}
 for b in munged slurmctld slurmd sbatch sinfo; do
     command -v "$b" >/dev/null || { echo "$b not found: install Debian's slurm-wlm and munge (.ci/run does)" >&2; exit 3; }
 done
-[ "$(id -u)" -eq 0 ] || { echo "the local Slurm cluster needs root (slurmd runs jobs as their user)" >&2; exit 3; }
+# The daemons run as the invoking user (root or not); jobs then run as that user too.
+me=$(id -un)
 host=$(hostname -s)
 mkdir -p "$dir"/{run,log,state,spool}
 head -c 1024 /dev/urandom > "$dir/munge.key"; chmod 600 "$dir/munge.key"
@@ -41,8 +42,8 @@ ClusterName=mcnav-test
 SlurmctldHost=$host(127.0.0.1)
 SlurmctldPort=$ctld_port
 SlurmdPort=$slurmd_port
-SlurmUser=root
-SlurmdUser=root
+SlurmUser=$me
+SlurmdUser=$me
 AuthType=auth/munge
 CredType=cred/munge
 AuthInfo=socket=$dir/run/munge.socket
