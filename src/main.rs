@@ -137,6 +137,15 @@ enum Cmd {
         #[arg(long)]
         partial: bool,
     },
+    /// Compare two runs on the episodes both recorded: SR with McNemar's exact test, SPL and SoftSPL by the
+    /// paired difference with a bootstrap 95 % interval.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Print JSON instead of Markdown.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run an evaluation as scheduler jobs.
     Submit {
         #[command(subcommand)]
@@ -436,6 +445,14 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Merge { runs, out, partial } => eval_cmd::merge_cmd(&runs, &out, partial)?,
         Cmd::Submit { cmd: SubmitCmd::Slurm(a) } => cluster::submit_slurm(&a)?,
+        Cmd::Compare { a, b, json } => {
+            let c = bench::compare::compare(&a, &b).map_err(anyhow::Error::msg)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&c)?);
+            } else {
+                print!("{}", bench::compare::markdown(&c));
+            }
+        }
         Cmd::Profiles => eval_cmd::profiles(),
         Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
         Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, render } } => bench_sim(&scene, steps, seed, &render)?,

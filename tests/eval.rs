@@ -100,6 +100,31 @@ fn shards_merge_to_the_unsharded_run() {
 }
 
 #[test]
+fn compare_pairs_two_runs_episode_by_episode() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |n: &str| tmp.path().join(n).to_str().unwrap().to_string();
+    let (fwd, sp) = (p("forward"), p("follower"));
+    assert!(mcnav(&eval_args(&ds, &fwd, "forward", &["--set", "max_episode_steps=20"])).status.success());
+    assert!(mcnav(&eval_args(&ds, &sp, "shortest-path", &[])).status.success());
+    let o = mcnav(&["compare", &fwd, &sp, "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(c["paired_episodes"], 6);
+    assert_eq!(c["a_won"], 0);
+    let won = c["b_won"].as_u64().unwrap();
+    assert!(won >= 5, "{c}");
+    // Six of six discordant pairs one way: p = 2 / 2^6.
+    if won == 6 {
+        assert!((c["mcnemar_p"].as_f64().unwrap() - 0.03125).abs() < 1e-9, "{c}");
+    }
+    assert!(c["spl"]["mean"].as_f64().unwrap() > 0.5 && c["spl"]["ci95"][0].as_f64().unwrap() > 0.0, "{c}");
+    assert_eq!(c["upper_bound"], true, "the follower reads the navmesh");
+    let md = String::from_utf8_lossy(&mcnav(&["compare", &fwd, &sp]).stdout).into_owned();
+    assert!(md.contains("McNemar exact p") && md.contains("paired bootstrap"), "{md}");
+}
+
+#[test]
 fn resume_after_sigkill_finishes_every_episode_once() {
     let ds = dataset().to_str().unwrap().to_string();
     let tmp = tempfile::tempdir().unwrap();

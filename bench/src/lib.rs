@@ -8,6 +8,7 @@
 //! - [`eval`]: parallel, resumable evaluation runs and their records; [`run_config`] (`config.toml`),
 //!   [`summary`] (`summary.json`/`.md`, with 95 % [`intervals`]), [`merge`] (shards into one run, checked
 //!   complete).
+//! - [`compare`]: two runs on the same episodes, paired (McNemar's exact test, paired bootstrap).
 //! - [`calibration`]: labelled view pairs for calibrating an IIN matcher, rendered from ground truth.
 //! - [`agents`]: the harness's own agents (`shortest-path`, `random`, `forward`).
 //! - [`validate`]: scene checks (`mcnav scenes validate`).
@@ -16,6 +17,7 @@
 
 pub mod agents;
 pub mod calibration;
+pub mod compare;
 pub mod diagnosis;
 pub mod eval;
 pub mod intervals;
