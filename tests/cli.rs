@@ -160,41 +160,27 @@ fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
     assert!(!o.status.success() && err.contains("truncated.glb"), "{err}");
     assert!(!err.contains("stack backtrace") && !err.contains("panicked at"), "no panic noise: {err}");
     // Resuming with other options names the keys that differ.
-    let ds = "episodes/on/val";
-    assert!(mcnav(&[
-        "eval",
-        "--profile",
-        "mcnav-on",
-        "--episodes",
-        ds,
-        "--agent",
-        "forward",
-        "--limit",
-        "1",
-        "--quiet",
-        "--set",
-        "max_episode_steps=5",
-        "--out",
-        out.to_str().unwrap()
-    ])
-    .status
-    .success());
-    let o = mcnav(&[
-        "eval",
-        "--profile",
-        "mcnav-on",
-        "--episodes",
-        ds,
-        "--agent",
-        "forward",
-        "--limit",
-        "1",
-        "--quiet",
-        "--set",
-        "max_episode_steps=6",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = |steps: &str| {
+        let set = format!("max_episode_steps={steps}");
+        mcnav(&[
+            "eval",
+            "--profile",
+            "mcnav-on",
+            "--episodes",
+            "episodes/on/val",
+            "--agent",
+            "forward",
+            "--limit",
+            "1",
+            "--quiet",
+            "--set",
+            &set,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    assert!(run("5").status.success());
+    let o = run("6");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("profile.max_episode_steps: 5 → 6"), "{err}");
     // import-sh3d does not replace an existing scene without --force.

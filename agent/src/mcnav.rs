@@ -292,9 +292,9 @@ pub struct Mcnav {
     /// Base candidate → the node whose re-validation re-opened or confirmed it.
     handed: BTreeMap<u32, u32>,
     dc_done: BTreeSet<u32>,
-    /// ON candidates whose map-consistency check failed for want of a confirmed node: candidate → the step it was
-    /// set aside (each is set aside once; a second failure is final).
-    dc_waits: BTreeMap<u32, u32>,
+    /// ON candidates whose map-consistency check failed for want of a confirmed node (each is set aside once; a
+    /// second failure is final).
+    dc_deferred: BTreeSet<u32>,
     /// Of those, the ones still waiting for map evidence: (candidate, centroid).
     dc_pending: Vec<(u32, Vec2)>,
     last_pursued: Option<u32>,
@@ -339,7 +339,7 @@ impl Mcnav {
             cooldown: BTreeMap::new(),
             handed: BTreeMap::new(),
             dc_done: BTreeSet::new(),
-            dc_waits: BTreeMap::new(),
+            dc_deferred: BTreeSet::new(),
             dc_pending: Vec::new(),
             last_pursued: None,
             step: 0,
@@ -559,7 +559,7 @@ impl Mcnav {
                             // No confirmed goal node there *yet* is no evidence against the candidate: the
                             // cognitive map confirms a node only after several sightings. The candidate is set
                             // aside, and re-opened once the map confirms a goal-category node in its region.
-                            if self.dc_waits.insert(id, self.step).is_none() {
+                            if self.dc_deferred.insert(id) {
                                 let step = self.step;
                                 self.emit(json!({"event": "double_check_deferred", "step": step, "kind": "map_consistency", "candidate": id}));
                                 self.dc_pending.push((id, centroid));
@@ -961,7 +961,7 @@ impl Agent for Mcnav {
         self.cooldown.clear();
         self.handed.clear();
         self.dc_done.clear();
-        self.dc_waits.clear();
+        self.dc_deferred.clear();
         self.dc_pending.clear();
         self.last_pursued = None;
         self.blacklist = Blacklist::new(self.cfg.bl_fail_limit, self.cfg.bl_lift_margin);

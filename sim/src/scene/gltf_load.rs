@@ -74,7 +74,10 @@ fn load_bytes(path: &Path, bytes: &[u8], frame: AssetFrame) -> Result<Scene, Sce
     let doc = &g.document;
     let base = path.parent();
     // Files the document refers to are checked before the decoder reads them: regular files within the caps.
-    let external = |uri: &str| (!uri.starts_with("data:")).then(|| base.unwrap_or(Path::new("")).join(percent_decode(uri)));
+    // As the gltf crate resolves them: `data:` is inline, `file://` names a path, anything else is relative to the
+    // document (an absolute path stays absolute), percent escapes decoded.
+    let external =
+        |uri: &str| (!uri.starts_with("data:")).then(|| base.unwrap_or(Path::new("")).join(percent_decode(uri.strip_prefix("file://").unwrap_or(uri))));
     for b in doc.buffers() {
         if let gltf::buffer::Source::Uri(uri) = b.source() {
             if let Some(p) = external(uri) {
