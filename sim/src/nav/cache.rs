@@ -7,7 +7,6 @@
 
 use super::{NavMesh, NavMeshSettings, NONE};
 use sha2::{Digest, Sha256};
-use std::io::Read;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"MCNAVNM3";
@@ -51,9 +50,10 @@ pub(super) fn save(nm: &NavMesh, dir: &Path, key: &str) -> std::io::Result<()> {
 /// The cached navmesh at `path`, or `None` when there is none, or it was baked with other settings, or it is
 /// damaged (then with a warning naming the file; the caller rebuilds and overwrites it).
 pub(super) fn load(path: &Path, expect: &NavMeshSettings) -> Option<NavMesh> {
-    let mut buf = Vec::new();
-    std::fs::File::open(path).ok()?.read_to_end(&mut buf).ok()?;
-    match parse(&buf, expect) {
+    if !path.is_file() {
+        return None;
+    }
+    match read(path, expect) {
         Ok(nm) => Some(nm),
         Err(Skip::OtherSettings) => None,
         Err(Skip::OtherVersion) => {
@@ -64,13 +64,35 @@ pub(super) fn load(path: &Path, expect: &NavMeshSettings) -> Option<NavMesh> {
             log::warn!("navmesh cache {} is damaged ({why}); rebuilding it", path.display());
             None
         }
+        Err(Skip::Unreadable(why)) => {
+            log::warn!("navmesh cache {} cannot be read ({why}); rebuilding it", path.display());
+            None
+        }
     }
 }
 
-enum Skip {
+/// Read and check a cache file (a regular file of at most [`api::fsutil::MAX_ASSET_BYTES`]).
+pub(super) fn read(path: &Path, expect: &NavMeshSettings) -> Result<NavMesh, Skip> {
+    let buf = api::fsutil::read_capped(path, api::fsutil::MAX_ASSET_BYTES).map_err(Skip::Unreadable)?;
+    parse(&buf, expect)
+}
+
+pub(super) enum Skip {
     OtherSettings,
     OtherVersion,
     Damaged(&'static str),
+    Unreadable(String),
+}
+
+impl std::fmt::Display for Skip {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Skip::OtherSettings => write!(f, "baked with other navmesh settings"),
+            Skip::OtherVersion => write!(f, "written by another mcnav version"),
+            Skip::Damaged(why) => write!(f, "damaged ({why})"),
+            Skip::Unreadable(why) => write!(f, "{why}"),
+        }
+    }
 }
 
 fn parse(buf: &[u8], expect: &NavMeshSettings) -> Result<NavMesh, Skip> {

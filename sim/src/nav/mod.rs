@@ -144,6 +144,12 @@ impl NavMesh {
         Ok(build::build(tris, settings))
     }
 
+    /// Read a navmesh cache file (as [`NavMesh::for_scene`] writes them) baked with `expect`; `Err` says why it
+    /// cannot be used: unreadable, other settings or version, or damaged (checksum, lengths or indices).
+    pub fn read_cache_file(path: &std::path::Path, expect: &NavMeshSettings) -> Result<NavMesh, String> {
+        cache::read(path, expect).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
     /// Bake for a scene, using the on-disk cache in `cache_dir` when given (keyed by geometry hash + settings).
     pub fn for_scene(scene: &crate::scene::Scene, settings: &NavMeshSettings, cache_dir: Option<&std::path::Path>) -> Result<NavMesh, String> {
         settings.validate()?;

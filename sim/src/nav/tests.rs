@@ -184,6 +184,17 @@ fn a_damaged_cache_file_is_rebuilt_never_trusted() {
     }
     let other = NavMeshSettings { agent_radius_m: settings.agent_radius_m + 0.05, ..settings.clone() };
     assert!(cache::load(&path, &other).is_none(), "a file baked with other settings is not used");
+    // The public reader says why, naming the file.
+    assert!(NavMesh::read_cache_file(&path, &settings).is_ok());
+    let e = NavMesh::read_cache_file(&path, &other).unwrap_err();
+    assert!(e.contains(&path.display().to_string()) && e.contains("other navmesh settings"), "{e}");
+    std::fs::write(&path, &good[..good.len() - 1]).unwrap();
+    let e = NavMesh::read_cache_file(&path, &settings).unwrap_err();
+    assert!(e.contains("damaged (checksum mismatch)"), "{e}");
+    // Not a regular file (a device that never ends): refused before reading, the bake goes on.
+    let e = NavMesh::read_cache_file(std::path::Path::new("/dev/zero"), &settings).unwrap_err();
+    assert!(e.contains("/dev/zero") && e.contains("regular file"), "{e}");
+    assert!(cache::load(std::path::Path::new("/dev/zero"), &settings).is_none());
 }
 
 #[test]

@@ -9,6 +9,8 @@
 use std::cell::RefCell;
 use std::io::{Cursor, Read};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::SystemTime;
 
 /// Debian's `sweethome3d` package installs its jar here.
 pub const DEFAULT_SH3D_JAR: &str = "/usr/share/sweethome3d/sweethome3d.jar";
@@ -84,15 +86,41 @@ impl HomeSource {
     }
 }
 
+type Zip = zip::ZipArchive<Cursor<Arc<[u8]>>>;
+
 /// Files of one container: an in-memory zip, or a folder.
 enum Container {
-    Zip { label: String, zip: RefCell<zip::ZipArchive<Cursor<Vec<u8>>>> },
+    Zip { label: String, zip: RefCell<Zip> },
     Dir(PathBuf),
 }
 
+/// Jars opened by this process, by path, length and modification time: Sweet Home 3D's own jar (17 MB, about
+/// 2,000 entries) is read by every import, and a process that imports many homes (a catalog, the tests, the
+/// fuzzer) reads and indexes it once. A clone of a cached archive shares its bytes and index.
+static JARS: Mutex<Vec<(PathBuf, u64, Option<SystemTime>, Zip)>> = Mutex::new(Vec::new());
+const JARS_KEPT: usize = 4;
+
 impl Container {
     fn open_zip(label: String, bytes: Vec<u8>) -> Result<Container, String> {
-        let zip = zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| format!("not a readable zip: {e}"))?;
+        let zip = zip::ZipArchive::new(Cursor::new(Arc::<[u8]>::from(bytes))).map_err(|e| format!("not a readable zip: {e}"))?;
+        Ok(Container::Zip { label, zip: RefCell::new(zip) })
+    }
+
+    /// A jar, from the process's cache when the file has not changed since it was read.
+    fn open_jar(p: &Path) -> Result<Container, String> {
+        let meta = std::fs::metadata(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let (len, mtime) = (meta.len(), meta.modified().ok());
+        let label = p.display().to_string();
+        let mut jars = JARS.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((.., z)) = jars.iter().find(|(q, l, m, _)| q == p && *l == len && *m == mtime) {
+            return Ok(Container::Zip { label, zip: RefCell::new(z.clone()) });
+        }
+        let zip: Zip = zip::ZipArchive::new(Cursor::new(Arc::<[u8]>::from(read_file(p)?))).map_err(|e| format!("{}: not a readable zip: {e}", p.display()))?;
+        jars.retain(|(q, ..)| q != p);
+        if jars.len() >= JARS_KEPT {
+            jars.remove(0);
+        }
+        jars.push((p.to_path_buf(), len, mtime, zip.clone()));
         Ok(Container::Zip { label, zip: RefCell::new(zip) })
     }
     fn read(&self, name: &str) -> Option<Vec<u8>> {
@@ -153,7 +181,7 @@ impl Archive {
                 (p.display().to_string(), xml)
             }
             HomeSource::Jar { jar, entry } => {
-                let c = Container::open_zip(jar.display().to_string(), read_file(jar)?).map_err(|e| format!("{}: {e}", jar.display()))?;
+                let c = Container::open_jar(jar)?;
                 let bytes = c.read(entry).ok_or_else(|| format!("{}: no entry '{entry}'", jar.display()))?;
                 let label = format!("jar:{}!/{entry}", jar.display());
                 if bytes.starts_with(b"PK") {
@@ -170,9 +198,7 @@ impl Archive {
             }
         };
         if sh3d_jar.is_file() && !matches!(src, HomeSource::Jar { jar, .. } if jar == sh3d_jar) {
-            if let Ok(c) = Container::open_zip(sh3d_jar.display().to_string(), read_file(sh3d_jar)?) {
-                containers.push(c);
-            }
+            containers.push(Container::open_jar(sh3d_jar)?);
         }
         let home_xml = String::from_utf8(home_xml).map_err(|_| format!("{home_label}: not UTF-8 text"))?;
         Ok(Archive { home_label, home_xml, containers })
