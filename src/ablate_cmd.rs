@@ -4,7 +4,7 @@
 //! then `OUT/ablation.md` and `OUT/ablation.json` with SR/SPL beside the paper's numbers.
 
 use crate::eval_cmd::{run_eval, EvalArgs, RunArgs};
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -140,9 +140,11 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
         });
     }
     let md = markdown(&a, &rows);
-    std::fs::create_dir_all(&a.out)?;
-    std::fs::write(a.out.join("ablation.md"), &md)?;
-    std::fs::write(a.out.join("ablation.json"), serde_json::to_string_pretty(&rows)?)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    for (name, text) in [("ablation.md", md.clone()), ("ablation.json", serde_json::to_string_pretty(&rows)?)] {
+        let p = a.out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
+    }
     print!("{md}");
     Ok(())
 }

@@ -37,10 +37,17 @@ pub fn navmesh_cache_dir() -> Option<PathBuf> {
 pub fn write_frame_pngs(f: &Frame, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let rgb = image::RgbImage::from_raw(f.width, f.height, f.rgb.clone()).context("rgb buffer size")?;
-    rgb.save(dir.join("rgb.png"))?;
+    let at = |n: &str| dir.join(n);
+    rgb.save(at("rgb.png")).with_context(|| format!("cannot write {}", at("rgb.png").display()))?;
     let depth: Vec<u16> = f.depth.iter().map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
-    image::ImageBuffer::<image::Luma<u16>, _>::from_raw(f.width, f.height, depth).context("depth size")?.save(dir.join("depth.png"))?;
+    image::ImageBuffer::<image::Luma<u16>, _>::from_raw(f.width, f.height, depth)
+        .context("depth size")?
+        .save(at("depth.png"))
+        .with_context(|| format!("cannot write {}", at("depth.png").display()))?;
     let ids: Vec<u16> = f.instance.iter().map(|&i| i.min(65535) as u16).collect();
-    image::ImageBuffer::<image::Luma<u16>, _>::from_raw(f.width, f.height, ids).context("semantic size")?.save(dir.join("semantic.png"))?;
+    image::ImageBuffer::<image::Luma<u16>, _>::from_raw(f.width, f.height, ids)
+        .context("semantic size")?
+        .save(at("semantic.png"))
+        .with_context(|| format!("cannot write {}", at("semantic.png").display()))?;
     Ok(())
 }

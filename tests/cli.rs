@@ -192,6 +192,27 @@ fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
     assert!(mcnav(&["scenes", "import-sh3d", "example:Studio", "--out", scene.to_str().unwrap(), "--force"]).status.success());
 }
 
+/// Issue 18 (item 9): an `--out` that cannot be created is named. The parent is a regular file, so this holds
+/// for root too (root ignores a read-only mode bit; a real read-only mount gives the same `cannot create` path).
+#[test]
+fn an_unwritable_out_folder_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("plain-file");
+    std::fs::write(&file, b"x").unwrap();
+    let out = file.join("run");
+    let out_s = out.to_str().unwrap();
+    let runs: [&[&str]; 2] = [
+        &["eval", "--profile", "mcnav-on", "--episodes", "episodes/on/val", "--agent", "random", "--limit", "1", "--quiet", "--out", out_s],
+        &["render", "--scene", FLAT, "--position", "2.5,0,3.5", "--width", "64", "--height", "48", "--out", out_s],
+    ];
+    for args in runs {
+        let o = mcnav(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(out_s), "{}: {err}", args[0]);
+        assert!(!err.contains("panicked at"), "{err}");
+    }
+}
+
 #[test]
 fn duplicate_instance_ids_and_inverted_boxes_are_refused() {
     let dir = tempfile::tempdir().unwrap();

@@ -153,3 +153,70 @@ fn episodes_share_their_goal_lists_instead_of_copying_them() {
         assert!(v.windows(2).all(|w| std::sync::Arc::ptr_eq(&w[0].goals, &w[1].goals)), "one goal list per scene and category");
     }
 }
+
+#[test]
+fn loading_for_a_run_keeps_exactly_the_episodes_the_run_takes() {
+    // The real Habitat files and the bundled sets; every limit and shard picks what a full load would.
+    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes");
+    let splits = [
+        shared("objectnav_hm3d_v1/val_mini"),
+        shared("objectnav_hm3d_v2/val_mini"),
+        shared("instance_imagenav_hm3d_v3/val_mini"),
+        bundled.join("on/val"),
+        bundled.join("iin/val"),
+        bundled.join("tn/val"),
+    ];
+    for split in &splits {
+        let full = Dataset::load(split).unwrap();
+        for limit in [None, Some(1), Some(7), Some(10_000)] {
+            for shard in [None, Some([0, 1]), Some([0, 3]), Some([2, 3]), Some([4, 5])] {
+                let want = bench::eval::select_episodes(&full, limit, shard);
+                let got = Dataset::load_for_run(split, limit, shard).unwrap();
+                assert_eq!(got.episodes, want, "{} limit {limit:?} shard {shard:?}", split.display());
+                assert_eq!(got.task, full.task);
+                assert_eq!(got.category_to_task_category_id, full.category_to_task_category_id);
+                assert_eq!(got.text_goals, full.text_goals);
+            }
+        }
+    }
+}
+
+#[test]
+fn streamed_files_report_bad_episodes_and_bad_json_with_the_file() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        let mut gz = flate2::write::GzEncoder::new(std::fs::File::create(&p).unwrap(), flate2::Compression::fast());
+        gz.write_all(text.as_bytes()).unwrap();
+        gz.finish().unwrap();
+        p
+    };
+    let ep = r#"{"episode_id": "0", "scene_id": "a/S.glb", "start_position": [0, 0, 0], "start_rotation": [0, 0, 0, 1], "object_category": "bed"}"#;
+    let goals = r#""goals_by_category": {"S.glb_bed": [{"object_id": 1, "object_category": "bed", "position": [1, 0, 1], "view_points": []}]}"#;
+    let ok = write("ok.json.gz", &format!(r#"{{"episodes": [{ep}, {ep}], {goals}}}"#));
+    let ds = Dataset::load(&ok).unwrap();
+    assert_eq!(ds.episodes.len(), 2, "goals after the episodes are attached too");
+    assert_eq!((ds.episodes[0].episode_id.as_str(), ds.episodes[1].episode_id.as_str()), ("0", "1"));
+    let cases = [
+        ("bad-ep.json.gz", format!(r#"{{"episodes": [{ep}, {{"episode_id": "9"}}], {goals}}}"#), "episode #1: missing field"),
+        ("trailing.json.gz", format!(r#"{{"episodes": [{ep}], {goals}}} x"#), "invalid JSON at line 1"),
+        ("dup.json.gz", format!(r#"{{"episodes": [{ep}], "episodes": [], {goals}}}"#), "duplicate field `episodes`"),
+        ("nan.json.gz", format!(r#"{{"episodes": [{}], {goals}}}"#, ep.replace("[0, 0, 0, 1]", "[0, 0, 0, 2]")), "not a unit [x,y,z,w] quaternion"),
+        ("no-goal.json.gz", format!(r#"{{"episodes": [{}], {goals}}}"#, ep.replace("bed", "sofa")), "no goals_by_category entry 'S.glb_sofa'"),
+        ("not-object.json.gz", "[1, 2]".to_string(), "a Habitat episode file"),
+    ];
+    for (name, text, want) in cases {
+        let p = write(name, &text);
+        let e = Dataset::load(&p).unwrap_err().to_string();
+        assert!(e.contains(name) && e.contains(want), "{name}: {e}");
+        let e = Dataset::load_for_run(&p, Some(1), None).unwrap_err().to_string();
+        assert!(e.contains(name), "{name}: {e}");
+    }
+    // A gzip cut short.
+    let bytes = std::fs::read(&ok).unwrap();
+    let cut = dir.path().join("cut.json.gz");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let e = Dataset::load(&cut).unwrap_err().to_string();
+    assert!(e.contains("cut.json.gz") && e.contains("not a valid gzip'd JSON file"), "{e}");
+}

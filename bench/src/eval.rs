@@ -145,9 +145,10 @@ pub fn evaluate(
     on_progress: &(dyn Fn(&Progress) + Sync),
 ) -> Result<Summary, String> {
     let cfg = &opts.config;
-    let ds = Dataset::load(Path::new(&cfg.episodes)).map_err(|e| e.to_string())?;
+    // Only the run's episodes are loaded (a first pass reads the keys), in run order.
+    let ds = Dataset::load_for_run(Path::new(&cfg.episodes), cfg.limit, cfg.shard).map_err(|e| e.to_string())?;
     check_task(&ds, cfg.profile.task, &cfg.episodes)?;
-    let episodes = select_episodes(&ds, cfg.limit, cfg.shard);
+    let episodes = ds.episodes.clone();
     let dir = &opts.out_dir;
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let _lock = crate::run_lock::RunLock::acquire(dir)?;

@@ -7,7 +7,7 @@
 //! missing is named. `allow_partial` merges an incomplete set anyway: the summary then says how many episodes
 //! are missing.
 
-use crate::eval::{read_records, select_episodes, summarize, write_records_sorted, write_summary_file, RunConfig, Summary};
+use crate::eval::{read_records, summarize, write_records_sorted, write_summary_file, RunConfig, Summary};
 use crate::runner::EpisodeRecord;
 use crate::task::Dataset;
 use std::collections::{BTreeMap, BTreeSet};
@@ -90,10 +90,10 @@ pub fn merge(runs: &[PathBuf], out: &Path, allow_partial: bool) -> Result<Summar
             problems.push(format!("{} of {n} shards missing: {}", missing.len(), list(&missing, 10)));
         }
     }
-    let ds = Dataset::load(Path::new(&cfg.episodes)).map_err(|e| {
+    let ds = Dataset::load_for_run(Path::new(&cfg.episodes), cfg.limit, None).map_err(|e| {
         format!("cannot check that the merge is complete: the runs' dataset does not load ({e}); run merge where `episodes` in config.toml resolves")
     })?;
-    let wanted: BTreeSet<String> = select_episodes(&ds, cfg.limit, None).iter().map(|e| e.key()).collect();
+    let wanted: BTreeSet<String> = ds.episodes.iter().map(|e| e.key()).collect();
     let foreign: Vec<String> = seen.keys().filter(|k| !wanted.contains(*k)).cloned().collect();
     if !foreign.is_empty() {
         return Err(format!("{} recorded episodes are not in {} (limit {:?}): {}", foreign.len(), cfg.episodes, cfg.limit, list(&foreign, 5)));
@@ -130,7 +130,8 @@ mod tests {
     fn split(dir: &Path) -> (RunConfig, Vec<EpisodeRecord>) {
         let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../episodes/on/val");
         let ds = Dataset::load(&src).unwrap();
-        let recs: Vec<EpisodeRecord> = select_episodes(&ds, Some(4), None).iter().map(|e| EpisodeRecord::unstarted(e, api::TaskKind::On, "a", 0)).collect();
+        let recs: Vec<EpisodeRecord> =
+            crate::eval::select_episodes(&ds, Some(4), None).iter().map(|e| EpisodeRecord::unstarted(e, api::TaskKind::On, "a", 0)).collect();
         let cfg = RunConfig {
             profile_name: "mcnav-on".into(),
             agent: "a".into(),

@@ -11,6 +11,7 @@
 //! IIN reader keeps the stored id.
 
 use super::episode::{Episode, ObjectGoal, TextGoal};
+use super::json_stream::FileHead;
 use api::TaskKind;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -92,9 +93,62 @@ pub fn write_json_gz<T: Serialize>(path: &Path, v: &T) -> Result<(), DatasetErro
     std::fs::rename(&tmp, path).map_err(|e| err(path, format!("cannot write: {e}")))
 }
 
+/// Which episodes of a dataset to load.
+enum Want<'a> {
+    All,
+    /// Only those with these keys ([`Episode::key`]).
+    Keys(&'a std::collections::BTreeSet<String>),
+}
+
+/// An episode's key when its file turns out to be ObjectNav (`episode_id` = index in the file) or IIN (stored id).
+fn keys_of(e: &Episode, i: usize) -> (String, String) {
+    (format!("{}:{i}", e.scene_stem()), e.key())
+}
+
 impl Dataset {
-    /// Load a split: `path` is the split file (`…/val/val.json.gz`) or its folder (`…/val/`).
+    /// Load a split: `path` is the split file (`…/val/val.json.gz`) or its folder (`…/val/`). Files are
+    /// streamed one at a time ([`super::json_stream`]).
     pub fn load(path: &Path) -> Result<Dataset, DatasetError> {
+        Self::load_wanted(path, Want::All)
+    }
+
+    /// Load only the episodes a run takes, in the run's order: sorted by key, the first `limit`, then every
+    /// N-th from I for shard `[I, N]` (as [`crate::eval::select_episodes`] picks them from a full load). A first
+    /// pass reads only the episodes' keys (goal tables skipped unread); the second keeps the chosen episodes
+    /// and their goals. Memory grows with the episodes run, not with the dataset.
+    pub fn load_for_run(path: &Path, limit: Option<usize>, shard: Option<[usize; 2]>) -> Result<Dataset, DatasetError> {
+        if limit.is_none() && shard.is_none() {
+            let mut ds = Self::load(path)?;
+            ds.episodes.sort_by_key(Episode::key);
+            return Ok(ds);
+        }
+        let (split_file, files) = Self::files(path)?;
+        let mut keys = Vec::new();
+        for p in &files {
+            let mut file_eps: Vec<(String, String, bool)> = Vec::new();
+            let head = stream(p, false, &mut |i, v| {
+                let e = parse_episode(p, i, v)?;
+                let (on, iin) = keys_of(&e, i);
+                file_eps.push((on, iin, e.goal_object_id.is_some()));
+                Ok(())
+            })?;
+            keys.extend(file_eps.into_iter().map(|(on, iin, has_goal_id)| if head.has_goals || has_goal_id { iin } else { on }));
+        }
+        keys.sort();
+        if let Some(l) = limit {
+            keys.truncate(l);
+        }
+        if let Some([i, n]) = shard {
+            keys = keys.into_iter().enumerate().filter(|(k, _)| k % n == i).map(|(_, k)| k).collect();
+        }
+        let wanted: std::collections::BTreeSet<String> = keys.into_iter().collect();
+        let mut ds = Self::load_wanted(&split_file, Want::Keys(&wanted))?;
+        ds.episodes.sort_by_key(Episode::key);
+        Ok(ds)
+    }
+
+    /// The split file and every file to read (the split file first, then `content/*.json.gz` sorted).
+    fn files(path: &Path) -> Result<(PathBuf, Vec<PathBuf>), DatasetError> {
         let split_file = if path.is_dir() {
             let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
             let f = path.join(format!("{name}.json.gz"));
@@ -106,13 +160,7 @@ impl Dataset {
             path.to_path_buf()
         };
         let dir = split_file.parent().unwrap_or(Path::new(".")).to_path_buf();
-        let top: RawFile = read_json_gz(&split_file)?;
-        let mut ds = Dataset {
-            category_to_task_category_id: top.category_to_task_category_id.clone(),
-            category_to_scene_annotation_category_id: top.category_to_scene_annotation_category_id.clone(),
-            ..Default::default()
-        };
-        let mut files = vec![(split_file.clone(), top)];
+        let mut files = vec![split_file.clone()];
         let content = dir.join("content");
         if content.is_dir() {
             let mut paths: Vec<PathBuf> = std::fs::read_dir(&content)
@@ -122,13 +170,42 @@ impl Dataset {
                 .filter(|p| p.to_string_lossy().ends_with(".json.gz"))
                 .collect();
             paths.sort();
-            for p in paths {
-                let raw: RawFile = read_json_gz(&p)?;
-                files.push((p, raw));
-            }
+            files.extend(paths);
         }
-        for (p, raw) in files {
-            ds.absorb(&p, raw)?;
+        Ok((split_file, files))
+    }
+
+    fn load_wanted(path: &Path, want: Want) -> Result<Dataset, DatasetError> {
+        let (split_file, files) = Self::files(path)?;
+        let dir = split_file.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let mut ds = Dataset::default();
+        for (k, p) in files.iter().enumerate() {
+            let mut kept: Vec<(usize, Episode)> = Vec::new();
+            let (mut any, mut any_goal_id) = (false, false);
+            let head = stream(p, true, &mut |i, v| {
+                let e = parse_episode(p, i, v)?;
+                any = true;
+                any_goal_id |= e.goal_object_id.is_some();
+                let keep = match want {
+                    Want::All => true,
+                    Want::Keys(w) => {
+                        let (on, iin) = keys_of(&e, i);
+                        w.contains(&on) || w.contains(&iin)
+                    }
+                };
+                if keep {
+                    kept.push((i, e));
+                }
+                Ok(())
+            })?;
+            if k == 0 {
+                ds.category_to_task_category_id = head.category_to_task_category_id.clone();
+                ds.category_to_scene_annotation_category_id = head.category_to_scene_annotation_category_id.clone();
+            }
+            if any {
+                ds.task.get_or_insert(if head.has_goals || any_goal_id { TaskKind::Iin } else { TaskKind::On });
+            }
+            ds.absorb(p, head, kept, &want)?;
         }
         let stem = split_file.file_name().and_then(|n| n.to_str()).unwrap_or("").trim_end_matches(".json.gz").to_string();
         let text = dir.join(format!("{stem}_text.json.gz"));
@@ -146,18 +223,21 @@ impl Dataset {
         Ok(ds)
     }
 
-    fn absorb(&mut self, path: &Path, raw: RawFile) -> Result<(), DatasetError> {
-        let is_on = raw.goals_by_category.is_some();
-        let is_iin = raw.goals.is_some();
+    /// Attach goals to one file's episodes (those kept, with their index in the file) and add them.
+    fn absorb(&mut self, path: &Path, head: FileHead, episodes: Vec<(usize, Episode)>, want: &Want) -> Result<(), DatasetError> {
+        let is_iin = head.has_goals;
         // One shared copy of each goal list (per goal key / per scene and category).
         let mut shared: BTreeMap<String, std::sync::Arc<Vec<ObjectGoal>>> = BTreeMap::new();
-        for (i, v) in raw.episodes.into_iter().enumerate() {
-            let mut e: Episode = serde_json::from_value(v).map_err(|e| err(path, format!("episode #{i}: {e}")))?;
-            check_episode(path, i, &e)?;
+        for (i, mut e) in episodes {
             if is_iin || e.goal_object_id.is_some() {
+                if let Want::Keys(w) = want {
+                    if !w.contains(&e.key()) {
+                        continue;
+                    }
+                }
                 let key = e.goal_key().ok_or_else(|| err(path, format!("episode {}: missing field goal_object_id", e.episode_id)))?;
                 let g =
-                    raw.goals.as_ref().and_then(|g| g.get(&key)).ok_or_else(|| err(path, format!("episode {}: goal '{key}' not in `goals`", e.episode_id)))?;
+                    head.goals.as_ref().and_then(|g| g.get(&key)).ok_or_else(|| err(path, format!("episode {}: goal '{key}' not in `goals`", e.episode_id)))?;
                 if let Some(gi) = e.goal_image_id {
                     if gi >= g.image_goals.len() {
                         return Err(err(
@@ -167,22 +247,24 @@ impl Dataset {
                     }
                 }
                 e.goals = shared.entry(format!("iin:{key}")).or_insert_with(|| std::sync::Arc::new(vec![g.clone()])).clone();
-                self.task.get_or_insert(TaskKind::Iin);
             } else {
                 // ObjectNav: habitat-lab resets episode_id to the index within the file.
                 e.episode_id = i.to_string();
+                if let Want::Keys(w) = want {
+                    if !w.contains(&e.key()) {
+                        continue;
+                    }
+                }
                 let base = Path::new(&e.scene_id).file_name().and_then(|f| f.to_str()).unwrap_or("").to_string();
                 let key = format!("{base}_{}", e.object_category);
                 if e.goals.is_empty() {
-                    let g = raw
+                    let g = head
                         .goals_by_category
                         .as_ref()
                         .and_then(|g| g.get(&key))
                         .ok_or_else(|| err(path, format!("episode {}: no goals_by_category entry '{key}'", e.episode_id)))?;
                     e.goals = shared.entry(format!("on:{key}")).or_insert_with(|| std::sync::Arc::new(g.clone())).clone();
                 }
-                let _ = is_on;
-                self.task.get_or_insert(TaskKind::On);
             }
             self.episodes.push(e);
         }
@@ -237,6 +319,18 @@ impl Dataset {
         }
         Ok(())
     }
+}
+
+/// Stream one file ([`super::json_stream::stream_file`]); errors name it.
+fn stream(path: &Path, keep_goals: bool, each: super::json_stream::EachEpisode) -> Result<FileHead, DatasetError> {
+    super::json_stream::stream_file(path, api::fsutil::MAX_TEXT_BYTES, keep_goals, each).map_err(|e| err(path, e))
+}
+
+/// One episode's JSON, parsed and checked (`Err` is a message without the file, which [`stream`] adds).
+fn parse_episode(path: &Path, i: usize, v: serde_json::Value) -> Result<Episode, String> {
+    let e: Episode = serde_json::from_value(v).map_err(|e| format!("episode #{i}: {e}"))?;
+    check_episode(path, i, &e).map_err(|e| e.message)?;
+    Ok(e)
 }
 
 fn check_episode(path: &Path, i: usize, e: &Episode) -> Result<(), DatasetError> {

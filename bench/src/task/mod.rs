@@ -3,6 +3,7 @@
 pub mod dataset;
 pub mod episode;
 pub mod generate;
+mod json_stream;
 pub mod measures;
 pub mod profile;
 

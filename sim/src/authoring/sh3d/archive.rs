@@ -200,7 +200,14 @@ impl Archive {
         if sh3d_jar.is_file() && !matches!(src, HomeSource::Jar { jar, .. } if jar == sh3d_jar) {
             containers.push(Container::open_jar(sh3d_jar)?);
         }
-        let home_xml = String::from_utf8(home_xml).map_err(|_| format!("{home_label}: not UTF-8 text"))?;
+        // The caller names the source; the label is added only where it says more (a Home.xml inside it).
+        let home_xml = String::from_utf8(home_xml).map_err(|_| {
+            if home_label == src.describe() {
+                "not UTF-8 text".to_string()
+            } else {
+                format!("{home_label}: not UTF-8 text")
+            }
+        })?;
         Ok(Archive { home_label, home_xml, containers })
     }
 
