@@ -281,6 +281,8 @@ enum BenchCmd {
         steps: usize,
     },
     /// Steps/s of (physics step + render + readback of RGB, depth and ids) for a random-walk body.
+    /// `--cull both` runs the same walk without frustum culling first (the baseline), then with it, and prints
+    /// their ratio; last line `steps_per_s=<n>` (with culling unless `--cull off`).
     Sim {
         #[arg(long)]
         scene: PathBuf,
@@ -288,6 +290,9 @@ enum BenchCmd {
         steps: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Frustum culling of draws: on (the default everywhere), off, or both (off then on, same walk).
+        #[arg(long, default_value = "on", value_parser = ["on", "off", "both"])]
+        cull: String,
         #[command(flatten)]
         render: RenderOpts,
     },
@@ -455,7 +460,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Profiles => eval_cmd::profiles(),
         Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
-        Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, render } } => bench_sim(&scene, steps, seed, &render)?,
+        Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, cull, render } } => bench_sim(&scene, steps, seed, &cull, &render)?,
         Cmd::Bench { cmd: BenchCmd::Fmm { grid, write_grid, write_field, runs, order, seed } } => {
             let g = match grid {
                 Some(p) => agent::bench::BenchGrid::read_pgm(&p).map_err(anyhow::Error::msg)?,
@@ -487,7 +492,7 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
-fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, render: &RenderOpts) -> Result<()> {
+fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, cull: &str, render: &RenderOpts) -> Result<()> {
     let s = load_scene(scene)?;
     let tris = s.triangle_count();
     let mut sim = Simulator::new(s, render.sim_config()?).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -496,34 +501,56 @@ fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, render: &RenderOp
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         nm.random_point(&mut rng, nm.main_island()).context("scene has no navigable point")?
     };
-    sim.set_state(start, 0.0);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    // Warm-up frame (shader JIT on llvmpipe) outside the timing.
-    sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (mut t_phys, mut t_render) = (0.0f64, 0.0f64);
-    let mut collisions = 0;
-    let t0 = Instant::now();
-    for _ in 0..steps {
-        let a = match rng.random_range(0..10) {
-            0..=5 => Action::MoveForward,
-            6 | 7 => Action::TurnLeft,
-            _ => Action::TurnRight,
-        };
-        let t = Instant::now();
-        if sim.step(a).collided {
-            collisions += 1;
-        }
-        t_phys += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
-        t_render += t.elapsed().as_secs_f64();
-    }
-    let secs = t0.elapsed().as_secs_f64();
-    println!("scene: {} ({tris} triangles)", scene.display());
+    println!("scene: {} ({tris} triangles, {} draws before culling)", scene.display(), sim.renderer.draw_count());
     println!("renderer: {}", sim.ctx.describe());
     println!("sensor: {}x{} rgb+depth+instance", sim.config.sensor.width, sim.config.sensor.height);
-    println!("steps: {steps}  collisions: {collisions}  seconds: {secs:.3}");
-    println!("physics_ms_per_step: {:.3}  render_readback_ms_per_step: {:.3}", 1e3 * t_phys / steps as f64, 1e3 * t_render / steps as f64);
-    println!("steps_per_s={:.1}", steps as f64 / secs);
+    let modes: &[bool] = match cull {
+        "off" => &[false],
+        "both" => &[false, true],
+        _ => &[true],
+    };
+    let mut rates = Vec::new();
+    for &on in modes {
+        sim.renderer.cull = on;
+        sim.set_state(start, 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        // Warm-up frame (shader JIT on llvmpipe) outside the timing.
+        sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (mut t_phys, mut t_render, mut t_count) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut collisions, mut drawn_tris) = (0, 0usize);
+        let t0 = Instant::now();
+        for _ in 0..steps {
+            let a = match rng.random_range(0..10) {
+                0..=5 => Action::MoveForward,
+                6 | 7 => Action::TurnLeft,
+                _ => Action::TurnRight,
+            };
+            let t = Instant::now();
+            if sim.step(a).collided {
+                collisions += 1;
+            }
+            t_phys += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
+            t_render += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            drawn_tris += sim.renderer.drawn(&sim.target, &sim.camera_pose()).1;
+            t_count += t.elapsed().as_secs_f64();
+        }
+        // The triangle count is bookkeeping for this report, not part of a step.
+        let secs = t0.elapsed().as_secs_f64() - t_count;
+        let rate = steps as f64 / secs;
+        println!(
+            "cull {}: steps: {steps}  collisions: {collisions}  seconds: {secs:.3}  triangles_drawn_per_step: {}",
+            if on { "on" } else { "off" },
+            drawn_tris / steps.max(1)
+        );
+        println!("  physics_ms_per_step: {:.3}  render_readback_ms_per_step: {:.3}", 1e3 * t_phys / steps as f64, 1e3 * t_render / steps as f64);
+        rates.push(rate);
+    }
+    if let [off, on] = rates[..] {
+        println!("cull_on_over_off={:.2}", on / off);
+    }
+    println!("steps_per_s={:.1}", rates.last().copied().unwrap_or(0.0));
     Ok(())
 }

@@ -192,6 +192,33 @@ fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
     assert!(mcnav(&["scenes", "import-sh3d", "example:Studio", "--out", scene.to_str().unwrap(), "--force"]).status.success());
 }
 
+/// `bench sim --cull both` runs the same walk without and with frustum culling; culling draws fewer triangles.
+#[test]
+fn bench_sim_compares_culling_on_the_same_walk() {
+    let o = mcnav(&[
+        "bench",
+        "sim",
+        "--scene",
+        "scenes/2BedroomApartment/2BedroomApartment.glb",
+        "--steps",
+        "8",
+        "--cull",
+        "both",
+        "--width",
+        "160",
+        "--height",
+        "120",
+    ]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    let drawn = |mode: &str| -> usize {
+        let line = out.lines().find(|l| l.starts_with(&format!("cull {mode}:"))).unwrap_or_else(|| panic!("no cull {mode} line: {out}"));
+        line.split("triangles_drawn_per_step: ").nth(1).unwrap().trim().parse().unwrap()
+    };
+    assert!(drawn("on") < drawn("off"), "{out}");
+    assert!(out.contains("cull_on_over_off=") && out.lines().last().unwrap().starts_with("steps_per_s="), "{out}");
+}
+
 /// Issue 18 (item 9): an `--out` that cannot be created is named. The parent is a regular file, so this holds
 /// for root too (root ignores a read-only mode bit; a real read-only mount gives the same `cannot create` path).
 #[test]

@@ -18,6 +18,12 @@ pub const SEMANTIC_DEPTH_TOLERANCE: f32 = 0.005;
 /// Largest vertex span of one draw: GL adapters only guarantee 24-bit index values.
 const MAX_DRAW_VERTICES: u32 = (1 << 24) - 1;
 
+/// Size of the cells (x, y, z in metres) that draws are cut into for frustum culling: a triangle belongs to
+/// the cell of its centroid, and a draw holds one material's triangles of one cell, with their bounding box.
+/// A room or two per cell: small enough that the rooms behind the camera cost nothing, large enough that a
+/// home needs only a few hundred draws.
+pub const CULL_CELL_M: [f32; 3] = [2.0, 3.0, 2.0];
+
 struct Draw {
     /// Index into `Pipelines::mesh` (render meshes; 0 for semantic meshes).
     pipeline: usize,
@@ -25,6 +31,8 @@ struct Draw {
     group: usize,
     indices: Range<u32>,
     base_vertex: i32,
+    /// World-space bounding box of the draw's triangles (min, max).
+    bounds: ([f32; 3], [f32; 3]),
 }
 
 struct Geometry {
@@ -47,6 +55,9 @@ pub struct SceneRenderer {
     draws: Vec<Draw>,
     semantic: Option<SemanticGpu>,
     triangles: usize,
+    /// Skip draws whose bounding box lies outside the view frustum (default on). The frame is the same either
+    /// way (culled draws have no triangle in view); off is the baseline `mcnav bench sim --no-cull` measures.
+    pub cull: bool,
 }
 
 impl std::fmt::Debug for SceneRenderer {
@@ -69,12 +80,14 @@ fn check_mesh(what: &str, i: usize, m: &Mesh) -> Result<usize, RenderError> {
     Ok(m.indices.len() / 3 * 3)
 }
 
-/// Order meshes by key and cut them into draws (same key, vertex span below the GL index limit).
-/// `push` appends a mesh's vertices; returns vertex and index arrays and the draws.
-fn batch<V>(meshes: &[&Mesh], keys: &[(usize, usize)], base_vertex_ok: bool, mut push: impl FnMut(&Mesh, &mut Vec<V>)) -> (Vec<V>, Vec<u32>, Vec<Draw>) {
+/// Order meshes by key and cut them into draws (same key, vertex span below the GL index limit), then each
+/// draw into one per culling cell ([`split_by_cell`]). `push` appends a mesh's vertices; returns vertex and
+/// index arrays and the draws.
+fn batch<V: Copy>(meshes: &[&Mesh], keys: &[(usize, usize)], base_vertex_ok: bool, mut push: impl FnMut(&Mesh, &mut Vec<V>)) -> (Vec<V>, Vec<u32>, Vec<Draw>) {
     let mut order: Vec<usize> = (0..meshes.len()).collect();
     order.sort_by_key(|&i| keys[i]);
     let mut vertices = Vec::new();
+    let mut positions: Vec<[f32; 3]> = Vec::new();
     let mut indices: Vec<u32> = Vec::new();
     let mut draws: Vec<Draw> = Vec::new();
     let mut group_base = 0u32;
@@ -94,14 +107,88 @@ fn batch<V>(meshes: &[&Mesh], keys: &[(usize, usize)], base_vertex_ok: bool, mut
                 group_base = start;
             }
             let at = indices.len() as u32;
-            draws.push(Draw { pipeline, group, indices: at..at, base_vertex: group_base as i32 });
+            draws.push(Draw { pipeline, group, indices: at..at, base_vertex: group_base as i32, bounds: ([0.0; 3], [0.0; 3]) });
         }
         push(m, &mut vertices);
+        positions.extend_from_slice(&m.positions);
         let offset = start - group_base;
         indices.extend(m.indices[..usable].iter().map(|ix| ix + offset));
         draws.last_mut().expect("draw").indices.end = indices.len() as u32;
     }
-    (vertices, indices, draws)
+    split_by_cell(&draws, &indices, &vertices, &positions, base_vertex_ok)
+}
+
+/// Cut each draw into one per [`CULL_CELL_M`] cell: its triangles are grouped (stably) by the cell of their
+/// centroid, and each cell's triangles become a draw with its own compact run of vertices (a vertex shared by
+/// two cells is copied) and its bounding box. Compact runs matter on llvmpipe, whose vertex stage works over a
+/// draw's whole index range. Linear in the triangle count but for the sort within a draw (n log n).
+fn split_by_cell<V: Copy>(draws: &[Draw], indices: &[u32], vertices: &[V], positions: &[[f32; 3]], base_vertex_ok: bool) -> (Vec<V>, Vec<u32>, Vec<Draw>) {
+    let (mut out_v, mut out_i, mut out) = (Vec::with_capacity(vertices.len()), Vec::with_capacity(indices.len()), Vec::with_capacity(draws.len()));
+    // Old vertex → new vertex within the current run (u32::MAX: not yet copied).
+    let mut remap = vec![u32::MAX; vertices.len()];
+    let mut touched: Vec<usize> = Vec::new();
+    for d in draws {
+        let base = d.base_vertex as usize;
+        let mut tris: Vec<([i32; 3], [usize; 3])> = indices[d.indices.start as usize..d.indices.end as usize]
+            .chunks_exact(3)
+            .map(|t| {
+                let v = [base + t[0] as usize, base + t[1] as usize, base + t[2] as usize];
+                let (a, b, c) = (positions[v[0]], positions[v[1]], positions[v[2]]);
+                let cell = std::array::from_fn(|k| ((a[k] + b[k] + c[k]) / 3.0 / CULL_CELL_M[k]).floor().clamp(-1e6, 1e6) as i32);
+                (cell, v)
+            })
+            .collect();
+        tris.sort_by_key(|t| t.0);
+        let mut k = 0;
+        while k < tris.len() {
+            let cell = tris[k].0;
+            let (v_start, i_start) = (out_v.len() as u32, out_i.len() as u32);
+            let local_base = if base_vertex_ok { v_start } else { 0 };
+            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            while k < tris.len() && tris[k].0 == cell {
+                for &a in &tris[k].1 {
+                    if remap[a] == u32::MAX {
+                        remap[a] = out_v.len() as u32;
+                        touched.push(a);
+                        out_v.push(vertices[a]);
+                        let p = positions[a];
+                        for j in 0..3 {
+                            lo[j] = lo[j].min(p[j]);
+                            hi[j] = hi[j].max(p[j]);
+                        }
+                    }
+                    out_i.push(remap[a] - local_base);
+                }
+                k += 1;
+            }
+            for a in touched.drain(..) {
+                remap[a] = u32::MAX;
+            }
+            out.push(Draw { pipeline: d.pipeline, group: d.group, indices: i_start..out_i.len() as u32, base_vertex: local_base as i32, bounds: (lo, hi) });
+        }
+    }
+    (out_v, out_i, out)
+}
+
+/// The six planes (a, b, c, d with a·x + b·y + c·z + d ≥ 0 inside) of a view-projection matrix with wgpu's
+/// 0..1 depth range (Gribb and Hartmann's extraction).
+pub(super) fn frustum_planes(view_proj: &glam::Mat4) -> [glam::Vec4; 6] {
+    let r = |i: usize| view_proj.row(i);
+    [r(3) + r(0), r(3) - r(0), r(3) + r(1), r(3) - r(1), r(2), r(3) - r(2)]
+}
+
+/// Whether any part of the box may be inside the frustum (conservative: a box that straddles two planes
+/// outside a corner is kept). The box is grown by `margin` (metres) on every side.
+pub(super) fn box_in_frustum(planes: &[glam::Vec4; 6], (lo, hi): ([f32; 3], [f32; 3]), margin: f32) -> bool {
+    planes.iter().all(|p| {
+        // The box corner furthest along the plane normal.
+        let c = glam::Vec3::new(
+            if p.x >= 0.0 { hi[0] + margin } else { lo[0] - margin },
+            if p.y >= 0.0 { hi[1] + margin } else { lo[1] - margin },
+            if p.z >= 0.0 { hi[2] + margin } else { lo[2] - margin },
+        );
+        p.truncate().dot(c) + p.w >= 0.0
+    })
 }
 
 fn upload_geometry<V: bytemuck::Pod>(ctx: &RenderContext, v: &[V], ix: &[u32], label: &str) -> Option<Geometry> {
@@ -218,7 +305,7 @@ impl SceneRenderer {
             None => None,
         };
 
-        Ok(SceneRenderer { shading: DEFAULT_SHADING, geometry, material_groups, draws, semantic, triangles })
+        Ok(SceneRenderer { shading: DEFAULT_SHADING, geometry, material_groups, draws, semantic, triangles, cull: true })
     }
 
     fn build_semantic(ctx: &RenderContext, scene: &Scene, sem: &crate::scene::SemanticMeshes) -> Result<SemanticGpu, RenderError> {
@@ -276,6 +363,27 @@ impl SceneRenderer {
         self.triangles
     }
 
+    /// Draw calls per frame without culling (render meshes + semantic meshes).
+    pub fn draw_count(&self) -> usize {
+        self.draws.len() + self.semantic.as_ref().map_or(0, |s| s.draws.len())
+    }
+
+    /// Draw calls a frame from `camera` makes (with [`cull`](Self::cull) as set) and the triangles they hold.
+    pub fn drawn(&self, target: &SensorTarget, camera: &Pose) -> (usize, usize) {
+        let visible = self.visibility(&(target.projection() * camera.view()));
+        let sem = self.semantic.iter().flat_map(|s| s.draws.iter());
+        self.draws.iter().chain(sem).filter(|d| visible(d)).fold((0, 0), |(n, t), d| (n + 1, t + d.indices.len() / 3))
+    }
+
+    /// Whether a draw is made under this view-projection.
+    fn visibility(&self, view_proj: &glam::Mat4) -> impl Fn(&Draw) -> bool {
+        let planes = frustum_planes(view_proj);
+        let cull = self.cull;
+        // Semantic meshes are drawn pulled towards the camera by SEMANTIC_DEPTH_TOLERANCE; 5 cm covers that and
+        // rounding for any box within 10 m.
+        move |d: &Draw| !cull || box_in_frustum(&planes, d.bounds, 0.05)
+    }
+
     /// Whether instance ids come from separate semantic meshes.
     pub fn has_semantic_meshes(&self) -> bool {
         self.semantic.is_some()
@@ -291,8 +399,10 @@ impl SceneRenderer {
     /// [`render`](Self::render) into an existing frame, reusing its allocations.
     pub fn render_into(&self, ctx: &RenderContext, target: &mut SensorTarget, camera: &Pose, frame: &mut Frame) -> Result<(), RenderError> {
         let view = camera.view();
+        let view_proj = target.projection() * view;
+        let visible = self.visibility(&view_proj);
         let uniforms = CameraUniform {
-            view_proj: (target.projection() * view).to_cols_array_2d(),
+            view_proj: view_proj.to_cols_array_2d(),
             view: view.to_cols_array_2d(),
             eye: camera.position.to_array(),
             shading: self.shading.clamp(0.0, 1.0),
@@ -328,7 +438,7 @@ impl SceneRenderer {
                 pass.set_vertex_buffer(0, g.vertices.slice(..));
                 pass.set_index_buffer(g.indices.slice(..), wgpu::IndexFormat::Uint32);
                 let mut current = usize::MAX;
-                for d in &self.draws {
+                for d in self.draws.iter().filter(|d| visible(d)) {
                     if current != d.pipeline {
                         pass.set_pipeline(&p.mesh[d.pipeline]);
                         current = d.pipeline;
@@ -342,7 +452,7 @@ impl SceneRenderer {
                     pass.set_pipeline(&p.semantic);
                     pass.set_vertex_buffer(0, g.vertices.slice(..));
                     pass.set_index_buffer(g.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    for d in &sem.draws {
+                    for d in sem.draws.iter().filter(|d| visible(d)) {
                         pass.set_bind_group(1, &sem.groups[d.group], &[]);
                         pass.draw_indexed(d.indices.clone(), d.base_vertex, 0..1);
                     }

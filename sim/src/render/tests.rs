@@ -532,3 +532,51 @@ fn render_throughput_640x480() {
         eprintln!("{b}: FPS per round of 60 frames {fps:?}");
     }
 }
+
+/// Frustum culling changes no pixel: a bundled home rendered from a grid of poses, with and without culling,
+/// gives identical frames, and the culled frames draw well under all of the home.
+#[test]
+fn frustum_culling_changes_no_pixel() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/2BedroomApartment/2BedroomApartment.glb");
+    let scene = crate::scene::load(&path).expect("bundled home");
+    let ctx = ctx();
+    let mut r = SceneRenderer::new(ctx, &scene).expect("upload");
+    let spec = spec(160, 120, 90.0);
+    let mut target = SensorTarget::new(ctx, &spec).expect("target");
+    let b = scene.bounds();
+    let (lo, hi) = (b.min, b.max);
+    let (mut drawn, mut all) = (0usize, 0usize);
+    for i in 1..4 {
+        for j in 1..4 {
+            for k in 0..4 {
+                let p = Vec3::new(lo[0] + (hi[0] - lo[0]) * i as f32 / 4.0, lo[1] + 1.25, lo[2] + (hi[2] - lo[2]) * j as f32 / 4.0);
+                let pose = Pose::new(p, Quat::from_rotation_y(k as f32 * std::f32::consts::FRAC_PI_2 + 0.3));
+                r.cull = true;
+                let culled = r.render(ctx, &mut target, &pose).unwrap();
+                drawn += r.drawn(&target, &pose).1;
+                r.cull = false;
+                let full = r.render(ctx, &mut target, &pose).unwrap();
+                all += r.drawn(&target, &pose).1;
+                assert_eq!(culled.rgb, full.rgb, "rgb at {p} turn {k}");
+                assert_eq!(culled.depth, full.depth, "depth at {p} turn {k}");
+                assert_eq!(culled.instance, full.instance, "ids at {p} turn {k}");
+            }
+        }
+    }
+    assert!(all >= 36 * r.triangle_count(), "unculled frames draw every triangle");
+    assert!(drawn * 2 < all, "culling drew {drawn} of {all} triangles");
+}
+
+#[test]
+fn frustum_test_keeps_boxes_in_view_and_drops_those_behind() {
+    let spec = spec(640, 480, 90.0);
+    // Camera at the origin looking down -Z.
+    let planes = super::renderer::frustum_planes(&(spec.projection() * origin().view()));
+    let b = |lo: [f32; 3], hi: [f32; 3]| super::renderer::box_in_frustum(&planes, (lo, hi), 0.0);
+    assert!(b([-0.5, -0.5, -3.0], [0.5, 0.5, -2.0]), "ahead");
+    assert!(!b([-0.5, -0.5, 1.0], [0.5, 0.5, 2.0]), "behind");
+    assert!(!b([5.0, -0.5, -3.0], [6.0, 0.5, -2.0]), "right of a 90° view at 3 m");
+    assert!(b([2.5, -0.5, -3.0], [6.0, 0.5, -2.0]), "straddles the right plane");
+    assert!(b([-100.0, -100.0, -100.0], [100.0, 100.0, 100.0]), "around the camera");
+    assert!(!b([-0.5, -0.5, -2000.0], [0.5, 0.5, -1500.0]), "beyond the far plane");
+}
