@@ -259,6 +259,12 @@ fn malformed_homes_fail_with_a_clear_error_and_write_nothing() {
         ("not_a_home", "<?xml version='1.0'?>\n<furnitureCatalog/>\n".to_string(), vec!["not_a_home.xml", "expected <home>"]),
         ("bad_number", home(&chair.replace("x='100'", "x='left'")), vec!["<pieceOfFurniture> 'Chair' (line 3)", "x='left' is not a number"]),
         ("huge_number", home(&chair.replace("x='100'", "x='1e38'")), vec!["<pieceOfFurniture> 'Chair' (line 3)", "x='1e38' is out of range"]),
+        // A room polygon over the stated maximum (ear clipping is quadratic), refused naming the room's line.
+        (
+            "huge_room",
+            home(&format!("<room name='Hall'>\n{}</room>\n", "<point x='0' y='0'/>\n".repeat(20_001))),
+            vec!["huge_room.xml", "line 3", "at most 20000 points, has 20001"],
+        ),
         // 100,000 nested furniture groups: refused at once (every walk of the tree would recurse that deep).
         (
             "nested",

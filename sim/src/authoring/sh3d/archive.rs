@@ -108,7 +108,7 @@ impl Container {
 
     /// A jar, from the process's cache when the file has not changed since it was read.
     fn open_jar(p: &Path) -> Result<Container, String> {
-        let meta = std::fs::metadata(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let meta = std::fs::metadata(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
         let (len, mtime) = (meta.len(), meta.modified().ok());
         let label = p.display().to_string();
         let mut jars = JARS.lock().unwrap_or_else(|e| e.into_inner());

@@ -136,6 +136,12 @@ pub fn triangulate_faces(positions: &[Vec3], indices: &[u32], arities: &[u32]) -
             out.extend_from_slice(face);
             continue;
         }
+        if n > super::geometry::MAX_POLYGON_POINTS {
+            // Ear clipping is quadratic; a face this large is fanned (exact for convex faces).
+            log::warn!("a model face with {n} vertices (over {}) is fanned, not ear-clipped", super::geometry::MAX_POLYGON_POINTS);
+            out.extend((1..n - 1).flat_map(|k| [face[0], face[k], face[k + 1]]));
+            continue;
+        }
         let pts: Vec<Vec3> = face.iter().map(|&i| positions[i as usize]).collect();
         let mut normal = Vec3::ZERO;
         for k in 0..n {

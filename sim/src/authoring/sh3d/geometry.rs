@@ -426,8 +426,14 @@ pub fn point_in_polygon(p: Vec2, poly: &[Vec2]) -> bool {
     inside
 }
 
+/// Most points a room polygon may have (the importer refuses more, naming the room): ear clipping below is
+/// O(n²) on typical polygons (each clip scans for the next ear, each ear test scans the ring), O(n³) in the
+/// worst case; 8,000 points take ≈ 0.3 s, 20,000 ≈ 2 s (release build).
+pub const MAX_POLYGON_POINTS: usize = 20_000;
+
 /// Ear-clipping triangulation of a simple polygon (either orientation); falls back to a fan when the polygon is
-/// not simple. Returns index triples into `poly`, counter-clockwise in (x, y).
+/// not simple. Returns index triples into `poly`, counter-clockwise in (x, y): n − 2 triangles for n distinct,
+/// non-collinear points. Cost: see [`MAX_POLYGON_POINTS`].
 pub fn triangulate(poly: &[Vec2]) -> Vec<[usize; 3]> {
     let mut idx: Vec<usize> = Vec::new();
     for (i, p) in poly.iter().enumerate() {
@@ -446,9 +452,8 @@ pub fn triangulate(poly: &[Vec2]) -> Vec<[usize; 3]> {
         idx.reverse();
     }
     let mut out = Vec::new();
-    let mut guard = 0;
-    while idx.len() > 3 && guard < 10_000 {
-        guard += 1;
+    // Each pass clips an ear or drops a collinear point (the ring shrinks by one) or fans the rest and returns.
+    while idx.len() > 3 {
         let m = idx.len();
         let mut clipped = false;
         for i in 0..m {
@@ -620,5 +625,16 @@ mod tests {
         assert!(s.length > 4.0);
         let (sp, off) = s.project(s.centre_at(1.3) + s.left_normal(1.3) * 0.05);
         assert!((sp - 1.3).abs() < 1e-3 && (off - 0.05).abs() < 1e-3, "{sp} {off}");
+    }
+
+    #[test]
+    fn a_polygon_over_ten_thousand_points_is_triangulated_whole() {
+        // Once cut off after 10,000 clips, silently dropping the rest of the floor.
+        let n = 10_500;
+        let circle: Vec<Vec2> = (0..n).map(|i| Vec2::from_angle(std::f32::consts::TAU * i as f32 / n as f32) * 3.0).collect();
+        let t = triangulate(&circle);
+        assert_eq!(t.len(), n - 2);
+        let area: f32 = t.iter().map(|&[a, b, c]| 0.5 * cross(circle[b] - circle[a], circle[c] - circle[a])).sum();
+        assert!((area - signed_area(&circle)).abs() < 1e-2, "{area}");
     }
 }

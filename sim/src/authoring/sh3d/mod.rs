@@ -471,6 +471,9 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         if poly.len() < 3 {
             return Err(cx.err(r, format!("a room needs at least 3 points, has {}", poly.len())));
         }
+        if poly.len() > geometry::MAX_POLYGON_POINTS {
+            return Err(cx.err(r, format!("a room may have at most {} points, has {}", geometry::MAX_POLYGON_POINTS, poly.len())));
+        }
         let floor_visible = !is_false(r, "floorVisible");
         if floor_visible {
             let (mat, sc) = cx.surface(r, "floorColor", "floorTexture", DEFAULT_FLOOR)?;
