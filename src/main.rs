@@ -281,8 +281,8 @@ enum BenchCmd {
         steps: usize,
     },
     /// Steps/s of (physics step + render + readback of RGB, depth and ids) for a random-walk body.
-    /// `--cull both` runs the same walk without frustum culling first (the baseline), then with it, and prints
-    /// their ratio; last line `steps_per_s=<n>` (with culling unless `--cull off`).
+    /// `--cull both` runs the same walk without frustum culling and front-to-back order first (the baseline),
+    /// then with them, and prints their ratio; last line `steps_per_s=<n>` (with both unless `--cull off`).
     Sim {
         #[arg(long)]
         scene: PathBuf,
@@ -290,7 +290,8 @@ enum BenchCmd {
         steps: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Frustum culling of draws: on (the default everywhere), off, or both (off then on, same walk).
+        /// Frustum culling and front-to-back order of draws: on (the default everywhere), off (the renderer
+        /// without either), or both (off then on, same walk).
         #[arg(long, default_value = "on", value_parser = ["on", "off", "both"])]
         cull: String,
         #[command(flatten)]
@@ -512,6 +513,7 @@ fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, cull: &str, rende
     let mut rates = Vec::new();
     for &on in modes {
         sim.renderer.cull = on;
+        sim.renderer.front_to_back = on;
         sim.set_state(start, 0.0);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         // Warm-up frame (shader JIT on llvmpipe) outside the timing.

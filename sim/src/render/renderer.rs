@@ -56,8 +56,12 @@ pub struct SceneRenderer {
     semantic: Option<SemanticGpu>,
     triangles: usize,
     /// Skip draws whose bounding box lies outside the view frustum (default on). The frame is the same either
-    /// way (culled draws have no triangle in view); off is the baseline `mcnav bench sim --no-cull` measures.
+    /// way (culled draws have no triangle in view).
     pub cull: bool,
+    /// Make the draws nearest the camera first (default on), so that hidden surfaces fail the early depth test
+    /// instead of being shaded and overwritten. Only which of two surfaces at exactly the same depth wins can
+    /// change. `mcnav bench sim --cull off` turns this and culling off (the renderer as it was).
+    pub front_to_back: bool,
 }
 
 impl std::fmt::Debug for SceneRenderer {
@@ -305,7 +309,7 @@ impl SceneRenderer {
             None => None,
         };
 
-        Ok(SceneRenderer { shading: DEFAULT_SHADING, geometry, material_groups, draws, semantic, triangles, cull: true })
+        Ok(SceneRenderer { shading: DEFAULT_SHADING, geometry, material_groups, draws, semantic, triangles, cull: true, front_to_back: true })
     }
 
     fn build_semantic(ctx: &RenderContext, scene: &Scene, sem: &crate::scene::SemanticMeshes) -> Result<SemanticGpu, RenderError> {
@@ -375,6 +379,23 @@ impl SceneRenderer {
         self.draws.iter().chain(sem).filter(|d| visible(d)).fold((0, 0), |(n, t), d| (n + 1, t + d.indices.len() / 3))
     }
 
+    /// The visible draws in drawing order: nearest box first when [`front_to_back`](Self::front_to_back) (ties
+    /// in build order), else build order.
+    fn ordered<'a>(&self, draws: &'a [Draw], visible: &impl Fn(&Draw) -> bool, eye: glam::Vec3) -> Vec<&'a Draw> {
+        let mut v: Vec<(f32, &Draw)> = draws
+            .iter()
+            .filter(|d| visible(d))
+            .map(|d| {
+                let (lo, hi) = d.bounds;
+                let gap = glam::Vec3::from(lo).max(glam::Vec3::from(hi).min(eye)) - eye;
+                (if self.front_to_back { gap.length_squared() } else { 0.0 }, d)
+            })
+            .collect();
+        // Stable: equal distances keep the build order.
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v.into_iter().map(|(_, d)| d).collect()
+    }
+
     /// Whether a draw is made under this view-projection.
     fn visibility(&self, view_proj: &glam::Mat4) -> impl Fn(&Draw) -> bool {
         let planes = frustum_planes(view_proj);
@@ -437,13 +458,16 @@ impl SceneRenderer {
             if let Some(g) = &self.geometry {
                 pass.set_vertex_buffer(0, g.vertices.slice(..));
                 pass.set_index_buffer(g.indices.slice(..), wgpu::IndexFormat::Uint32);
-                let mut current = usize::MAX;
-                for d in self.draws.iter().filter(|d| visible(d)) {
-                    if current != d.pipeline {
+                let (mut pipeline, mut group) = (usize::MAX, usize::MAX);
+                for d in self.ordered(&self.draws, &visible, camera.position) {
+                    if pipeline != d.pipeline {
                         pass.set_pipeline(&p.mesh[d.pipeline]);
-                        current = d.pipeline;
+                        pipeline = d.pipeline;
                     }
-                    pass.set_bind_group(1, &self.material_groups[d.group], &[]);
+                    if group != d.group {
+                        pass.set_bind_group(1, &self.material_groups[d.group], &[]);
+                        group = d.group;
+                    }
                     pass.draw_indexed(d.indices.clone(), d.base_vertex, 0..1);
                 }
             }
@@ -452,8 +476,12 @@ impl SceneRenderer {
                     pass.set_pipeline(&p.semantic);
                     pass.set_vertex_buffer(0, g.vertices.slice(..));
                     pass.set_index_buffer(g.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    for d in sem.draws.iter().filter(|d| visible(d)) {
-                        pass.set_bind_group(1, &sem.groups[d.group], &[]);
+                    let mut group = usize::MAX;
+                    for d in self.ordered(&sem.draws, &visible, camera.position) {
+                        if group != d.group {
+                            pass.set_bind_group(1, &sem.groups[d.group], &[]);
+                            group = d.group;
+                        }
                         pass.draw_indexed(d.indices.clone(), d.base_vertex, 0..1);
                     }
                 }

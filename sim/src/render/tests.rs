@@ -534,7 +534,8 @@ fn render_throughput_640x480() {
 }
 
 /// Frustum culling changes no pixel: a bundled home rendered from a grid of poses, with and without culling,
-/// gives identical frames, and the culled frames draw well under all of the home.
+/// gives identical frames, and the culled frames draw well under all of the home. Drawing nearest first
+/// changes no depth and at most 0.5 % of the ids (coplanar ties).
 #[test]
 fn frustum_culling_changes_no_pixel() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/2BedroomApartment/2BedroomApartment.glb");
@@ -560,6 +561,14 @@ fn frustum_culling_changes_no_pixel() {
                 assert_eq!(culled.rgb, full.rgb, "rgb at {p} turn {k}");
                 assert_eq!(culled.depth, full.depth, "depth at {p} turn {k}");
                 assert_eq!(culled.instance, full.instance, "ids at {p} turn {k}");
+                // Build order instead of nearest first: only surfaces at exactly the same depth may swap.
+                r.front_to_back = false;
+                let unsorted = r.render(ctx, &mut target, &pose).unwrap();
+                r.front_to_back = true;
+                let differ = unsorted.depth.iter().zip(&full.depth).filter(|(a, b)| (*a - *b).abs() > 1e-4).count();
+                assert_eq!(differ, 0, "depth changed with the draw order at {p} turn {k}");
+                let ids = unsorted.instance.iter().zip(&full.instance).filter(|(a, b)| a != b).count();
+                assert!(ids * 200 <= full.instance.len(), "{ids} ids changed with the draw order at {p} turn {k}");
             }
         }
     }
