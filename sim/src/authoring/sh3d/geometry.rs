@@ -428,7 +428,7 @@ pub fn point_in_polygon(p: Vec2, poly: &[Vec2]) -> bool {
 
 /// Most points a room polygon may have (the importer refuses more, naming the room): ear clipping below is
 /// O(n²) on typical polygons (each clip scans for the next ear, each ear test scans the ring), O(n³) in the
-/// worst case; 8,000 points take ≈ 0.3 s, 20,000 ≈ 2 s (release build).
+/// worst case; 8,000 points take ≈ 0.3 s, 20,000 ≈ 1 s (a circle or a star; release build).
 pub const MAX_POLYGON_POINTS: usize = 20_000;
 
 /// Ear-clipping triangulation of a simple polygon (either orientation); falls back to a fan when the polygon is
