@@ -72,6 +72,9 @@ enum Cmd {
     Replay {
         target: String,
         input: PathBuf,
+        /// Address-space cap (MiB) for this process, as `run` gives each target, so an abort reproduces.
+        #[arg(long, default_value_t = 2048)]
+        rss_cap_mib: u64,
         #[command(flatten)]
         data: Data,
     },
@@ -121,8 +124,14 @@ fn run(cmd: Cmd) -> Result<i32> {
             println!("{}", serde_json::to_string(&c)?);
             Ok(0)
         }
-        Cmd::Replay { target, input, data } => {
+        Cmd::Replay { target, input, rss_cap_mib, data } => {
             let mut t = targets::by_name(&target).ok_or_else(|| anyhow!("unknown target '{target}'"))?;
+            let cap = rss_cap_mib.saturating_mul(1 << 20);
+            let lim = libc::rlimit { rlim_cur: cap as libc::rlim_t, rlim_max: cap as libc::rlim_t };
+            // SAFETY: setrlimit only reads `lim`; lowering this process's own limit is always allowed.
+            if unsafe { libc::setrlimit(libc::RLIMIT_AS, &lim) } != 0 {
+                bail!("cannot set the address-space cap: {}", std::io::Error::last_os_error());
+            }
             let dir = tempfile::tempdir()?;
             t.setup(&data.env(), dir.path()).map_err(|e| anyhow!(e))?;
             let path = dir.path().join(t.input_name());

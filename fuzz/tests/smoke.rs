@@ -117,3 +117,23 @@ fn bad_arguments_are_refused_clearly() {
     let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
     assert!(o.status.code() == Some(1) && text.contains("/nonexistent/assimp") && text.contains("could not run"), "{text}");
 }
+
+/// Found by the 1 M-execution campaign (RELIABILITY.md): a `.sh3d` whose Home.xml entry header declares 2.2 GB
+/// made the importer allocate that much up front, aborting under the memory cap. Replayed under the same cap it
+/// must be refused cleanly.
+#[test]
+fn an_archive_entry_declaring_gigabytes_is_refused_under_the_cap() {
+    let input = repo().join("fuzz/seeds/regressions/sh3d-entry-declares-2GB.sh3d");
+    let o = Command::new(env!("CARGO_BIN_EXE_mcnav-fuzz"))
+        .args(["replay", "sh3d"])
+        .arg(&input)
+        .args(["--rss-cap-mib", "2048", "--repo"])
+        .arg(repo())
+        .arg("--shared")
+        .arg(repo().join("../shared"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "the replay died: {:?} {text}", o.status);
+    assert!(text.contains("refused:"), "{text}");
+}

@@ -88,6 +88,9 @@ impl HomeSource {
 
 type Zip = zip::ZipArchive<Cursor<Arc<[u8]>>>;
 
+/// Most bytes read from one archive entry (Home.xml, a model, a texture) after decompression.
+pub const MAX_ENTRY_BYTES: u64 = api::fsutil::MAX_TEXT_BYTES;
+
 /// Files of one container: an in-memory zip, or a folder.
 enum Container {
     Zip { label: String, zip: RefCell<Zip> },
@@ -127,9 +130,15 @@ impl Container {
         match self {
             Container::Zip { zip, .. } => {
                 let mut z = zip.borrow_mut();
-                let mut f = z.by_name(name).ok()?;
-                let mut buf = Vec::with_capacity(f.size() as usize);
-                f.read_to_end(&mut buf).ok()?;
+                let f = z.by_name(name).ok()?;
+                // The declared size is the archive's word, not a fact: it sizes the first allocation only up to
+                // 1 MiB, and the read stops past the cap (a header claiming 2 GB once aborted the process).
+                let mut buf = Vec::with_capacity(f.size().min(1 << 20) as usize);
+                f.take(MAX_ENTRY_BYTES + 1).read_to_end(&mut buf).ok()?;
+                if buf.len() as u64 > MAX_ENTRY_BYTES {
+                    log::warn!("{}: entry '{name}' is over {MAX_ENTRY_BYTES} bytes; not read", self.label());
+                    return None;
+                }
                 Some(buf)
             }
             Container::Dir(d) => {
