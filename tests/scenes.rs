@@ -291,7 +291,7 @@ fn malformed_homes_fail_with_a_clear_error_and_write_nothing() {
     std::io::Write::write_all(&mut z, b"java serialised").unwrap();
     z.finish().unwrap();
     let e = sh3d::import(old.to_str().unwrap(), &opts()).err().unwrap().to_string();
-    assert!(e.contains("old.sh3d") && e.contains("no Home.xml"), "{e}");
+    assert!(e.contains("old.sh3d") && e.contains("no readable Home.xml") && e.matches("old.sh3d").count() == 1, "{e}");
     let e = sh3d::import("jar:/nonexistent.jar!/x.xml", &opts()).err().unwrap().to_string();
     assert!(e.contains("/nonexistent.jar") && e.contains("cannot read"), "{e}");
 }

@@ -175,11 +175,10 @@ impl Archive {
         let (home_label, home_xml) = match src {
             HomeSource::Sh3d(p) => {
                 let c = Container::open_zip(p.display().to_string(), read_file(p)?).map_err(|e| format!("{}: {e}", p.display()))?;
+                // The caller names the file.
                 let xml = c.read("Home.xml").ok_or_else(|| {
-                    format!(
-                        "{}: no Home.xml inside (files saved by Sweet Home 3D before 5.3 only hold a Java-serialised Home; re-save with a newer version)",
-                        p.display()
-                    )
+                    "no readable Home.xml inside (files saved by Sweet Home 3D before 5.3 only hold a Java-serialised Home; re-save with a newer version)"
+                        .to_string()
                 })?;
                 containers.push(c);
                 (format!("{}!/Home.xml", p.display()), xml)
