@@ -8,19 +8,21 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
 }
 
+/// A finished command's stdout then stderr.
+fn both_streams(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
+}
+
+/// `mcnav-fuzz SUBCOMMAND …` reading this repository's data.
+fn fuzz_command(sub: &str) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_mcnav-fuzz"));
+    c.arg(sub).arg("--repo").arg(repo()).arg("--shared").arg(repo().join("../shared"));
+    c
+}
+
 fn fuzz(args: &[&str], out: &Path) -> (i32, serde_json::Value, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_mcnav-fuzz"))
-        .arg("run")
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .arg("--repo")
-        .arg(repo())
-        .arg("--shared")
-        .arg(repo().join("../shared"))
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    let o = fuzz_command("run").args(args).arg("--out").arg(out).output().unwrap();
+    let text = both_streams(&o);
     let report = std::fs::read(out.join("report.json")).map(|b| serde_json::from_slice(&b).unwrap()).unwrap_or(serde_json::Value::Null);
     (o.status.code().unwrap_or(-1), report, text)
 }
@@ -114,7 +116,7 @@ fn bad_arguments_are_refused_clearly() {
         .arg(dir.path().join("m"))
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    let text = both_streams(&o);
     assert!(o.status.code() == Some(1) && text.contains("/nonexistent/assimp") && text.contains("could not run"), "{text}");
 }
 
@@ -124,16 +126,8 @@ fn bad_arguments_are_refused_clearly() {
 #[test]
 fn an_archive_entry_declaring_gigabytes_is_refused_under_the_cap() {
     let input = repo().join("fuzz/seeds/regressions/sh3d-entry-declares-2GB.sh3d");
-    let o = Command::new(env!("CARGO_BIN_EXE_mcnav-fuzz"))
-        .args(["replay", "sh3d"])
-        .arg(&input)
-        .args(["--rss-cap-mib", "2048", "--repo"])
-        .arg(repo())
-        .arg("--shared")
-        .arg(repo().join("../shared"))
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    let o = fuzz_command("replay").arg("sh3d").arg(&input).args(["--rss-cap-mib", "2048"]).output().unwrap();
+    let text = both_streams(&o);
     assert!(o.status.success(), "the replay died: {:?} {text}", o.status);
     assert!(text.contains("refused:"), "{text}");
 }
