@@ -1,4 +1,4 @@
-//! `mcnav bench agent` and `mcnav calibrate iin-keypoints`: the agent's own measurements, run through the
+//! `mcnav bench agent` and `mcnav calibrate iin-matcher`: the agent's own measurements, run through the
 //! benchmark layer (the one episode runner; the harness's labelled view pairs), so no ground truth reaches the
 //! agent's code.
 
@@ -117,56 +117,135 @@ pub fn bench_agent(b: AgentBench) -> Result<f64> {
     Ok(med)
 }
 
-/// `mcnav calibrate iin-keypoints`: the harness renders labelled pairs, the agent's keypoint matcher scores them.
+/// One rendered, labelled pair kept for scoring.
+struct OwnedPair {
+    episode: usize,
+    view: api::RgbImage,
+    region: [u32; 4],
+    label: Pair,
+}
+
+/// `mcnav calibrate iin-matcher`: the harness renders labelled pairs, the agent's matcher (the profile's, or
+/// `matcher`) scores them on `jobs` threads (each its own matcher; one episode's pairs on one thread, so its
+/// goal image's features are extracted once).
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_iin(
     episodes: &Path,
     scenes: &Path,
     profile: &str,
+    matcher: Option<agent::config::MatcherKind>,
     views: usize,
     max_fpr: f64,
     max_fnr: f64,
     json: Option<&Path>,
     backend: Backend,
+    jobs: usize,
 ) -> Result<()> {
     let profile = Profile::resolve(profile, &[]).map_err(anyhow::Error::msg)?;
-    let cfg = crate::agents::agent_config(&profile).map_err(anyhow::Error::msg)?;
-    let kp = cfg.goal.keypoints.clone();
+    let mut cfg = crate::agents::agent_config(&profile).map_err(anyhow::Error::msg)?;
+    if let Some(k) = matcher {
+        cfg.goal.matcher.kind = k;
+    }
+    let mcfg = cfg.goal.matcher.clone();
     let sim = SimConfig { backend, navmesh_cache: crate::cli_util::navmesh_cache_dir(), ..Default::default() };
     let po = bench::calibration::PairOptions { profile: &profile, views_per_instance: views.max(1), sim };
-    let mut pairs: Vec<Pair> = Vec::new();
-    let mut goal: Option<(String, agent::perception::keypoints::Features)> = None;
+    let mut goals: Vec<(String, api::RgbImage)> = Vec::new();
+    let mut owned: Vec<OwnedPair> = Vec::new();
     let mut visit = |p: &bench::calibration::ViewPair| -> Result<(), String> {
-        if goal.as_ref().is_none_or(|(k, _)| k != p.episode) {
-            goal = Some((p.episode.to_string(), goal_features(p.goal_image, &kp)));
+        if goals.last().is_none_or(|(k, _)| k != p.episode) {
+            goals.push((p.episode.to_string(), p.goal_image.clone()));
         }
-        let (matches, inliers) = score_pair(&goal.as_ref().unwrap().1, p.view, p.region, &kp);
-        pairs.push(Pair {
-            episode: p.episode.to_string(),
-            goal_instance: p.goal_instance,
-            view_instance: p.view_instance,
-            positive: p.positive,
-            distance_m: p.distance_m,
-            coverage: p.coverage,
-            matches,
-            inliers,
+        owned.push(OwnedPair {
+            episode: goals.len() - 1,
+            view: p.view.clone(),
+            region: p.region,
+            label: Pair {
+                episode: p.episode.to_string(),
+                goal_instance: p.goal_instance,
+                view_instance: p.view_instance,
+                positive: p.positive,
+                kind: p.kind.to_string(),
+                distance_m: p.distance_m,
+                coverage: p.coverage,
+                matches: 0,
+                inliers: 0,
+                matches_all: 0,
+                inliers_all: 0,
+                colour: 0.0,
+                evidence: 0,
+            },
         });
         Ok(())
     };
     bench::calibration::iin_view_pairs(episodes, scenes, &po, &mut visit, &|m| eprintln!("{m}")).map_err(anyhow::Error::msg)?;
-    let c = summarize(pairs, &Options { keypoints: kp, max_fpr, max_fnr });
+    let jobs = jobs.max(1).min(goals.len().max(1));
+    eprintln!("scoring {} pairs of {} goal images with {} on {jobs} thread(s)", owned.len(), goals.len(), mcfg.kind.as_str());
+    let t0 = Instant::now();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Result<(String, Vec<(usize, Pair)>), String>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..jobs)
+            .map(|w| {
+                let (goals, owned, mcfg, done) = (&goals, &owned, &mcfg, &done);
+                sc.spawn(move || -> Result<(String, Vec<(usize, Pair)>), String> {
+                    let mut m = agent::perception::matcher::build_matcher(mcfg).map_err(|e| e.0)?;
+                    let mut out = Vec::new();
+                    for (e, (_, goal)) in goals.iter().enumerate().filter(|(e, _)| e % jobs == w) {
+                        let gf = goal_features(m.as_mut(), goal).map_err(|e| e.0)?;
+                        for (i, p) in owned.iter().enumerate().filter(|(_, p)| p.episode == e) {
+                            let s = score_pair(m.as_mut(), &gf, &p.view, p.region).map_err(|e| e.0)?;
+                            let mut label = p.label.clone();
+                            (label.matches, label.inliers, label.matches_all, label.inliers_all) = (s.matches, s.inliers, s.matches_all, s.inliers_all);
+                            (label.colour, label.evidence) = (s.colour, s.evidence);
+                            out.push((i, label));
+                            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                            if n % 20 == 0 {
+                                eprintln!("{n}/{} pairs scored ({:.0} s)", owned.len(), t0.elapsed().as_secs_f64());
+                            }
+                        }
+                    }
+                    Ok((m.describe(), out))
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a scoring thread panicked".into()))).collect()
+    });
+    let mut scored: Vec<(usize, Pair)> = Vec::new();
+    let mut described = String::new();
+    for r in results {
+        let (d, mut v) = r.map_err(anyhow::Error::msg)?;
+        described = d;
+        scored.append(&mut v);
+    }
+    scored.sort_by_key(|(i, _)| *i);
+    let wall = t0.elapsed().as_secs_f64();
+    let mut c = summarize(scored.into_iter().map(|(_, p)| p).collect(), &Options { max_fpr, max_fnr });
+    c.matcher = described;
     let qs = [0.1, 0.25, 0.5, 0.75, 0.9, 1.0];
-    let pos: Vec<usize> = c.pairs.iter().filter(|p| p.positive).map(|p| p.inliers).collect();
-    let neg: Vec<usize> = c.pairs.iter().filter(|p| !p.positive).map(|p| p.inliers).collect();
-    println!("inliers            p10 p25 p50 p75 p90 max");
-    println!("positives ({:>4})  {:?}", c.positives, percentiles(&pos, &qs));
-    println!("negatives ({:>4})  {:?}", c.negatives, percentiles(&neg, &qs));
-    println!("AUC {:.3}", c.auc);
-    println!("accept_inliers={} (TPR {:.2}, FPR {:.2} at max_fpr {max_fpr})", c.accept_inliers, c.tpr_at_accept, c.fpr_at_accept);
+    let col = |pos: bool, kind: Option<&str>| -> Vec<usize> {
+        c.pairs.iter().filter(|p| p.positive == pos && kind.is_none_or(|k| p.kind == k)).map(|p| p.evidence).collect()
+    };
+    println!("matcher: {}", c.matcher);
+    println!("scoring: {} pairs in {wall:.1} s on {jobs} thread(s) ({:.2} s a pair)", c.pairs.len(), wall * jobs as f64 / c.pairs.len().max(1) as f64);
+    println!("evidence                        p10 p25 p50 p75 p90 max");
+    println!("positives ({:>4})                {:?}", c.positives, percentiles(&col(true, None), &qs));
+    for (k, n) in &c.negatives_by_kind {
+        println!("negatives {k:<23} ({n:>4}) {:?}", percentiles(&col(false, Some(k)), &qs));
+    }
+    println!("evidence AUC {:.3} (distinct {:.3}, identical {:.3})", c.auc, c.auc_distinct, c.auc_identical);
+    println!(
+        "  in-box inliers alone: AUC {:.3} (distinct {:.3}, identical {:.3}); whole view {:.3}",
+        c.auc_inliers, c.auc_inliers_distinct, c.auc_inliers_identical, c.auc_whole_view
+    );
+    println!("  colour alone: AUC {:.3} (distinct {:.3}, identical {:.3})", c.auc_colour, c.auc_colour_distinct, c.auc_colour_identical);
+    for (k, a) in &c.auc_by_kind {
+        println!("  AUC vs {k}: {a:.3}");
+    }
+    println!("accept_inliers={} (evidence; TPR {:.2}, FPR {:.2} at max_fpr {max_fpr})", c.accept_inliers, c.tpr_at_accept, c.fpr_at_accept);
     println!("reject_inliers={} (positives below it: {:.2}, max_fnr {max_fnr})", c.reject_inliers, c.fnr_at_reject);
-    println!("current config: accept_inliers={} reject_inliers={}", cfg.goal.keypoints.accept_inliers, cfg.goal.keypoints.reject_inliers);
+    let th = cfg.goal.matcher.thresholds();
+    println!("current config: accept_inliers={} reject_inliers={}", th.accept_inliers, th.reject_inliers);
     if let Some(p) = json {
-        std::fs::write(p, serde_json::to_string_pretty(&c)?)?;
+        std::fs::write(p, serde_json::to_string_pretty(&c)?).map_err(|e| anyhow!("{}: {e}", p.display()))?;
     }
     Ok(())
 }

@@ -245,10 +245,13 @@ enum EpisodesCmd {
 
 #[derive(Subcommand)]
 enum CalibrateCmd {
-    /// IIN keypoint thresholds: match each episode's goal image against views of the goal instance (positives)
-    /// and of the other instances of its category (negatives); print the inlier distributions and the
-    /// accept/reject counts they give (`agent::calibrate`).
-    IinKeypoints {
+    /// IIN matcher thresholds: match each episode's goal image against views of the goal instance (positives)
+    /// and of the other instances of its category (negatives, labelled by look-alike kind); print the inlier
+    /// distributions, the AUCs and the accept/reject counts they give (`agent::calibrate`).
+    IinMatcher {
+        /// The matcher to calibrate (default: the profile's `agent.goal.matcher.kind`).
+        #[arg(long)]
+        matcher: Option<agent::config::MatcherKind>,
         #[arg(long, default_value = "episodes/iin/val")]
         episodes: PathBuf,
         #[arg(long, default_value = "scenes")]
@@ -269,6 +272,9 @@ enum CalibrateCmd {
         json: Option<PathBuf>,
         #[arg(long, default_value = "auto")]
         backend: Backend,
+        /// Threads scoring pairs (each loads its own matcher).
+        #[arg(short = 'j', long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
+        jobs: usize,
     },
 }
 
@@ -446,8 +452,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Eval(a) => eval_cmd::eval(a)?,
         Cmd::Ablate(a) => ablate_cmd::ablate(a)?,
-        Cmd::Calibrate { cmd: CalibrateCmd::IinKeypoints { episodes, scenes, profile, views, max_fpr, max_fnr, json, backend } } => {
-            bench_cmd::calibrate_iin(&episodes, &scenes, &profile, views, max_fpr, max_fnr, json.as_deref(), backend)?
+        Cmd::Calibrate { cmd: CalibrateCmd::IinMatcher { matcher, episodes, scenes, profile, views, max_fpr, max_fnr, json, backend, jobs } } => {
+            bench_cmd::calibrate_iin(&episodes, &scenes, &profile, matcher, views, max_fpr, max_fnr, json.as_deref(), backend, jobs)?
         }
         Cmd::Merge { runs, out, partial } => eval_cmd::merge_cmd(&runs, &out, partial)?,
         Cmd::Submit { cmd: SubmitCmd::Slurm(a) } => cluster::submit_slurm(&a)?,

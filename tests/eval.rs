@@ -433,17 +433,19 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown experiment"));
 }
 
-/// `agent::calibrate` on generated IIN episodes in the bundled flat (three chairs): the goal chair's views are
-/// positives, the other chairs' views negatives, and the thresholds come out ordered.
+/// `agent::calibrate` on generated IIN episodes in the bundled flat (three chairs), with each matcher: the goal
+/// chair's views are positives, the other chairs' views negatives (labelled by look-alike kind), and the
+/// thresholds come out ordered. The keypoint matcher at 2 views an instance; DISK + LightGlue at 1 (seconds a
+/// view on a CPU).
 #[test]
-fn iin_keypoint_calibration_on_generated_episodes() {
+fn iin_matcher_calibration_on_generated_episodes() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("iin/val");
     let scenes = [SceneEntry { path: Path::new(ROOT).join("scenes/synthetic_flat/synthetic_flat.obj"), scene_id: "synthetic_flat/synthetic_flat.obj".into() }];
     let opts = GenerateOptions { task: TaskKind::Iin, per_scene: 3, seed: 5, categories: vec!["chair".into()], ..Default::default() };
     let ds = generate(&scenes, &opts, Backend::Auto, None, &|_| {}).unwrap();
     ds.save(&out).unwrap();
-    // `mcnav calibrate iin-keypoints`: the harness labels the pairs from ground truth, the agent's matcher only
+    // `mcnav calibrate iin-matcher`: the harness labels the pairs from ground truth, the agent's matcher only
     // scores them. A profile file at 320×240 keeps the test short.
     let text = std::fs::read_to_string(Path::new(ROOT).join("bench/profiles/mcnav-iin.toml"))
         .unwrap()
@@ -451,26 +453,35 @@ fn iin_keypoint_calibration_on_generated_episodes() {
         .replace("height = 480", "height = 240");
     let profile = tmp.path().join("iin-small.toml");
     std::fs::write(&profile, text).unwrap();
-    let json = tmp.path().join("calibration.json");
-    let args = [
-        "calibrate",
-        "iin-keypoints",
-        "--episodes",
-        out.to_str().unwrap(),
-        "--scenes",
-        "scenes",
-        "--profile",
-        profile.to_str().unwrap(),
-        "--views",
-        "2",
-        "--json",
-        json.to_str().unwrap(),
-    ];
-    let o = mcnav(&args);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let c: agent::calibrate::Calibration = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert!(c.positives > 0 && c.negatives > 0, "{} positives, {} negatives", c.positives, c.negatives);
-    assert!(c.pairs.iter().all(|p| p.positive == (p.view_instance == p.goal_instance)));
-    assert!(c.pairs.iter().all(|p| (0.5..=3.0).contains(&p.distance_m) && p.coverage >= 0.01 && p.inliers <= p.matches));
-    assert!(c.reject_inliers <= c.accept_inliers && c.fpr_at_accept <= 0.05 && (0.0..=1.0).contains(&c.auc));
+    for (matcher, views) in [("keypoints", "2"), ("lightglue", "1")] {
+        let json = tmp.path().join(format!("calibration-{matcher}.json"));
+        let args = [
+            "calibrate",
+            "iin-matcher",
+            "--matcher",
+            matcher,
+            "--episodes",
+            out.to_str().unwrap(),
+            "--scenes",
+            "scenes",
+            "--profile",
+            profile.to_str().unwrap(),
+            "--views",
+            views,
+            "-j",
+            "2",
+            "--json",
+            json.to_str().unwrap(),
+        ];
+        let o = mcnav(&args);
+        assert!(o.status.success(), "{matcher}: {}", String::from_utf8_lossy(&o.stderr));
+        let c: agent::calibrate::Calibration = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert!(c.matcher.starts_with(matcher), "{}", c.matcher);
+        assert!(c.positives > 0 && c.negatives > 0, "{matcher}: {} positives, {} negatives", c.positives, c.negatives);
+        assert!(c.pairs.iter().all(|p| p.positive == (p.view_instance == p.goal_instance) && p.positive == (p.kind == "same_instance")));
+        // The synthetic flat records colours but no furniture models: its look-alikes are of unknown kind.
+        assert!(c.pairs.iter().filter(|p| !p.positive).all(|p| p.kind == "unknown"), "{:?}", c.negatives_by_kind);
+        assert!(c.pairs.iter().all(|p| (0.5..=3.0).contains(&p.distance_m) && p.coverage >= 0.01 && p.inliers <= p.matches && p.inliers_all <= p.matches_all));
+        assert!(c.reject_inliers <= c.accept_inliers && c.fpr_at_accept <= 0.05 && (0.0..=1.0).contains(&c.auc));
+    }
 }

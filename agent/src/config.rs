@@ -305,7 +305,8 @@ pub struct GoalConfig {
     pub max_candidate_distance_m: f32,
     /// Steps a candidate may stay unreachable before it is blacklisted.
     pub unreachable_patience_steps: u32,
-    pub keypoints: KeypointConfig,
+    /// IIN instance matcher (goal image vs view).
+    pub matcher: MatcherConfig,
 }
 
 impl Default for GoalConfig {
@@ -317,7 +318,135 @@ impl Default for GoalConfig {
             merge_distance_m: 1.0,
             max_candidate_distance_m: 5.0,
             unreachable_patience_steps: 30,
-            keypoints: KeypointConfig::default(),
+            matcher: MatcherConfig::default(),
+        }
+    }
+}
+
+/// Which instance matcher verifies IIN candidates (`agent.goal.matcher.kind`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MatcherKind {
+    /// DISK keypoints + LightGlue matches + fundamental-matrix RANSAC (the paper's and UniGoal's matcher).
+    #[default]
+    Lightglue,
+    /// FAST + BRIEF + affine RANSAC (cheap; kept for comparison).
+    Keypoints,
+}
+
+impl MatcherKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MatcherKind::Lightglue => "lightglue",
+            MatcherKind::Keypoints => "keypoints",
+        }
+    }
+}
+
+impl std::str::FromStr for MatcherKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "lightglue" => Ok(MatcherKind::Lightglue),
+            "keypoints" => Ok(MatcherKind::Keypoints),
+            _ => Err(format!("unknown matcher '{s}' (expected lightglue or keypoints)")),
+        }
+    }
+}
+
+/// The IIN instance matcher: its kind and each kind's settings and thresholds (`agent.goal.matcher`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatcherConfig {
+    pub kind: MatcherKind,
+    pub keypoints: KeypointConfig,
+    pub lightglue: LightGlueConfig,
+}
+
+/// The thresholds the policy applies to a matcher's inlier counts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MatchThresholds {
+    pub accept_inliers: usize,
+    pub reject_inliers: usize,
+    pub verify_distance_m: f32,
+    /// Close views below `reject_inliers` that reject a candidate.
+    pub reject_after_views: u32,
+}
+
+impl MatcherConfig {
+    /// The active matcher's thresholds.
+    pub fn thresholds(&self) -> MatchThresholds {
+        match self.kind {
+            MatcherKind::Keypoints => {
+                let k = &self.keypoints;
+                MatchThresholds {
+                    accept_inliers: k.accept_inliers,
+                    reject_inliers: k.reject_inliers,
+                    verify_distance_m: k.verify_distance_m,
+                    reject_after_views: 3,
+                }
+            }
+            MatcherKind::Lightglue => {
+                let l = &self.lightglue;
+                MatchThresholds {
+                    accept_inliers: l.accept_inliers,
+                    reject_inliers: l.reject_inliers,
+                    verify_distance_m: l.verify_distance_m,
+                    reject_after_views: l.max_views_per_candidate,
+                }
+            }
+        }
+    }
+}
+
+/// DISK + LightGlue (`agent/models/lightglue/`, `perception::lightglue`). DISK costs seconds per image on a
+/// CPU, so a view is matched only when a goal-category detection's candidate is within `verify_distance_m`,
+/// from a pose `min_view_change_m` / `min_view_change_deg` away from the candidate's earlier verified views,
+/// and at most `max_views_per_candidate` times; the goal image's features are computed once per episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LightGlueConfig {
+    /// ONNX files; `None`: the vendored models compiled into the binary.
+    pub disk_model: Option<PathBuf>,
+    pub lightglue_model: Option<PathBuf>,
+    /// DISK keypoints per image given to LightGlue (strongest first; the reference uses 512).
+    pub max_keypoints: usize,
+    /// Matches below this probability are dropped (the model already drops those ≤ 0.1).
+    pub min_match_score: f32,
+    /// Epipolar distance (px) of a fundamental-matrix inlier (the reference: 1 px).
+    pub ransac_tolerance_px: f32,
+    /// Evidence = fundamental-matrix inliers of the matches inside the detection box (grown by 16 px) +
+    /// `colour_weight` × the colour similarity (0–1) of the goal image's centre and the box's core: one furniture
+    /// model in another colour matches as well as the goal instance, so geometry alone cannot reject it.
+    pub colour_weight: f32,
+    /// Evidence that accepts the candidate.
+    pub accept_inliers: usize,
+    /// Evidence below this over `max_views_per_candidate` close views rejects it.
+    pub reject_inliers: usize,
+    /// Distance (m) within which a candidate is matched.
+    pub verify_distance_m: f32,
+    pub max_views_per_candidate: u32,
+    pub min_view_change_m: f32,
+    pub min_view_change_deg: f32,
+}
+
+impl Default for LightGlueConfig {
+    fn default() -> Self {
+        LightGlueConfig {
+            disk_model: None,
+            lightglue_model: None,
+            max_keypoints: 512,
+            min_match_score: 0.1,
+            ransac_tolerance_px: 1.0,
+            colour_weight: 100.0,
+            // `mcnav calibrate iin-matcher --matcher lightglue --views 3` on the bundled IIN episodes
+            // (agent/README.md): accept at 5 % FPR per view, reject below what 80 % of positive views reach.
+            accept_inliers: 83,
+            reject_inliers: 59,
+            verify_distance_m: 3.0,
+            max_views_per_candidate: 3,
+            min_view_change_m: 0.5,
+            min_view_change_deg: 25.0,
         }
     }
 }
@@ -471,14 +600,33 @@ impl AgentConfig {
         }
         pos("goal.merge_distance_m", g.merge_distance_m, 100.0)?;
         pos("goal.max_candidate_distance_m", g.max_candidate_distance_m, 1000.0)?;
-        let k = &g.keypoints;
+        let k = &g.matcher.keypoints;
         if k.max_keypoints < 8 || k.pyramid_levels == 0 || k.pyramid_levels > 8 {
-            return Err("goal.keypoints: need max_keypoints ≥ 8 and pyramid_levels in 1..=8".into());
+            return Err("goal.matcher.keypoints: need max_keypoints ≥ 8 and pyramid_levels in 1..=8".into());
         }
-        unit("goal.keypoints.ratio", k.ratio)?;
-        pos("goal.keypoints.ransac_tolerance", k.ransac_tolerance, 1.0)?;
+        unit("goal.matcher.keypoints.ratio", k.ratio)?;
+        pos("goal.matcher.keypoints.ransac_tolerance", k.ransac_tolerance, 1.0)?;
         if k.reject_inliers > k.accept_inliers {
-            return Err("goal.keypoints.reject_inliers must not exceed accept_inliers".into());
+            return Err("goal.matcher.keypoints.reject_inliers must not exceed accept_inliers".into());
+        }
+        let l = &g.matcher.lightglue;
+        if !(8..=2048).contains(&l.max_keypoints) {
+            return Err(format!("goal.matcher.lightglue.max_keypoints must be in 8..=2048 (DISK gives at most 2048), got {}", l.max_keypoints));
+        }
+        unit("goal.matcher.lightglue.min_match_score", l.min_match_score)?;
+        pos("goal.matcher.lightglue.ransac_tolerance_px", l.ransac_tolerance_px, 100.0)?;
+        pos("goal.matcher.lightglue.verify_distance_m", l.verify_distance_m, 100.0)?;
+        if !(0.0..=1000.0).contains(&l.colour_weight) {
+            return Err(format!("goal.matcher.lightglue.colour_weight must be in [0, 1000], got {}", l.colour_weight));
+        }
+        if l.reject_inliers > l.accept_inliers {
+            return Err("goal.matcher.lightglue.reject_inliers must not exceed accept_inliers".into());
+        }
+        if l.max_views_per_candidate == 0 {
+            return Err("goal.matcher.lightglue.max_views_per_candidate must be ≥ 1".into());
+        }
+        if !(l.min_view_change_m >= 0.0 && l.min_view_change_deg >= 0.0) {
+            return Err("goal.matcher.lightglue.min_view_change_m and min_view_change_deg must be ≥ 0".into());
         }
         pos("forward_step_m", self.forward_step_m, 10.0)?;
         pos("turn_deg", self.turn_deg, 180.0)?;

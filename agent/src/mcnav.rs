@@ -982,7 +982,7 @@ impl Agent for Mcnav {
         self.base.observe(obs)?;
         let dets = if self.base.detects_at(obs.step) {
             let p = self.base.perceive(obs, oracle, &self.extra_vocabulary)?;
-            self.base.add_detections(obs, &p);
+            self.base.add_detections(obs, &p)?;
             p.detections
         } else {
             Vec::new()

@@ -36,9 +36,10 @@
 //! `exploration_done`).
 
 use crate::config::AgentConfig;
+use crate::config::MatcherKind;
 use crate::mapping::frontier::Frontiers;
 use crate::mapping::SemanticMap;
-use crate::perception::keypoints::{self, Features, Gray};
+use crate::perception::matcher::{build_matcher, MatchFeatures, Matcher};
 use crate::perception::{build_detector, Detection, Detector};
 use crate::planning::{action_toward, wrap_angle, yaw_of, Planner};
 use api::Action;
@@ -87,6 +88,8 @@ struct Candidate {
     unreachable_steps: u32,
     facing_attempts: u32,
     seen_step: Option<u32>,
+    /// Where (and facing where) the matcher scored it from within the verify distance.
+    matched_views: Vec<(Vec2, f32)>,
     /// Revisited after exploration ended with every candidate rejected (IIN); not rejected by keypoints again.
     revisit: bool,
     /// Detections of other categories at this candidate (label votes against it).
@@ -129,7 +132,9 @@ pub struct McnavBase {
     detector: Box<dyn Detector>,
     task: Option<TaskKind>,
     category: String,
-    goal_features: Option<Features>,
+    goal_features: Option<MatchFeatures>,
+    /// The IIN instance matcher, loaded on the first IIN episode (LightGlue's models take a second).
+    matcher: Option<Box<dyn Matcher>>,
     candidates: Vec<Candidate>,
     ltg: Option<LongTermGoal>,
     /// Blacklisted frontier targets, and whether the cause may be the agent's own collision marks (`unreachable`,
@@ -186,6 +191,7 @@ impl McnavBase {
             task: None,
             category: String::new(),
             goal_features: None,
+            matcher: None,
             candidates: Vec::new(),
             ltg: None,
             blacklist: Vec::new(),
@@ -302,6 +308,7 @@ impl McnavBase {
                     best_score: det.score,
                     best_inliers: 0,
                     close_views: 0,
+                    matched_views: Vec::new(),
                     status: Status::Pending,
                     unreachable_steps: 0,
                     facing_attempts: 0,
@@ -315,10 +322,14 @@ impl McnavBase {
         let step = self.step;
         let c = &mut self.candidates[k];
         c.seen_step = Some(step);
+        let th = self.cfg.goal.matcher.thresholds();
         if let Some(inl) = inliers {
             c.best_inliers = c.best_inliers.max(inl);
-            if near <= self.cfg.goal.keypoints.verify_distance_m {
+            if near <= th.verify_distance_m {
                 c.close_views += 1;
+                if c.matched_views.len() < 16 {
+                    c.matched_views.push((agent, pose.yaw_rad));
+                }
             }
         }
         let cid = c.id;
@@ -332,12 +343,12 @@ impl McnavBase {
         }));
         // IIN verification.
         if self.task == Some(TaskKind::Iin) {
-            let (accept, reject) = (self.cfg.goal.keypoints.accept_inliers, self.cfg.goal.keypoints.reject_inliers);
+            let (accept, reject) = (th.accept_inliers, th.reject_inliers);
             let (status, inl, close) = (self.candidates[k].status, self.candidates[k].best_inliers, self.candidates[k].close_views);
             if status == Status::Pending && inl >= accept {
                 self.candidates[k].status = Status::Confirmed;
                 self.emit(json!({"event": "candidate_confirmed", "step": step, "candidate": cid, "inliers": inl}));
-            } else if status == Status::Pending && close >= 3 && inl < reject && !self.candidates[k].revisit {
+            } else if status == Status::Pending && close >= th.reject_after_views && inl < reject && !self.candidates[k].revisit {
                 self.reject(k, "keypoints_below_threshold", json!(inl));
             }
         }
@@ -397,7 +408,7 @@ impl McnavBase {
         let final_fallback = final_fallback || self.candidates[k].revisit;
         if d_near <= stop_d {
             let c = &self.candidates[k];
-            let kc = &self.cfg.goal.keypoints;
+            let kc = self.cfg.goal.matcher.thresholds();
             if !is_iin || c.status == Status::Confirmed || final_fallback {
                 let reason = if final_fallback && c.status != Status::Confirmed && is_iin { "best_candidate_after_exploration" } else { "goal_reached" };
                 return Some(self.stop(reason, json!({"candidate": cid, "distance_m": d_near, "detections": c.detections, "inliers": c.best_inliers})));
@@ -415,7 +426,7 @@ impl McnavBase {
             if a == Action::MoveForward || seen_now {
                 self.candidates[k].facing_attempts += 1;
             }
-            if self.candidates[k].facing_attempts > 3 || self.candidates[k].close_views >= 3 {
+            if self.candidates[k].facing_attempts > 3 || self.candidates[k].close_views >= kc.reject_after_views {
                 let inl = self.candidates[k].best_inliers;
                 self.reject(k, "keypoints_below_threshold_at_goal", json!(inl));
                 return None;
@@ -730,10 +741,7 @@ impl McnavBase {
         self.task = goal.task;
         self.category = category;
         self.goal_features = match (&goal.image, goal.task) {
-            (Some(img), Some(TaskKind::Iin)) if img.width > 0 && img.height > 0 => {
-                let g = Gray::from_rgb(&img.rgb, img.width as usize, img.height as usize);
-                Some(keypoints::extract(&g, &self.cfg.goal.keypoints))
-            }
+            (Some(img), Some(TaskKind::Iin)) if img.width > 0 && img.height > 0 => Some(self.matcher()?.extract(&img.rgb, img.width, img.height)?),
             _ => None,
         };
         self.candidates.clear();
@@ -752,10 +760,11 @@ impl McnavBase {
         self.timings.clear();
         self.frame_dets.clear();
         self.pursued = None;
-        let kp = self.goal_features.as_ref().map(|f| f.keypoints.len());
+        let kp = self.goal_features.as_ref().map(|f| f.len());
+        let matcher = self.goal_features.as_ref().map(|_| self.cfg.goal.matcher.kind.as_str());
         self.emit(json!({
             "event": "reset", "agent": self.name, "task": goal.task.map(|t| t.as_str()), "category": self.category,
-            "perception": self.cfg.perception.kind.as_str(), "goal_image_keypoints": kp,
+            "perception": self.cfg.perception.kind.as_str(), "matcher": matcher, "goal_image_keypoints": kp,
             "semantic_channels": self.map.categories,
         }));
         Ok(())
@@ -875,13 +884,13 @@ impl McnavBase {
 
     /// Stage 3: the base vocabulary's detections into the semantic map and the goal candidates (IIN: keypoint
     /// matching against the goal image).
-    pub fn add_detections(&mut self, obs: &Observation, p: &Perception) {
+    pub fn add_detections(&mut self, obs: &Observation, p: &Perception) -> Result<(), AgentError> {
         let pose = obs.pose;
         let base: std::collections::BTreeSet<String> = self.map.categories.iter().map(|c| crate::vlm::norm_name(c)).collect();
         let dets: Vec<&Detection> = p.detections.iter().filter(|d| base.contains(&crate::vlm::norm_name(&d.category))).collect();
         let mut match_ms = 0.0;
         {
-            let mut view_feats: Option<Features> = None;
+            let mut view_feats: Option<MatchFeatures> = None;
             for det in dets {
                 self.frame_dets.push((det.bbox, det.category.clone(), det.score, None));
                 let pts = self.map.integrate_detection(&det.mask, &det.category, obs.depth, obs.sensor, &pose, &self.cfg.map, 2);
@@ -898,22 +907,18 @@ impl McnavBase {
                     }
                     continue;
                 }
-                let inliers = match &self.goal_features {
-                    Some(gf) => {
+                let inliers = match self.goal_features.take() {
+                    Some(gf) if self.worth_matching(&pts, &pose) => {
                         let tm = Instant::now();
-                        if view_feats.is_none() {
-                            let g = Gray::from_rgb(obs.rgb, obs.width as usize, obs.height as usize);
-                            view_feats = Some(keypoints::extract(&g, &self.cfg.goal.keypoints));
-                        }
-                        let vf = view_feats.as_ref().unwrap();
-                        let pad = 16;
-                        let b = det.bbox;
-                        let region = [b[0].saturating_sub(pad), b[1].saturating_sub(pad), (b[2] + pad).min(obs.width), (b[3] + pad).min(obs.height)];
-                        let (_, inl) = keypoints::match_score(gf, vf, Some(region), &self.cfg.goal.keypoints);
+                        let scored = self.match_view(&gf, &mut view_feats, obs, det.bbox);
+                        self.goal_features = Some(gf);
                         match_ms += tm.elapsed().as_secs_f64() * 1e3;
-                        Some(inl)
+                        Some(scored?.evidence)
                     }
-                    None => None,
+                    gf => {
+                        self.goal_features = gf;
+                        None
+                    }
                 };
                 let k = self.add_goal_detection(det, &pts, &pose, inliers);
                 if let Some(last) = self.frame_dets.last_mut() {
@@ -924,6 +929,60 @@ impl McnavBase {
         if let Some(last) = self.timings.last_mut() {
             last.match_ms = match_ms;
         }
+        Ok(())
+    }
+
+    /// The IIN matcher, loaded on first use.
+    fn matcher(&mut self) -> Result<&mut Box<dyn Matcher>, AgentError> {
+        if self.matcher.is_none() {
+            self.matcher = Some(build_matcher(&self.cfg.goal.matcher)?);
+        }
+        Ok(self.matcher.as_mut().expect("just built"))
+    }
+
+    /// Whether the matcher scores a goal-category detection whose mapped points are `pts`: the keypoint matcher
+    /// always; DISK + LightGlue (seconds a view) only within `verify_distance_m` of a still pending candidate,
+    /// from a pose unlike its earlier matched views, at most `max_views_per_candidate` times.
+    fn worth_matching(&self, pts: &[Vec2], pose: &AgentPose) -> bool {
+        let m = &self.cfg.goal.matcher;
+        if m.kind == MatcherKind::Keypoints {
+            return true;
+        }
+        if pts.len() < 3 {
+            return false;
+        }
+        let l = &m.lightglue;
+        let agent = Vec2::new(pose.position.x, pose.position.z);
+        let centroid = pts.iter().copied().sum::<Vec2>() / pts.len() as f32;
+        let near = pts.iter().map(|p| (*p - agent).length()).fold(f32::INFINITY, f32::min);
+        if near > l.verify_distance_m {
+            return false;
+        }
+        let md = self.cfg.goal.merge_distance_m;
+        let Some(c) = self.candidates.iter().find(|c| (c.centroid - centroid).length() <= md) else { return true };
+        c.status == Status::Pending
+            && c.matched_views.len() < l.max_views_per_candidate as usize
+            && c.matched_views
+                .iter()
+                .all(|(p, yaw)| (*p - agent).length() >= l.min_view_change_m || angle_diff(*yaw, pose.yaw_rad).abs() >= l.min_view_change_deg.to_radians())
+    }
+
+    /// Score the detection box `bbox` (grown by 16 px) of this view against the goal image; the view's features
+    /// are extracted once per frame (`view_feats`).
+    fn match_view(
+        &mut self,
+        goal: &MatchFeatures,
+        view_feats: &mut Option<MatchFeatures>,
+        obs: &Observation,
+        bbox: [u32; 4],
+    ) -> Result<crate::perception::matcher::MatchScore, AgentError> {
+        let m = self.matcher()?;
+        if view_feats.is_none() {
+            *view_feats = Some(m.extract(obs.rgb, obs.width, obs.height)?);
+        }
+        let pad = crate::perception::matcher::BOX_PAD_PX;
+        let region = [bbox[0].saturating_sub(pad), bbox[1].saturating_sub(pad), (bbox[2] + pad).min(obs.width), (bbox[3] + pad).min(obs.height)];
+        m.score(goal, view_feats.as_ref().expect("just extracted"), region)
     }
 
     /// The full agent took another action than [`decide_action`](Self::decide_action) returned this step (a
@@ -970,7 +1029,7 @@ impl Agent for McnavBase {
         self.observe(obs)?;
         if self.detects_at(obs.step) {
             let p = self.perceive(obs, oracle, &[])?;
-            self.add_detections(obs, &p);
+            self.add_detections(obs, &p)?;
         }
         Ok(self.decide_action(obs))
     }

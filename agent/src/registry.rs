@@ -113,19 +113,36 @@ fn perception_name(p: &crate::config::PerceptionConfig) -> String {
     }
 }
 
+/// The IIN matcher for run records, with the weights it loads (used on IIN episodes only).
+fn matcher_name(m: &crate::config::MatcherConfig) -> String {
+    let file = |p: &Option<std::path::PathBuf>, name: &str| p.as_ref().map_or_else(|| format!("embedded {name}"), |p| p.display().to_string());
+    match m.kind {
+        crate::config::MatcherKind::Lightglue => {
+            let l = &m.lightglue;
+            format!(
+                "lightglue (DISK {} + LightGlue {}, {} keypoints)",
+                file(&l.disk_model, "disk-top2048.onnx"),
+                file(&l.lightglue_model, "disk-lightglue.onnx"),
+                l.max_keypoints
+            )
+        }
+        k => k.as_str().to_string(),
+    }
+}
+
 pub fn backends(name: &str, table: &toml::Table, body: BodyParams) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     m.insert("agent".to_string(), name.to_string());
     if name == "mcnav-base" {
         if let Ok(cfg) = agent_config(table, body) {
             m.insert("perception".to_string(), perception_name(&cfg.perception));
-            m.insert("matcher".to_string(), "keypoints".to_string());
+            m.insert("matcher".to_string(), matcher_name(&cfg.goal.matcher));
         }
     }
     if name == "mcnav" {
         if let Ok(cfg) = mcnav_config(table, body) {
             m.insert("perception".to_string(), perception_name(&cfg.base.perception));
-            m.insert("matcher".to_string(), "keypoints".to_string());
+            m.insert("matcher".to_string(), matcher_name(&cfg.base.goal.matcher));
         }
         if let Ok(v) = vlm_config(table) {
             m.insert("vlm".to_string(), v.describe());

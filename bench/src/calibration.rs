@@ -4,7 +4,8 @@
 //! - **negatives**: views of the *other* instances of the goal's category in the same scene (from navigable
 //!   points 1.2–2.3 m around them), the confusions a matcher has to reject,
 //!
-//! each with the instance's pixel box grown by 16 px (as a policy grows a detection box), at distances inside
+//! each negative labelled by [`look_alike_kind`] (another model, the same model in another colour, the same model
+//! and colour), each with the instance's pixel box grown by 16 px (as a policy grows a detection box), at distances inside
 //! 0.5–3 m. The harness labels the pairs; the matcher under test (`agent::calibrate`) only scores them, so no
 //! ground truth reaches the agent's code.
 
@@ -27,6 +28,8 @@ pub struct ViewPair<'a> {
     pub goal_instance: u32,
     pub view_instance: u32,
     pub positive: bool,
+    /// `same_instance`, or the look-alike's kind ([`look_alike_kind`]).
+    pub kind: &'static str,
     pub distance_m: f32,
     /// Share of the view's pixels on the instance.
     pub coverage: f32,
@@ -98,7 +101,7 @@ pub fn iin_view_pairs(
                 if got >= o.views_per_instance {
                     break;
                 }
-                if view_pair(&mut sim, &goal_image, &goal_inst, p, &key, goal.object_id, true, visit)? {
+                if view_pair(&mut sim, &goal_image, &goal_inst, p, &key, goal.object_id, "same_instance", visit)? {
                     count += 1;
                     got += 1;
                 }
@@ -113,13 +116,14 @@ pub fn iin_view_pairs(
                 .cloned()
                 .collect();
             for inst in &others {
+                let kind = look_alike_kind(&goal_inst, inst);
                 let ring = rings.get(&inst.id).cloned().unwrap_or_default();
                 let mut got = 0;
                 for p in spread(&ring, 4 * o.views_per_instance) {
                     if got >= o.views_per_instance {
                         break;
                     }
-                    if view_pair(&mut sim, &goal_image, inst, p, &key, goal.object_id, false, visit)? {
+                    if view_pair(&mut sim, &goal_image, inst, p, &key, goal.object_id, kind, visit)? {
                         count += 1;
                         got += 1;
                     }
@@ -131,6 +135,24 @@ pub fn iin_view_pairs(
     Ok(())
 }
 
+/// How a look-alike differs from the goal instance, from the scene's instance attributes (Sweet Home 3D homes
+/// record the furniture's `catalog_id` and `color`): `other_model`, `same_model_other_colour`,
+/// `same_model_same_colour`, or `unknown` when the scene records no model (HM3D).
+pub fn look_alike_kind(goal: &Instance, other: &Instance) -> &'static str {
+    let attr = |i: &Instance, k: &str| i.attributes.get(k).cloned();
+    match (attr(goal, "catalog_id"), attr(other, "catalog_id")) {
+        (Some(a), Some(b)) if a != b => "other_model",
+        (Some(_), Some(_)) => {
+            if attr(goal, "color") == attr(other, "color") {
+                "same_model_same_colour"
+            } else {
+                "same_model_other_colour"
+            }
+        }
+        _ => "unknown",
+    }
+}
+
 /// Render the agent's view from `p` facing `inst` and hand the pair to `visit` if the instance covers enough of it.
 #[allow(clippy::too_many_arguments)]
 fn view_pair(
@@ -140,7 +162,7 @@ fn view_pair(
     p: Vec3,
     key: &str,
     goal_id: u32,
-    positive: bool,
+    kind: &'static str,
     visit: &mut dyn FnMut(&ViewPair) -> Result<(), String>,
 ) -> Result<bool, String> {
     let c = inst.aabb.center();
@@ -167,7 +189,19 @@ fn view_pair(
     }
     let region = [x0.saturating_sub(PAD_PX), y0.saturating_sub(PAD_PX), (x1 + 1 + PAD_PX).min(w), (y1 + 1 + PAD_PX).min(h)];
     let view = RgbImage { width: w, height: h, rgb: f.rgb.clone() };
-    visit(&ViewPair { episode: key, goal_image, view: &view, region, goal_instance: goal_id, view_instance: inst.id, positive, distance_m: dist, coverage })?;
+    let positive = inst.id == goal_id;
+    visit(&ViewPair {
+        episode: key,
+        goal_image,
+        view: &view,
+        region,
+        goal_instance: goal_id,
+        view_instance: inst.id,
+        positive,
+        kind,
+        distance_m: dist,
+        coverage,
+    })?;
     Ok(true)
 }
 
@@ -178,4 +212,25 @@ fn spread(pts: &[Vec3], n: usize) -> Vec<Vec3> {
     }
     let step = pts.len() as f32 / n as f32;
     (0..n).map(|k| pts[(k as f32 * step) as usize]).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On a bundled Sweet Home 3D home: its dining chairs are one model in one colour, its bedroom chairs the
+    /// same model in orange, and its armchair another model.
+    #[test]
+    fn look_alikes_are_labelled_from_the_home_s_models_and_colours() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/2BedroomApartment/2BedroomApartment.semantic.json");
+        let sem: sim::scene::SemanticScene = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        let by_id = |id: u32| sem.instances.iter().find(|i| i.id == id).unwrap().clone();
+        let (dining, other_dining, orange, armchair) = (by_id(2), by_id(12), by_id(26), by_id(6));
+        assert_eq!(look_alike_kind(&dining, &other_dining), "same_model_same_colour");
+        assert_eq!(look_alike_kind(&dining, &orange), "same_model_other_colour");
+        assert_eq!(look_alike_kind(&dining, &armchair), "other_model");
+        let mut bare = armchair.clone();
+        bare.attributes.clear();
+        assert_eq!(look_alike_kind(&dining, &bare), "unknown");
+    }
 }

@@ -1,8 +1,13 @@
 //! Object detection behind one [`Detector`] trait, with two backends: [`oracle::OracleDetector`] (the
 //! runner's oracle view of the observation degraded by a seeded noise model) and [`nanodet::NanodetDetector`] (a real COCO
-//! detector run with tract-onnx); and IIN goal matching by keypoints ([`keypoints`]).
+//! detector run with tract-onnx); and IIN instance matching behind one [`matcher::Matcher`] trait (DISK +
+//! LightGlue, [`lightglue`], or keypoints, [`keypoints`]).
 
+pub mod colour;
+pub mod epipolar;
 pub mod keypoints;
+pub mod lightglue;
+pub mod matcher;
 pub mod nanodet;
 pub mod oracle;
 

@@ -2,7 +2,7 @@
 //! ([`crate::testing::TestWorld`]), and detector tests on single rendered frames.
 
 use super::*;
-use crate::config::{AgentConfig, PerceptionKind};
+use crate::config::{AgentConfig, MatcherKind, PerceptionKind};
 use crate::perception::nanodet::NanodetDetector;
 use crate::testing::TestWorld;
 use glam::Vec3;
@@ -190,28 +190,51 @@ fn objectnav_in_the_bundled_flat() {
 /// Instance-image nav in the bundled flat: the goal is the bedroom chair (instance 9), shown by a render from
 /// 1.6 m in front of it; two other chairs stand in the living room, where the agent starts. Prints the keypoint
 /// inliers of every chair detection (the calibration data for `KeypointConfig`).
+/// IIN in the bundled flat with each matcher: the goal image's features are extracted once (the reset event
+/// records the matcher and their count), and DISK + LightGlue (seconds a view) scores only views within
+/// `verify_distance_m` of a candidate, at most `max_views_per_candidate` per candidate, where the keypoint
+/// matcher scores every goal-category detection.
 #[test]
-fn iin_in_the_bundled_flat_prints_match_scores() {
+fn iin_in_the_bundled_flat_with_each_matcher() {
     let mut w = TestWorld::new(sim::scene::load(flat_path()).unwrap(), 320, 240);
     // Goal camera: 1.6 m in +z of chair 9's centre at the sensor's height, facing it (−Z).
     let eye = Vec3::new(6.22, 0.88, 0.73 + 1.6);
-    let mut results = Vec::new();
-    for (k, start) in [Vec3::new(2.5, 0.0, 3.5), Vec3::new(3.5, 0.0, 4.0)].into_iter().enumerate() {
+    let start = Vec3::new(2.5, 0.0, 3.5);
+    for kind in [MatcherKind::Keypoints, MatcherKind::Lightglue] {
+        let mut cfg = AgentConfig::default();
+        cfg.goal.matcher.kind = kind;
         let ep = w.episode(TaskKind::Iin, start, 1.0, "chair", Some(9), Some((eye, 0.0)));
-        let (rec, _) = w.run(McnavBase::new(AgentConfig::default()).unwrap(), &ep, TaskKind::Iin, 500, k as u64);
-        let actions = actions_of(&rec);
-        let end = w.world.sim.state.position;
-        let goal_inst = w.world.sim.scene.semantics.instance(9).unwrap().aabb;
-        let dist = aabb_distance_2d(&goal_inst, end);
+        let (rec, _) = w.run(McnavBase::new(cfg.clone()).unwrap(), &ep, TaskKind::Iin, 500, 0);
         let events = rec.events.clone();
-        for e in events.iter().filter(|e| e["event"] == "goal_detection" || e["event"].as_str().unwrap_or("").starts_with("candidate")) {
-            eprintln!("  {e}");
+        let reset = events.iter().find(|e| e["event"] == "reset").expect("a reset event");
+        assert_eq!(reset["matcher"], kind.as_str(), "{reset}");
+        assert!(reset["goal_image_keypoints"].as_u64().unwrap_or(0) > 20, "{reset}");
+        let dets: Vec<&serde_json::Value> = events.iter().filter(|e| e["event"] == "goal_detection").collect();
+        let scored: Vec<&&serde_json::Value> = dets.iter().filter(|e| !e["inliers"].is_null()).collect();
+        let end = w.world.sim.state.position;
+        let dist = aabb_distance_2d(&w.world.sim.scene.semantics.instance(9).unwrap().aabb, end);
+        eprintln!(
+            "IIN flat, {}: {} steps, {} goal detections, {} scored, {dist:.2} m from the goal chair",
+            kind.as_str(),
+            rec.actions.len(),
+            dets.len(),
+            scored.len()
+        );
+        assert!(!dets.is_empty(), "{}: the goal chair's category was never detected", kind.as_str());
+        match kind {
+            MatcherKind::Keypoints => assert_eq!(scored.len(), dets.len(), "the keypoint matcher scores every goal-category detection"),
+            MatcherKind::Lightglue => {
+                let l = &cfg.goal.matcher.lightglue;
+                assert!(scored.iter().all(|e| e["distance_m"].as_f64().unwrap() <= l.verify_distance_m as f64 + 1e-6));
+                let mut per: std::collections::BTreeMap<u64, u32> = Default::default();
+                for e in &scored {
+                    *per.entry(e["candidate"].as_u64().unwrap()).or_default() += 1;
+                }
+                assert!(per.values().all(|&n| n <= l.max_views_per_candidate), "views per candidate {per:?}");
+                assert!(scored.len() < dets.len(), "{} of {} detections scored", scored.len(), dets.len());
+            }
         }
-        let stop = events.iter().find(|e| e["event"] == "stop").cloned();
-        eprintln!("IIN from {start}: {} steps, {dist:.2} m from the goal chair; stop {stop:?}", actions.len());
-        results.push(dist < 1.0 && actions.last() == Some(&Action::Stop));
     }
-    eprintln!("IIN flat: {results:?}");
 }
 
 fn home_path() -> std::path::PathBuf {
