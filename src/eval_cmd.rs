@@ -159,12 +159,13 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
         let r = p.record;
         let vlm = vlm_stats().map(|s| format!(" | {}", s.progress_line())).unwrap_or_default();
         eprintln!(
-            "[{}/{}] SR {:.3} SPL {:.3} ETA {:.0}s | {} {:?} steps {} d={}{vlm}",
+            "[{}/{}] SR {:.3} SPL {:.3} ETA {:.0}s {:.1} steps/s | {} {:?} steps {} d={}{vlm}",
             p.done,
             p.total,
             p.success_rate,
             p.spl,
             p.eta_s,
+            p.steps_per_s,
             r.key,
             r.outcome,
             r.num_steps,

@@ -76,6 +76,28 @@ fn shortest_path_is_near_perfect_and_threads_do_not_change_results() {
     }
     let cfg = std::fs::read_to_string(o1.join("config.toml")).unwrap();
     assert!(cfg.contains("follower = true"), "the privileged follower is recorded:\n{cfg}");
+    // The invocation's throughput: its steps, steps/s, and a time split whose shares add up to one.
+    let t = &s["throughput"];
+    let steps: u64 = std::fs::read_to_string(o1.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["num_steps"].as_u64().unwrap())
+        .sum();
+    assert_eq!(t["steps"].as_u64(), Some(steps), "{t}");
+    assert_eq!(t["episodes"], 6);
+    assert!(t["steps_per_s"].as_f64().unwrap() > 0.0 && t["wall_s"].as_f64().unwrap() > 0.0, "{t}");
+    let shares: f64 = t["split_share"].as_object().unwrap().values().map(|v| v.as_f64().unwrap()).sum();
+    assert!((shares - 1.0).abs() < 1e-6, "{t}");
+    for stage in ["render", "physics", "agent", "scene_load"] {
+        assert!(t["split_s"][stage].as_f64().is_some(), "no {stage} in {t}");
+    }
+    let md = std::fs::read_to_string(o1.join("summary.md")).unwrap();
+    assert!(md.contains("Throughput (this invocation): ") && md.contains("steps/s"), "{md}");
+    // A rerun with nothing left to run times nothing.
+    let out = mcnav(&eval_args(&ds, o1.to_str().unwrap(), "shortest-path", &["-j", "1"]));
+    assert!(out.status.success());
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(o1.join("summary.json")).unwrap()).unwrap();
+    assert!(s.get("throughput").is_none(), "{s}");
 }
 
 #[test]
@@ -90,7 +112,13 @@ fn shards_merge_to_the_unsharded_run() {
     let m = mcnav(&["merge", &s0, &s1, "--out", &merged]);
     assert!(m.status.success(), "{}", String::from_utf8_lossy(&m.stderr));
     assert_eq!(std::fs::read(Path::new(&all).join("episodes.jsonl")).unwrap(), std::fs::read(Path::new(&merged).join("episodes.jsonl")).unwrap());
-    assert_eq!(std::fs::read(Path::new(&all).join("summary.json")).unwrap(), std::fs::read(Path::new(&merged).join("summary.json")).unwrap());
+    // The same summary, but for the unsharded invocation's own throughput (a merge runs no episode).
+    let results = |dir: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(Path::new(dir).join("summary.json")).unwrap()).unwrap();
+        assert_eq!(v.as_object_mut().unwrap().remove("throughput").is_some(), dir == all, "{dir}");
+        v
+    };
+    assert_eq!(results(&all), results(&merged));
     // Mismatched configs are refused.
     let other = p("other");
     assert!(mcnav(&eval_args(&ds, &other, "forward", &["--limit", "2"])).status.success());

@@ -267,6 +267,8 @@ pub struct Mcnav {
     cfg: McnavConfig,
     base: McnavBase,
     vlm: Arc<dyn Vlm>,
+    /// The same backend, timed (the `vlm` stage of the run's time split).
+    vlm_timer: Arc<crate::vlm::TimedVlm>,
     /// The detector's extra vocabulary this episode (C_cog when `cmap` is on).
     extra_vocabulary: Vec<String>,
     /// Whether the VLM is the oracle (it then gets each image's oracle view, when the run grants it).
@@ -316,11 +318,14 @@ impl Mcnav {
         let mut base = McnavBase::with_detector(cfg.base.clone(), detector);
         base.set_name("mcnav");
         let vlm_is_oracle = vlm.info().backend == "oracle";
+        let vlm_timer = crate::vlm::TimedVlm::new(vlm);
+        let vlm: Arc<dyn Vlm> = vlm_timer.clone();
         Mcnav {
             cogmap: CognitiveMap::new(&cfg.memory),
             blacklist: Blacklist::new(cfg.bl_fail_limit, cfg.bl_lift_margin),
             base,
             vlm,
+            vlm_timer,
             extra_vocabulary: Vec::new(),
             vlm_is_oracle,
             frame_oracle: None,
@@ -1018,6 +1023,12 @@ impl Agent for Mcnav {
 
     fn drain_events(&mut self) -> Vec<Value> {
         std::mem::take(&mut self.events)
+    }
+
+    fn drain_stage_seconds(&mut self) -> Vec<(&'static str, f64)> {
+        let mut v = self.base.drain_stage_seconds();
+        v.push(("vlm", self.vlm_timer.take_seconds()));
+        v
     }
 }
 

@@ -135,6 +135,8 @@ pub struct McnavBase {
     goal_features: Option<MatchFeatures>,
     /// The IIN instance matcher, loaded on the first IIN episode (LightGlue's models take a second).
     matcher: Option<Box<dyn Matcher>>,
+    /// Seconds in the detector and the matcher since the last [`Agent::drain_stage_seconds`].
+    perception_s: f64,
     candidates: Vec<Candidate>,
     ltg: Option<LongTermGoal>,
     /// Blacklisted frontier targets, and whether the cause may be the agent's own collision marks (`unreachable`,
@@ -192,6 +194,7 @@ impl McnavBase {
             category: String::new(),
             goal_features: None,
             matcher: None,
+            perception_s: 0.0,
             candidates: Vec::new(),
             ltg: None,
             blacklist: Vec::new(),
@@ -740,10 +743,12 @@ impl McnavBase {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.task = goal.task;
         self.category = category;
+        let t = Instant::now();
         self.goal_features = match (&goal.image, goal.task) {
             (Some(img), Some(TaskKind::Iin)) if img.width > 0 && img.height > 0 => Some(self.matcher()?.extract(&img.rgb, img.width, img.height)?),
             _ => None,
         };
+        self.perception_s += t.elapsed().as_secs_f64();
         self.candidates.clear();
         self.ltg = None;
         self.blacklist.clear();
@@ -876,6 +881,7 @@ impl McnavBase {
         }
         let oracle = oracle.filter(|_| self.detector.needs_oracle());
         let detections = self.detector.detect(obs, oracle, &vocab)?;
+        self.perception_s += t.elapsed().as_secs_f64();
         if let Some(last) = self.timings.last_mut() {
             last.detect_ms = t.elapsed().as_secs_f64() * 1e3;
         }
@@ -926,6 +932,7 @@ impl McnavBase {
                 }
             }
         }
+        self.perception_s += match_ms * 1e-3;
         if let Some(last) = self.timings.last_mut() {
             last.match_ms = match_ms;
         }
@@ -1036,6 +1043,11 @@ impl Agent for McnavBase {
 
     fn drain_events(&mut self) -> Vec<Value> {
         std::mem::take(&mut self.events)
+    }
+
+    /// `perception`: the detector and the IIN matcher (the goal image's features, at reset, included).
+    fn drain_stage_seconds(&mut self) -> Vec<(&'static str, f64)> {
+        vec![("perception", std::mem::take(&mut self.perception_s))]
     }
 
     fn debug_views(&self) -> Option<&dyn DebugViews> {

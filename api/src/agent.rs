@@ -32,6 +32,11 @@ pub trait Agent: Send {
     fn act(&mut self, obs: &Observation, oracle: Option<&OracleView>) -> Result<Action, AgentError>;
     /// Decisions and diagnostics since the last call (strategy chosen, VLM scores, …), appended to the episode
     /// record in order.
+    /// Seconds spent in named stages of `reset`/`act` since the last call (e.g. `perception`, `vlm`), for the run's
+    /// time split; the runner counts the rest of `act` as `agent`. Default: none.
+    fn drain_stage_seconds(&mut self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
     fn drain_events(&mut self) -> Vec<serde_json::Value> {
         Vec::new()
     }

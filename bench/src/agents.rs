@@ -51,6 +51,12 @@ impl EvalAgent {
             EvalAgent::ShortestPath => Ok(()),
         }
     }
+    pub fn drain_stage_seconds(&mut self) -> Vec<(&'static str, f64)> {
+        match self {
+            EvalAgent::Policy(a) => a.drain_stage_seconds(),
+            EvalAgent::ShortestPath => Vec::new(),
+        }
+    }
     pub fn drain_events(&mut self) -> Vec<serde_json::Value> {
         match self {
             EvalAgent::Policy(a) => a.drain_events(),

@@ -119,6 +119,8 @@ pub struct Progress<'a> {
     pub success_rate: f64,
     pub spl: f64,
     pub eta_s: f64,
+    /// Steps of this invocation's finished episodes per wall second so far (all workers).
+    pub steps_per_s: f64,
 }
 
 /// A per-episode frame sink the runner feeds (e.g. the `video` crate's recorder), finished with the record.
@@ -193,6 +195,8 @@ pub fn evaluate(
     let started = Instant::now();
     let fresh_done = AtomicUsize::new(0);
     let first_error: Mutex<Option<String>> = Mutex::new(None);
+    // This invocation's episodes: summed stage times, steps, and when the last one finished.
+    let timed = Mutex::new((crate::runner::StageTimes::default(), 0u64, 0usize, 0f64));
     let scenes_root = PathBuf::from(&cfg.scenes);
 
     std::thread::scope(|s| {
@@ -211,12 +215,14 @@ pub fn evaluate(
                         return;
                     }
                     let Some((scene_id, eps)) = queue.lock().unwrap().pop() else { return };
+                    let t_load = Instant::now();
                     let world = resolve_scene(&scenes_root, &scene_id).and_then(|p| {
                         let dataset = scene_dataset_for(&scenes_root, cfg.scene_dataset.as_deref(), eps[0].scene_dataset_config.as_deref())?;
                         let scene = sim::scene::load_with(&p, dataset.as_ref()).map_err(|e| e.to_string())?;
                         let sc = SimConfig { backend: opts.backend, navmesh_cache: opts.navmesh_cache.clone(), ..Default::default() };
                         SceneWorld::new(scene, &cfg.profile, sc)
                     });
+                    timed.lock().unwrap().0.add("scene_load", t_load.elapsed().as_secs_f64());
                     let (mut world, scene_error) = match world {
                         Ok(w) => (Some(w), String::new()),
                         Err(e) => {
@@ -232,9 +238,11 @@ pub fn evaluate(
                                 let text = ep.goal_key().and_then(|k| ds.text_goals.get(&k));
                                 let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed, interrupt };
                                 let mut sink = sinks.and_then(|f| f.open(w, &run, agent.name()));
-                                let Some(r) = run_episode_with(w, &mut agent, &run, sink.as_deref_mut().map(|s| s as &mut dyn FrameSink)) else { return };
+                                let Some(mut r) = run_episode_with(w, &mut agent, &run, sink.as_deref_mut().map(|s| s as &mut dyn FrameSink)) else { return };
                                 if let Some(s) = sink {
+                                    let t = Instant::now();
                                     s.finish(&r);
+                                    r.timing.add("video", t.elapsed().as_secs_f64());
                                 }
                                 r
                             }
@@ -250,13 +258,29 @@ pub fn evaluate(
                             }
                         }
                         let fd = fresh_done.fetch_add(1, Ordering::Relaxed) + 1;
+                        let steps_per_s = {
+                            let mut t = timed.lock().unwrap();
+                            t.0.merge(&rec.timing);
+                            t.1 += rec.num_steps as u64;
+                            t.2 += 1;
+                            t.3 = started.elapsed().as_secs_f64();
+                            t.1 as f64 / t.3.max(1e-9)
+                        };
                         let mut st = stats.lock().unwrap();
                         st.0 += 1;
                         st.1 .0 += rec.success as f64;
                         st.1 .1 += rec.spl as f64;
                         let left = total.saturating_sub(st.0);
                         let eta = started.elapsed().as_secs_f64() / fd as f64 * left as f64 / opts.jobs.max(1) as f64;
-                        on_progress(&Progress { done: st.0, total, record: &rec, success_rate: st.1 .0 / st.0 as f64, spl: st.1 .1 / st.0 as f64, eta_s: eta });
+                        on_progress(&Progress {
+                            done: st.0,
+                            total,
+                            record: &rec,
+                            success_rate: st.1 .0 / st.0 as f64,
+                            spl: st.1 .1 / st.0 as f64,
+                            eta_s: eta,
+                            steps_per_s,
+                        });
                     }
                 }
             });
@@ -272,6 +296,10 @@ pub fn evaluate(
     let mut s = summarize(cfg, &recs);
     s.missing_episodes = total.saturating_sub(recs.len());
     s.backend_stats = opts.backend_stats.as_ref().map(|f| f()).unwrap_or_default();
+    let (split, steps, eps, wall) = timed.into_inner().unwrap();
+    if eps > 0 {
+        s.throughput = Some(crate::summary::Throughput::new(wall, eps, steps, opts.jobs.max(1), &split));
+    }
     write_summary_file(dir, &s, &recs)?;
     Ok(s)
 }

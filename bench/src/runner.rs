@@ -14,6 +14,7 @@ use sim::simulator::{SimConfig, Simulator};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 /// Extra clearance of the privileged shortest-path follower's navmesh over the body radius, so its paths keep
 /// the collision cylinder off walls at corners.
@@ -36,7 +37,8 @@ pub enum Outcome {
     HarnessError,
 }
 
-/// One finished episode, as a line of `episodes.jsonl`. Deterministic for a config and seed (no timings).
+/// One finished episode, as a line of `episodes.jsonl`. Deterministic for a config and seed (its `timing` is not
+/// serialised).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     /// `<scene stem>:<episode_id>`: unique within a dataset; records are sorted by it.
@@ -82,6 +84,9 @@ pub struct EpisodeRecord {
     /// The agent's own account of a failure ([`api::Agent::agent_reason`]): its view, not the ground truth.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub agent_reason: Option<String>,
+    /// Where the episode's wall time went (not serialised).
+    #[serde(skip)]
+    pub timing: StageTimes,
 }
 
 impl EpisodeRecord {
@@ -113,7 +118,35 @@ impl EpisodeRecord {
             failure_mode: None,
             diagnosis: None,
             agent_reason: None,
+            timing: StageTimes::default(),
         }
+    }
+}
+
+/// Wall seconds an episode spent per stage: `reset`, `render` (observations), `physics` (body step and
+/// measures), `agent` (its `act`, minus the stages it reports itself: e.g. `perception`, `vlm`), `video` (the
+/// frame sink). Timing is not part of the record's JSON (same config and seed, same `episodes.jsonl`), and
+/// never makes two records unequal: wall time is not part of an episode's result.
+#[derive(Clone, Debug, Default)]
+pub struct StageTimes(pub BTreeMap<String, f64>);
+
+impl PartialEq for StageTimes {
+    fn eq(&self, _: &StageTimes) -> bool {
+        true
+    }
+}
+
+impl StageTimes {
+    pub fn add(&mut self, stage: &str, seconds: f64) {
+        *self.0.entry(stage.to_string()).or_default() += seconds;
+    }
+    pub fn merge(&mut self, other: &StageTimes) {
+        for (k, v) in &other.0 {
+            self.add(k, *v);
+        }
+    }
+    pub fn total(&self) -> f64 {
+        self.0.values().sum()
     }
 }
 
@@ -408,7 +441,15 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         instance_ids: &f.instance,
         visible: v,
     });
-    if let Err(e) = guarded(|| agent.reset(&goal, goal_oracle.as_ref())) {
+    let t_reset = Instant::now();
+    let reset = guarded(|| agent.reset(&goal, goal_oracle.as_ref()));
+    let mut reset_s = t_reset.elapsed().as_secs_f64();
+    for (stage, s) in agent.drain_stage_seconds() {
+        rec.timing.add(stage, s);
+        reset_s -= s;
+    }
+    rec.timing.add("reset", reset_s.max(0.0));
+    if let Err(e) = reset {
         rec.outcome = Outcome::AgentError;
         rec.error = Some(format!("reset: {e}"));
         return Some(rec);
@@ -423,8 +464,11 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         if run.interrupt.load(Ordering::Relaxed) {
             return None;
         }
-        let frame_obs = match world.sim.observe() {
-            Ok(f) => f.clone(),
+        let t_render = Instant::now();
+        let observed = world.sim.observe().cloned();
+        rec.timing.add("render", t_render.elapsed().as_secs_f64());
+        let frame_obs = match observed {
+            Ok(f) => f,
             Err(e) => {
                 rec.error = Some(format!("render: {e}"));
                 rec.outcome = Outcome::HarnessError;
@@ -445,6 +489,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
             pose: frame.pose(state.position, state.yaw_rad, state.pitch_rad),
             collided,
         };
+        let t_agent = Instant::now();
         let chosen = match agent {
             EvalAgent::ShortestPath => Ok(Follower {
                 field: &follower_field,
@@ -469,6 +514,12 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
                 guarded(|| a.act(&obs, view.as_ref()))
             }
         };
+        let mut agent_s = t_agent.elapsed().as_secs_f64();
+        for (stage, s) in agent.drain_stage_seconds() {
+            rec.timing.add(stage, s);
+            agent_s -= s;
+        }
+        rec.timing.add("agent", agent_s.max(0.0));
         let action = match chosen {
             Ok(a) => a,
             Err(e) => {
@@ -480,6 +531,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         rec.actions.push(char::from(b'0' + action.id()));
         let before = (m.state.num_steps, world.sim.state, dtg, collided, m.collisions(), m.state.path_length);
         let stop = action == Action::Stop;
+        let t_physics = Instant::now();
         collided = if stop { false } else { world.sim.step(action).collided };
         sighting.acted(collided);
         let p = world.sim.state.position;
@@ -487,8 +539,10 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
             dtg = field.distance(p);
         }
         m.update(p, dtg, stop, collided);
+        rec.timing.add("physics", t_physics.elapsed().as_secs_f64());
         let events = agent.drain_events();
         if let Some(s) = sink.as_deref_mut() {
+            let t_video = Instant::now();
             let (step, state, distance_to_goal, collided, collisions, path_length) = before;
             let (agent_map, agent_overlay) = agent.debug();
             s.frame(&StepFrame {
@@ -506,6 +560,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
                 agent_overlay,
                 outcome: None,
             });
+            rec.timing.add("video", t_video.elapsed().as_secs_f64());
         }
         rec.events.extend(events);
         if stop || m.state.num_steps >= profile.max_episode_steps {

@@ -90,6 +90,60 @@ pub struct Summary {
     /// invocation's calls only: a resumed run's figures cover the episodes it ran).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub backend_stats: BTreeMap<String, serde_json::Value>,
+    /// Wall time, steps/s and where the time went, for the invocation that wrote this summary (its episodes only:
+    /// a resumed run's earlier episodes were timed by the invocation that ran them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub throughput: Option<Throughput>,
+}
+
+/// [`Summary::throughput`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Throughput {
+    /// Wall seconds of the invocation's episodes (from the first start to the last finish), episodes and steps
+    /// it ran, worker threads.
+    pub wall_s: f64,
+    pub episodes: usize,
+    pub steps: u64,
+    pub jobs: usize,
+    /// `steps / wall_s`: all workers together.
+    pub steps_per_s: f64,
+    /// Seconds per stage summed over the workers ([`crate::runner::StageTimes`]: `render`, `physics`, `agent`,
+    /// the agent's own stages such as `perception` and `vlm`, `video`, `reset`; and `scene_load`: scene, navmesh
+    /// and renderer set-up), and each stage's share of their sum.
+    pub split_s: BTreeMap<String, f64>,
+    pub split_share: BTreeMap<String, f64>,
+}
+
+impl Throughput {
+    /// From the summed stage times of `episodes` episodes of `steps` steps run in `wall_s` on `jobs` workers.
+    pub fn new(wall_s: f64, episodes: usize, steps: u64, jobs: usize, split: &crate::runner::StageTimes) -> Throughput {
+        let total = split.total();
+        Throughput {
+            wall_s,
+            episodes,
+            steps,
+            jobs,
+            steps_per_s: if wall_s > 0.0 { steps as f64 / wall_s } else { 0.0 },
+            split_s: split.0.clone(),
+            split_share: split.0.iter().map(|(k, v)| (k.clone(), if total > 0.0 { v / total } else { 0.0 })).collect(),
+        }
+    }
+
+    /// One line for `summary.md` and the console.
+    pub fn line(&self) -> String {
+        let mut parts: Vec<(&String, &f64)> = self.split_share.iter().collect();
+        parts.sort_by(|a, b| b.1.total_cmp(a.1));
+        let split: Vec<String> = parts.iter().map(|(k, v)| format!("{k} {:.0} %", **v * 100.0)).collect();
+        format!(
+            "{} steps of {} episodes in {:.1} s on {} worker(s): {:.1} steps/s; time: {}",
+            self.steps,
+            self.episodes,
+            self.wall_s,
+            self.jobs,
+            self.steps_per_s,
+            split.join(", ")
+        )
+    }
 }
 
 pub fn aggregate<'a>(recs: impl Iterator<Item = &'a EpisodeRecord>) -> Aggregate {
@@ -157,6 +211,7 @@ pub fn summarize(cfg: &RunConfig, recs: &[EpisodeRecord]) -> Summary {
         renderers: cfg.renderers.clone(),
         missing_episodes: 0,
         backend_stats: BTreeMap::new(),
+        throughput: None,
     }
 }
 
@@ -234,14 +289,22 @@ pub fn summary_markdown(s: &Summary) -> String {
             md.push_str(&format!("\n{k} — {line} (this invocation)\n"));
         }
     }
+    if let Some(t) = &s.throughput {
+        md.push_str(&format!("\nThroughput (this invocation): {}\n", t.line()));
+    }
     md
 }
 
-/// Write summary.json and summary.md for these records, keeping the `backend_stats` an earlier summary.json in
-/// `dir` has (e.g. when `mcnav report` rewrites it).
+/// Write summary.json and summary.md for these records, keeping the `backend_stats` and `throughput` an earlier
+/// summary.json in `dir` has (e.g. when `mcnav report` rewrites it).
 pub fn write_summary(dir: &Path, cfg: &RunConfig, recs: &[EpisodeRecord]) -> Result<Summary, String> {
     let old = std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str::<Summary>(&t).ok());
-    write_summary_with(dir, cfg, recs, old.map(|s| s.backend_stats).unwrap_or_default())
+    let (stats, throughput) = old.map(|s| (s.backend_stats, s.throughput)).unwrap_or_default();
+    let mut s = summarize(cfg, recs);
+    s.backend_stats = stats;
+    s.throughput = throughput;
+    write_summary_file(dir, &s, recs)?;
+    Ok(s)
 }
 
 /// [`write_summary`] with these backend statistics.

@@ -230,6 +230,7 @@ mod tests {
             failure_mode: None,
             diagnosis: None,
             agent_reason: None,
+            timing: Default::default(),
             events: vec![],
         }
     }

@@ -235,6 +235,38 @@ pub trait VlmExt: Vlm {
 
 impl<T: Vlm + ?Sized> VlmExt for T {}
 
+/// A [`Vlm`] that adds up the wall time of its calls (an agent's `vlm` stage in the run's time split); one per
+/// agent, around the backend the agents share.
+pub struct TimedVlm {
+    inner: Arc<dyn Vlm>,
+    nanos: std::sync::atomic::AtomicU64,
+}
+
+impl TimedVlm {
+    pub fn new(inner: Arc<dyn Vlm>) -> Arc<TimedVlm> {
+        Arc::new(TimedVlm { inner, nanos: Default::default() })
+    }
+    /// Seconds spent in calls since the last take.
+    pub fn take_seconds(&self) -> f64 {
+        self.nanos.swap(0, std::sync::atomic::Ordering::Relaxed) as f64 * 1e-9
+    }
+}
+
+impl Vlm for TimedVlm {
+    fn info(&self) -> VlmInfo {
+        self.inner.info()
+    }
+    fn call(&self, req: Request<'_>, ctx: &CallContext) -> Result<Answer, VlmError> {
+        let t = std::time::Instant::now();
+        let r = self.inner.call(req, ctx);
+        self.nanos.fetch_add(t.elapsed().as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
+        r
+    }
+    fn stats(&self) -> StatsSnapshot {
+        self.inner.stats()
+    }
+}
+
 /// Which backend `--vlm` selects.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
