@@ -622,6 +622,11 @@ impl AgentConfig {
         if l.reject_inliers > l.accept_inliers {
             return Err("goal.matcher.lightglue.reject_inliers must not exceed accept_inliers".into());
         }
+        for (key, path) in [("disk_model", &l.disk_model), ("lightglue_model", &l.lightglue_model)] {
+            if let Some(p) = path.as_ref().filter(|p| !p.is_file()) {
+                return Err(format!("goal.matcher.lightglue.{key}: no file at {} (leave it unset for the bundled model)", p.display()));
+            }
+        }
         if l.max_views_per_candidate == 0 {
             return Err("goal.matcher.lightglue.max_views_per_candidate must be ≥ 1".into());
         }
@@ -643,6 +648,21 @@ impl AgentConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn matcher_settings_are_checked() {
+        let mut c = AgentConfig::default();
+        assert_eq!(c.goal.matcher.kind, MatcherKind::Lightglue, "LightGlue is the IIN default");
+        c.goal.matcher.lightglue.disk_model = Some(PathBuf::from("/nonexistent/disk.onnx"));
+        let e = c.validate().unwrap_err();
+        assert!(e.contains("goal.matcher.lightglue.disk_model") && e.contains("/nonexistent/disk.onnx"), "{e}");
+        let mut c = AgentConfig::default();
+        c.goal.matcher.lightglue.reject_inliers = c.goal.matcher.lightglue.accept_inliers + 1;
+        assert!(c.validate().unwrap_err().contains("reject_inliers"));
+        let t = AgentConfig::from_json(r#"{"goal": {"matcher": {"kind": "keypoints"}}}"#).unwrap().goal.matcher.thresholds();
+        assert_eq!((t.accept_inliers, t.reject_inliers, t.reject_after_views), (25, 12, 3));
+        assert!(AgentConfig::from_json(r#"{"goal": {"matcher": {"kind": "sift"}}}"#).is_err());
+    }
 
     #[test]
     fn defaults_validate_and_round_trip() {
