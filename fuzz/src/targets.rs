@@ -333,6 +333,15 @@ pub fn trim_furniture(xml: &str, keep: usize) -> String {
     out
 }
 
+/// The `Home.xml` entry of a (possibly damaged) `.sh3d` archive, at most 64 MiB of it; empty when it does not read.
+fn archived_home_xml(bytes: &[u8]) -> Vec<u8> {
+    let Ok(mut z) = zip::ZipArchive::new(std::io::Cursor::new(bytes)) else { return Vec::new() };
+    let Ok(f) = z.by_name("Home.xml") else { return Vec::new() };
+    let mut v = Vec::new();
+    let _ = f.take(64 << 20).read_to_end(&mut v);
+    v
+}
+
 /// The name of the first of several `<level …>` elements, when there are several.
 fn multi_level_first(xml: &str) -> Option<String> {
     let mut names = xml.split("<level ").skip(1).filter_map(|s| {
@@ -398,8 +407,10 @@ impl Target for HomeXml {
         out
     }
     fn exec(&mut self, path: &Path) -> Result<(), String> {
-        // A multi-level home is imported at its first level (as `--level` would); one level needs none.
-        let text = std::fs::read(path).unwrap_or_default();
+        // A multi-level home is imported at its first level (as `--level` would); one level needs none. An
+        // archive's levels are read from its Home.xml entry (when the archive still reads).
+        let bytes = std::fs::read(path).unwrap_or_default();
+        let text = if self.zipped { archived_home_xml(&bytes) } else { bytes };
         let level = multi_level_first(&String::from_utf8_lossy(&text));
         let opts = sim::authoring::sh3d::ImportOptions { open_doors: false, level, ..Default::default() };
         let imported = sim::authoring::sh3d::import(&path.to_string_lossy(), &opts).map_err(|e| e.to_string())?;

@@ -46,6 +46,9 @@ fn every_loader_survives_a_short_fuzz_pass() {
         assert!(t["accepted"].as_u64().unwrap() > t["seeds_accepted"].as_u64().unwrap(), "{name}: no mutant accepted");
         assert!(t["rejected"].as_u64().unwrap() > 0, "{name}: nothing refused");
         assert!(t["peak_rss_mib"].as_f64().unwrap() > 1.0, "{name}: peak RSS not measured");
+        // Multi-level homes are fuzzed at a level, zipped or not (their levels read from the archive's Home.xml).
+        let refusals = t["seed_refusals"].to_string();
+        assert!(!refusals.contains("multi-level"), "{name}: multi-level seeds refused: {refusals}");
     }
     assert_eq!(code, 0, "{text}");
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
