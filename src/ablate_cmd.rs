@@ -97,7 +97,16 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             format!("agent.tau_rev={}", toml::Value::Float(e.tau.0)),
             format!("agent.tau_ree={}", toml::Value::Float(e.tau.1)),
         ]);
-        let args = EvalArgs { run, agent: "mcnav".into(), out: a.out.join(dir), shard: None, quiet: true, video: video::VideoMode::None, scene_dataset: None };
+        let args = EvalArgs {
+            run,
+            agent: "mcnav".into(),
+            out: a.out.join(dir),
+            shard: None,
+            quiet: true,
+            no_diagnosis: false,
+            video: video::VideoMode::None,
+            scene_dataset: None,
+        };
         eprintln!(
             "== ablation {} (Table {} row {}): cmap={} gr={} mgr={} bl={} dc={} tau_rev={} tau_ree={} → {}",
             e.id,

@@ -89,7 +89,7 @@ pub fn bench_agent(b: AgentBench) -> Result<f64> {
         }
         let w = &mut world.as_mut().unwrap().1;
         let text = ep.goal_key().and_then(|k| ds.text_goals.get(&k));
-        let run = EpisodeRun { episode: ep, profile: &profile, text_goal: text, seed: episodes as u64, interrupt: &interrupt };
+        let run = EpisodeRun { episode: ep, profile: &profile, text_goal: text, seed: episodes as u64, interrupt: &interrupt, diagnose: true };
         run_episode(w, &mut agent, &run);
         episodes += 1;
     }

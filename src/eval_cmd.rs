@@ -66,6 +66,10 @@ pub struct EvalArgs {
     /// `hm3d_annotated_basis.scene_dataset_config.json`); an episode's `scene_dataset_config` overrides it.
     #[arg(long)]
     pub scene_dataset: Option<PathBuf>,
+    /// Do not diagnose failed episodes from ground truth (no `failure_mode`): the renderer then reads the
+    /// instance ids back only when an oracle or a video needs them. Recorded as `diagnosis = false`.
+    #[arg(long, default_value_t = false)]
+    pub no_diagnosis: bool,
 }
 
 /// Build agents by name: the harness agents, or the MCNav agents from the `agent` crate.
@@ -119,6 +123,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
         shard,
         renderers: Vec::new(),
         backends,
+        diagnosis: !a.no_diagnosis,
         profile: profile.clone(),
     };
     if let Some(p) = &a.scene_dataset {

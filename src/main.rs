@@ -3,6 +3,7 @@
 mod ablate_cmd;
 mod agents;
 mod bench_cmd;
+mod bench_sim;
 mod cli_util;
 mod cluster;
 mod eval_cmd;
@@ -11,11 +12,9 @@ mod video_cmd;
 mod vlm_cmd;
 
 use anyhow::{bail, Context, Result};
-use api::Action;
 use clap::{Parser, Subcommand};
 use cli_util::{finite_f32, parse_vec3, write_frame_pngs};
 use glam::Vec3;
-use rand::{Rng, SeedableRng};
 use sim::render::Backend;
 use sim::scene;
 use sim::sensor::SensorSpec;
@@ -300,6 +299,15 @@ enum BenchCmd {
         /// without either), or both (off then on, same walk).
         #[arg(long, default_value = "on", value_parser = ["on", "off", "both"])]
         cull: String,
+        /// Read the instance ids back each frame: on (as `eval` does when an oracle, a video or the failure
+        /// diagnosis needs them), off, or both (on then off, same walk).
+        #[arg(long, default_value = "on", value_parser = ["on", "off", "both"])]
+        ids: String,
+        /// Environments stepped together (each its own body and random walk, all in the one scene): N separate
+        /// simulators, each rendered in its own submission (the baseline), then one `BatchSimulator` that
+        /// renders all N in one submission; reports aggregate steps/s and per-environment step latency.
+        #[arg(long, default_value_t = 1)]
+        envs: usize,
         #[command(flatten)]
         render: RenderOpts,
     },
@@ -364,7 +372,7 @@ fn main() {
     }
 }
 
-fn load_scene(path: &std::path::Path) -> Result<scene::Scene> {
+pub(crate) fn load_scene(path: &std::path::Path) -> Result<scene::Scene> {
     let s = scene::load(path)?;
     for w in &s.warnings {
         eprintln!("warning: {}: {w}", path.display());
@@ -467,7 +475,10 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Profiles => eval_cmd::profiles(),
         Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
-        Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, cull, render } } => bench_sim(&scene, steps, seed, &cull, &render)?,
+        Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, cull, ids, envs, render } } => {
+            let cfg = render.sim_config()?;
+            bench_sim::run(&bench_sim::SimBench { scene: &scene, steps, seed, cull: &cull, ids: &ids, envs, backend: render.backend, config: cfg })?
+        }
         Cmd::Bench { cmd: BenchCmd::Fmm { grid, write_grid, write_field, runs, order, seed } } => {
             let g = match grid {
                 Some(p) => agent::bench::BenchGrid::read_pgm(&p).map_err(anyhow::Error::msg)?,
@@ -496,69 +507,5 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Vlm { cmd } => vlm_cmd::run(cmd)?,
     }
-    Ok(())
-}
-
-fn bench_sim(scene: &std::path::Path, steps: usize, seed: u64, cull: &str, render: &RenderOpts) -> Result<()> {
-    let s = load_scene(scene)?;
-    let tris = s.triangle_count();
-    let mut sim = Simulator::new(s, render.sim_config()?).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let start = {
-        let nm = sim.navmesh().map_err(|e| anyhow::anyhow!("{e}"))?;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        nm.random_point(&mut rng, nm.main_island()).context("scene has no navigable point")?
-    };
-    println!("scene: {} ({tris} triangles, {} draws before culling)", scene.display(), sim.renderer.draw_count());
-    println!("renderer: {}", sim.ctx.describe());
-    println!("sensor: {}x{} rgb+depth+instance", sim.config.sensor.width, sim.config.sensor.height);
-    let modes: &[bool] = match cull {
-        "off" => &[false],
-        "both" => &[false, true],
-        _ => &[true],
-    };
-    let mut rates = Vec::new();
-    for &on in modes {
-        sim.renderer.cull = on;
-        sim.renderer.front_to_back = on;
-        sim.set_state(start, 0.0);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        // Warm-up frame (shader JIT on llvmpipe) outside the timing.
-        sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
-        let (mut t_phys, mut t_render, mut t_count) = (0.0f64, 0.0f64, 0.0f64);
-        let (mut collisions, mut drawn_tris) = (0, 0usize);
-        let t0 = Instant::now();
-        for _ in 0..steps {
-            let a = match rng.random_range(0..10) {
-                0..=5 => Action::MoveForward,
-                6 | 7 => Action::TurnLeft,
-                _ => Action::TurnRight,
-            };
-            let t = Instant::now();
-            if sim.step(a).collided {
-                collisions += 1;
-            }
-            t_phys += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
-            t_render += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            drawn_tris += sim.renderer.drawn(&sim.target, &sim.camera_pose()).1;
-            t_count += t.elapsed().as_secs_f64();
-        }
-        // The triangle count is bookkeeping for this report, not part of a step.
-        let secs = t0.elapsed().as_secs_f64() - t_count;
-        let rate = steps as f64 / secs;
-        println!(
-            "cull {}: steps: {steps}  collisions: {collisions}  seconds: {secs:.3}  triangles_drawn_per_step: {}",
-            if on { "on" } else { "off" },
-            drawn_tris / steps.max(1)
-        );
-        println!("  physics_ms_per_step: {:.3}  render_readback_ms_per_step: {:.3}", 1e3 * t_phys / steps as f64, 1e3 * t_render / steps as f64);
-        rates.push(rate);
-    }
-    if let [off, on] = rates[..] {
-        println!("cull_on_over_off={:.2}", on / off);
-    }
-    println!("steps_per_s={:.1}", rates.last().copied().unwrap_or(0.0));
     Ok(())
 }

@@ -152,6 +152,31 @@ fn compare_pairs_two_runs_episode_by_episode() {
     assert!(md.contains("McNemar exact p") && md.contains("paired bootstrap"), "{md}");
 }
 
+/// `--no-diagnosis`: the same episodes and measures, no failure modes, recorded in `config.toml`.
+#[test]
+fn no_diagnosis_changes_no_measure_and_drops_only_the_failure_modes() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |n: &str| tmp.path().join(n).to_str().unwrap().to_string();
+    let (on, off) = (p("diagnosed"), p("undiagnosed"));
+    let short = ["--set", "max_episode_steps=30"];
+    assert!(mcnav(&eval_args(&ds, &on, "forward", &short)).status.success());
+    let mut extra = short.to_vec();
+    extra.push("--no-diagnosis");
+    let o = mcnav(&eval_args(&ds, &off, "forward", &extra));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (read_records(&Path::new(&on).join("episodes.jsonl")).unwrap(), read_records(&Path::new(&off).join("episodes.jsonl")).unwrap());
+    assert_eq!(a.len(), 6);
+    assert!(a.iter().any(|r| r.failure_mode.is_some()), "the forward agent fails some episodes");
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!((&x.actions, x.success, x.spl, x.soft_spl, x.distance_to_goal), (&y.actions, y.success, y.spl, y.soft_spl, y.distance_to_goal));
+        assert!(y.failure_mode.is_none() && y.diagnosis.is_none());
+    }
+    let cfg = std::fs::read_to_string(Path::new(&off).join("config.toml")).unwrap();
+    assert!(cfg.contains("diagnosis = false"), "{cfg}");
+    assert!(std::fs::read_to_string(Path::new(&on).join("config.toml")).unwrap().contains("diagnosis = true"));
+}
+
 #[test]
 fn resume_after_sigkill_finishes_every_episode_once() {
     let ds = dataset().to_str().unwrap().to_string();
@@ -250,6 +275,7 @@ fn run_config(agent: &str, profile: Profile) -> RunConfig {
         shard: None,
         renderers: Vec::new(),
         backends: Default::default(),
+        diagnosis: true,
         profile,
     }
 }

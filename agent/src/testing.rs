@@ -113,7 +113,7 @@ impl TestWorld {
         let shared = Arc::new(Mutex::new(agent));
         let mut runner_agent = EvalAgent::Policy(Box::new(Lent(shared.clone())));
         let interrupt = AtomicBool::new(false);
-        let run = EpisodeRun { episode: ep, profile: &profile, text_goal: text.as_ref(), seed, interrupt: &interrupt };
+        let run = EpisodeRun { episode: ep, profile: &profile, text_goal: text.as_ref(), seed, interrupt: &interrupt, diagnose: true };
         let rec = run_episode(&mut self.world, &mut runner_agent, &run).unwrap();
         drop(runner_agent);
         let agent = Arc::try_unwrap(shared).ok().unwrap().into_inner().unwrap();

@@ -236,7 +236,7 @@ pub fn evaluate(
                         let rec = match world.as_mut() {
                             Some(w) => {
                                 let text = ep.goal_key().and_then(|k| ds.text_goals.get(&k));
-                                let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed, interrupt };
+                                let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed, interrupt, diagnose: cfg.diagnosis };
                                 let mut sink = sinks.and_then(|f| f.open(w, &run, agent.name()));
                                 let Some(mut r) = run_episode_with(w, &mut agent, &run, sink.as_deref_mut().map(|s| s as &mut dyn FrameSink)) else { return };
                                 if let Some(s) = sink {

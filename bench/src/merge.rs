@@ -143,6 +143,7 @@ mod tests {
             shard: None,
             renderers: Vec::new(),
             backends: Default::default(),
+            diagnosis: true,
             profile: Profile::resolve("mcnav-on", &[]).unwrap(),
         };
         (cfg, recs)

@@ -34,7 +34,16 @@ pub struct RunConfig {
     /// Backends and models the agent uses (perception, VLM), as the agent reports them.
     #[serde(default)]
     pub backends: BTreeMap<String, String>,
+    /// Whether failed episodes are diagnosed from ground truth (`failure_mode`, `diagnosis`; on by default,
+    /// `eval --no-diagnosis` turns it off). The diagnosis reads every frame's instance ids; with it off, and
+    /// no oracle or video reading them either, the renderer skips their readback.
+    #[serde(default = "yes")]
+    pub diagnosis: bool,
     pub profile: Profile,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl RunConfig {
@@ -113,6 +122,7 @@ mod tests {
             shard: None,
             renderers: Vec::new(),
             backends: Default::default(),
+            diagnosis: true,
             profile: Profile::resolve("mcnav-on", &["measures.success_distance=0.2".into()]).unwrap(),
         }
     }

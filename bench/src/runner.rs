@@ -339,6 +339,10 @@ pub struct EpisodeRun<'a> {
     pub seed: u64,
     /// Set by Ctrl-C: the episode stops early and is not recorded (`None` is returned).
     pub interrupt: &'a AtomicBool,
+    /// Diagnose a failure from ground truth ([`crate::diagnosis`]; the run's `diagnosis`). It reads every
+    /// frame's instance ids; when it is off and neither an oracle nor a frame sink reads them, the renderer
+    /// skips their readback and `failure_mode` stays unset.
+    pub diagnose: bool,
 }
 
 // --- Frame sink hook (episode videos, issue 8) -------------------------------------------------------------
@@ -423,6 +427,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         return Some(rec);
     }
     let oracle_on = needs.any();
+    world.sim.set_read_ids(oracle_on || run.diagnose || sink.is_some());
 
     let (goal, goal_frame) = match goal_spec(world, ep, profile, run) {
         Ok(g) => g,
@@ -475,7 +480,9 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
                 break;
             }
         };
-        sighting.observe(m.state.num_steps, &frame_obs.instance, world.sim.state.position);
+        if run.diagnose {
+            sighting.observe(m.state.num_steps, &frame_obs.instance, world.sim.state.position);
+        }
         depth.clear();
         depth.extend(frame_obs.depth.iter().map(|d| d.clamp(min_d, max_d)));
         let state = world.sim.state;
@@ -577,7 +584,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     let events = agent.drain_events();
     let end_state = world.sim.state;
     let final_frame = world.sim.observe().ok().cloned();
-    if let Some(f) = &final_frame {
+    if let Some(f) = final_frame.as_ref().filter(|_| run.diagnose) {
         sighting.observe(m.state.num_steps, &f.instance, end_state.position);
     }
     if let Some(s) = sink {
@@ -613,10 +620,12 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     rec.collisions = m.collisions();
     rec.stop_called = m.state.stop_called;
     if rec.outcome != Outcome::Success {
-        let stop_view = final_frame.as_ref().map(|f| (f.instance.as_slice(), f.depth.as_slice()));
-        let d = sighting.diagnose(rec.outcome, stop_view, |id| world.instance(id).map(|i| i.category.as_str()));
-        rec.failure_mode = Some(d.mode);
-        rec.diagnosis = Some(d);
+        if run.diagnose {
+            let stop_view = final_frame.as_ref().map(|f| (f.instance.as_slice(), f.depth.as_slice()));
+            let d = sighting.diagnose(rec.outcome, stop_view, |id| world.instance(id).map(|i| i.category.as_str()));
+            rec.failure_mode = Some(d.mode);
+            rec.diagnosis = Some(d);
+        }
         rec.agent_reason = agent.agent_reason(&rec.events);
     }
     Some(rec)

@@ -8,6 +8,7 @@ use crate::scene::Scene;
 use crate::sensor::{Frame, Pose, SensorSpec};
 use glam::Vec3;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// What a simulator is built from.
 #[derive(Clone, Debug, Default)]
@@ -31,12 +32,13 @@ impl SimConfig {
     }
 }
 
-/// Scene + renderer + collision + navmesh + body state.
+/// Scene + renderer + collision + navmesh + body state. The scene, the device and the scene's GPU copy are
+/// shared (`Arc`) so that the environments of a [`crate::batch::BatchSimulator`] can use one of each.
 pub struct Simulator {
-    pub scene: Scene,
+    pub scene: Arc<Scene>,
     pub config: SimConfig,
-    pub ctx: RenderContext,
-    pub renderer: SceneRenderer,
+    pub ctx: Arc<RenderContext>,
+    pub renderer: Arc<SceneRenderer>,
     pub target: SensorTarget,
     pub world: CollisionWorld,
     pub state: BodyState,
@@ -45,13 +47,35 @@ pub struct Simulator {
 }
 
 impl Simulator {
+    /// A simulator with its own device (`config.backend`) and its own upload of `scene`.
     pub fn new(scene: Scene, config: SimConfig) -> anyhow_like::Result<Simulator> {
         config.sensor.validate().map_err(anyhow_like::msg)?;
-        let ctx = RenderContext::new(config.backend)?;
-        let renderer = SceneRenderer::new(&ctx, &scene)?;
+        let ctx = Arc::new(RenderContext::new(config.backend)?);
+        Simulator::on_device(Arc::new(scene), config, ctx, None)
+    }
+
+    /// A simulator on an existing device, drawing with `renderer` when given (which must be `scene` uploaded
+    /// to `ctx`'s device), otherwise uploading `scene` itself. `config.backend` is not used.
+    pub fn on_device(scene: Arc<Scene>, config: SimConfig, ctx: Arc<RenderContext>, renderer: Option<Arc<SceneRenderer>>) -> anyhow_like::Result<Simulator> {
+        config.sensor.validate().map_err(anyhow_like::msg)?;
+        let renderer = match renderer {
+            Some(r) => r,
+            None => Arc::new(SceneRenderer::new(&ctx, &scene)?),
+        };
         let target = SensorTarget::new(&ctx, &config.sensor)?;
         let world = CollisionWorld::new(&scene)?;
         Ok(Simulator { scene, config, ctx, renderer, target, world, state: BodyState::default(), navmesh: None, frame: Frame::default() })
+    }
+
+    /// The renderer's settings (culling, shading), when this simulator is the only one drawing with it.
+    pub fn renderer_mut(&mut self) -> Option<&mut SceneRenderer> {
+        Arc::get_mut(&mut self.renderer)
+    }
+
+    /// Read the instance ids back with each observation (the default) or not (see
+    /// [`SensorTarget::set_read_ids`]).
+    pub fn set_read_ids(&mut self, on: bool) {
+        self.target.set_read_ids(on);
     }
 
     /// The navmesh for this body, baked (or loaded from the cache) on first use.
@@ -96,6 +120,17 @@ impl Simulator {
         let pose = self.camera_pose();
         self.renderer.render_into(&self.ctx, &mut self.target, &pose, &mut self.frame)?;
         Ok(&self.frame)
+    }
+
+    /// The last frame [`observe`](Self::observe) (or a batch) rendered.
+    pub fn frame(&self) -> &Frame {
+        &self.frame
+    }
+
+    /// This simulator's part of a batched render: its renderer, target, camera and frame.
+    pub(crate) fn batch_job(&mut self) -> crate::render::BatchJob<'_> {
+        let camera = self.camera_pose();
+        crate::render::BatchJob { renderer: &self.renderer, target: &mut self.target, camera, frame: &mut self.frame }
     }
 }
 

@@ -291,7 +291,7 @@ pub fn replay(o: &ReplayOptions, shadow: Option<AgentBuilder>) -> Result<ReplayR
     let last = rec.num_steps;
     video.keep_frames = Some(o.stills.iter().map(|(k, _)| if *k == u32::MAX { last } else { *k }).collect());
     let interrupt = AtomicBool::new(false);
-    let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed: rec.seed, interrupt: &interrupt };
+    let run = EpisodeRun { episode: ep, profile: &cfg.profile, text_goal: text, seed: rec.seed, interrupt: &interrupt, diagnose: cfg.diagnosis };
     let re = run_episode_with(&mut world, &mut agent, &run, Some(&mut video as &mut dyn FrameSink)).ok_or("interrupted")?;
     let divergence = divergence.and_then(|h| h.lock().unwrap_or_else(|e| e.into_inner()).clone());
     if video.frames() == 0 {

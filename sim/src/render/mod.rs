@@ -18,7 +18,7 @@ mod textures;
 mod tests;
 
 pub use context::RenderContext;
-pub use renderer::{SceneRenderer, DEFAULT_SHADING, SEMANTIC_DEPTH_TOLERANCE};
+pub use renderer::{render_batch, BatchJob, SceneRenderer, DEFAULT_SHADING, SEMANTIC_DEPTH_TOLERANCE};
 pub use target::SensorTarget;
 
 use serde::{Deserialize, Serialize};

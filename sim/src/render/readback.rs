@@ -47,10 +47,11 @@ impl Readback {
         Ok(Readback { width, height, padded_row, plane, buffer, state: Arc::new(AtomicU8::new(PENDING)) })
     }
 
-    /// Record the copies of the three attachments into the staging buffer.
-    pub fn encode_copies(&self, encoder: &mut wgpu::CommandEncoder, textures: [&wgpu::Texture; 3]) {
+    /// Record the copies of the attachments into the staging buffer: colour, planar depth and, when given,
+    /// the instance ids (plane `i` of the buffer holds `textures[i]`).
+    pub fn encode_copies(&self, encoder: &mut wgpu::CommandEncoder, textures: &[&wgpu::Texture]) {
         let size = wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 };
-        for (i, tex) in textures.into_iter().enumerate() {
+        for (i, tex) in textures.iter().enumerate() {
             encoder.copy_texture_to_buffer(
                 tex.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -66,15 +67,24 @@ impl Readback {
         }
     }
 
-    /// After the submission: map, wait, convert into `frame`, unmap.
-    pub fn read(&self, ctx: &RenderContext, submission: wgpu::SubmissionIndex, frame: &mut Frame) -> Result<(), RenderError> {
+    /// The byte range of the planes read: colour and depth, plus the ids when `ids`.
+    fn planes(&self, ids: bool) -> std::ops::Range<u64> {
+        0..self.plane * if ids { 3 } else { 2 }
+    }
+
+    /// Ask for the mapping of the planes read (the callback fires during a later device poll).
+    pub(crate) fn map(&self, ids: bool) {
         self.state.store(PENDING, Ordering::Release);
         let state = self.state.clone();
-        let slice = self.buffer.slice(..);
+        let slice = self.buffer.slice(self.planes(ids));
         slice.map_async(wgpu::MapMode::Read, move |r| {
             state.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
         });
-        ctx.device.poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None }).map_err(|e| RenderError::Readback(e.to_string()))?;
+    }
+
+    /// After [`map`](Self::map) and a device poll that covered its submission: convert into `frame`, unmap.
+    pub(crate) fn finish(&self, ctx: &RenderContext, frame: &mut Frame, ids: bool) -> Result<(), RenderError> {
+        let slice = self.buffer.slice(self.planes(ids));
         match self.state.load(Ordering::Acquire) {
             MAPPED => {}
             FAILED => return Err(RenderError::Readback("mapping the staging buffer failed".into())),
@@ -88,13 +98,13 @@ impl Readback {
         }
         {
             let view = slice.get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
-            self.convert(&view, frame);
+            self.convert(&view, frame, ids);
         }
         self.buffer.unmap();
         Ok(())
     }
 
-    fn convert(&self, bytes: &[u8], frame: &mut Frame) {
+    fn convert(&self, bytes: &[u8], frame: &mut Frame, ids: bool) {
         let (w, h) = (self.width as usize, self.height as usize);
         let row = self.padded_row as usize;
         let plane = self.plane as usize;
@@ -102,9 +112,9 @@ impl Readback {
         frame.height = self.height;
         frame.rgb.resize(w * h * 3, 0);
         frame.depth.resize(w * h, 0.0);
-        frame.instance.resize(w * h, 0);
+        frame.instance.resize(if ids { w * h } else { 0 }, 0);
         let (color, rest) = bytes.split_at(plane);
-        let (depth, ids) = rest.split_at(plane);
+        let (depth, id_plane) = rest.split_at(plane);
         for y in 0..h {
             let src = &color[y * row..y * row + w * 4];
             let dst = &mut frame.rgb[y * w * 3..(y + 1) * w * 3];
@@ -112,7 +122,9 @@ impl Readback {
                 d.copy_from_slice(&s[..3]);
             }
             copy_u32_row(&depth[y * row..y * row + w * 4], bytemuck::cast_slice_mut(&mut frame.depth[y * w..(y + 1) * w]));
-            copy_u32_row(&ids[y * row..y * row + w * 4], &mut frame.instance[y * w..(y + 1) * w]);
+            if ids {
+                copy_u32_row(&id_plane[y * row..y * row + w * 4], &mut frame.instance[y * w..(y + 1) * w]);
+            }
         }
     }
 }

@@ -419,6 +419,11 @@ impl SceneRenderer {
 
     /// [`render`](Self::render) into an existing frame, reusing its allocations.
     pub fn render_into(&self, ctx: &RenderContext, target: &mut SensorTarget, camera: &Pose, frame: &mut Frame) -> Result<(), RenderError> {
+        render_batch(ctx, &mut [BatchJob { renderer: self, target, camera: *camera, frame }])
+    }
+
+    /// Write `target`'s camera uniforms and record its render pass and readback copies into `encoder`.
+    fn encode(&self, ctx: &RenderContext, target: &SensorTarget, camera: &Pose, encoder: &mut wgpu::CommandEncoder) {
         let view = camera.view();
         let view_proj = target.projection() * view;
         let visible = self.visibility(&view_proj);
@@ -432,9 +437,7 @@ impl SceneRenderer {
             _pad: [0; 2],
         };
         let p = &ctx.pipelines;
-        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         ctx.queue.write_buffer(&target.uniforms, 0, bytemuck::bytes_of(&uniforms));
-        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
             let clear = |color: wgpu::Color| wgpu::Operations { load: wgpu::LoadOp::Clear(color), store: wgpu::StoreOp::Store };
             let attachment = |view, color| Some(wgpu::RenderPassColorAttachment { view, depth_slice: None, resolve_target: None, ops: clear(color) });
@@ -443,7 +446,16 @@ impl SceneRenderer {
                 color_attachments: &[
                     attachment(&target.color_view, wgpu::Color::BLACK),
                     attachment(&target.linear_depth_view, wgpu::Color::TRANSPARENT),
-                    attachment(&target.instance_view, wgpu::Color::TRANSPARENT),
+                    Some(wgpu::RenderPassColorAttachment {
+                        view: &target.instance_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        // Ids nobody reads back need not be stored.
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: if target.read_ids() { wgpu::StoreOp::Store } else { wgpu::StoreOp::Discard },
+                        },
+                    }),
                 ],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &target.depth_view,
@@ -487,11 +499,46 @@ impl SceneRenderer {
                 }
             }
         }
-        target.readback.encode_copies(&mut encoder, [target.color_texture(), target.linear_depth_texture(), target.instance_texture()]);
-        let submission = ctx.queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Gpu { stage: "rendering a frame", message: e.to_string() });
-        }
-        target.readback.read(ctx, submission, frame)
+        target.encode_copies(encoder);
     }
+}
+
+/// One camera of a [`render_batch`]: the scene it sees, its target, its world pose and the frame to fill.
+pub struct BatchJob<'a> {
+    pub renderer: &'a SceneRenderer,
+    pub target: &'a mut SensorTarget,
+    pub camera: Pose,
+    pub frame: &'a mut Frame,
+}
+
+/// Render several cameras (of one scene or of several scenes uploaded to the same device) in **one command
+/// submission**, then wait once and read every frame back. Each job's frame is what
+/// [`SceneRenderer::render_into`] would give it alone (which is this with one job). On a GPU this is how many
+/// environments fill the device; on a CPU adapter it saves the per-submission overhead only.
+pub fn render_batch(ctx: &RenderContext, jobs: &mut [BatchJob<'_>]) -> Result<(), RenderError> {
+    if jobs.is_empty() {
+        return Ok(());
+    }
+    let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frames") });
+    for j in jobs.iter() {
+        j.renderer.encode(ctx, j.target, &j.camera, &mut encoder);
+    }
+    let submission = ctx.queue.submit([encoder.finish()]);
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(RenderError::Gpu { stage: "rendering a frame", message: e.to_string() });
+    }
+    for j in jobs.iter() {
+        j.target.readback.map(j.target.read_ids());
+    }
+    ctx.device.poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None }).map_err(|e| RenderError::Readback(e.to_string()))?;
+    let mut result = Ok(());
+    for j in jobs.iter_mut() {
+        // Finish (and so unmap) every buffer even after a failure, so that the targets stay usable.
+        let r = j.target.readback.finish(ctx, j.frame, j.target.read_ids());
+        if result.is_ok() {
+            result = r;
+        }
+    }
+    result
 }

@@ -18,6 +18,8 @@ pub struct SensorTarget {
     pub(crate) uniforms: wgpu::Buffer,
     pub(crate) camera_group: wgpu::BindGroup,
     pub(crate) readback: Readback,
+    /// Whether frames read the instance-id attachment back (on by default; off leaves `Frame::instance` empty).
+    read_ids: bool,
 }
 
 impl std::fmt::Debug for SensorTarget {
@@ -83,9 +85,19 @@ impl SensorTarget {
             uniforms,
             camera_group,
             readback,
+            read_ids: true,
         })
     }
 
+    /// Read the instance ids back with each frame (default) or not: a run that nobody consumes them in (no
+    /// oracle, no video, no ground-truth diagnosis) skips their copy and conversion, and gets an empty
+    /// `Frame::instance`.
+    pub fn set_read_ids(&mut self, on: bool) {
+        self.read_ids = on;
+    }
+    pub fn read_ids(&self) -> bool {
+        self.read_ids
+    }
     pub fn spec(&self) -> &SensorSpec {
         &self.spec
     }
@@ -106,5 +118,11 @@ impl SensorTarget {
     }
     pub(crate) fn instance_texture(&self) -> &wgpu::Texture {
         self.instance_view.texture()
+    }
+    /// Record the copies of what this target reads back into its staging buffer.
+    pub(crate) fn encode_copies(&self, encoder: &mut wgpu::CommandEncoder) {
+        let (c, d, i) = (self.color_texture(), self.linear_depth_texture(), self.instance_texture());
+        let all = [c, d, i];
+        self.readback.encode_copies(encoder, &all[..if self.read_ids { 3 } else { 2 }]);
     }
 }

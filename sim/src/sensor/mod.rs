@@ -36,7 +36,7 @@ impl Pose {
 }
 
 /// One rendered observation: RGB, planar depth and instance ids, row-major from the top-left pixel.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
     pub width: u32,
     pub height: u32,
