@@ -3,6 +3,7 @@
 mod ablate_cmd;
 mod agents;
 mod bench_cmd;
+mod bench_perception;
 mod bench_sim;
 mod cli_util;
 mod cluster;
@@ -311,6 +312,28 @@ enum BenchCmd {
         #[command(flatten)]
         render: RenderOpts,
     },
+    /// The NanoDet path (pre-processing, inference, decoding, NMS) per ONNX runtime, one thread, on seeded views
+    /// of the bundled homes; `--dump DIR` writes the inputs and raw outputs for `agent/scripts/nanodet_vs_ort.py`
+    /// (ONNX Runtime on the same inputs). Last line `detect_ms_per_frame=<n>` (the first runtime).
+    Perception {
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        /// Views per home.
+        #[arg(long, default_value_t = 8)]
+        views: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// rten (the default runtime), tract, or both (rten first, then tract, with their ratio).
+        #[arg(long, default_value = "both", value_parser = ["rten", "tract", "both"])]
+        runtime: String,
+        /// Times each frame is detected.
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
+        #[arg(long)]
+        dump: Option<PathBuf>,
+        #[arg(long, default_value = "auto")]
+        backend: Backend,
+    },
     /// Per-frame cost of composing + H.264-encoding the episode video frame vs rendering the observation; last line
     /// `video_over_render=<ratio>`.
     Video {
@@ -494,6 +517,17 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Bench { cmd: BenchCmd::Agent { episodes, scenes, profile, steps, perception, backend } } => {
             bench_cmd::bench_agent(bench_cmd::AgentBench { episodes: &episodes, scenes: &scenes, profile: &profile, steps, perception, backend })?;
+        }
+        Cmd::Bench { cmd: BenchCmd::Perception { scenes, views, seed, runtime, repeats, dump, backend } } => {
+            bench_perception::run(&bench_perception::PerceptionBench {
+                scenes: &scenes,
+                views_per_home: views,
+                seed,
+                runtime: &runtime,
+                repeats,
+                dump,
+                backend,
+            })?
         }
         Cmd::Bench { cmd: BenchCmd::Memory { steps } } => {
             let r = agent::memory::bench::bench_memory(steps);

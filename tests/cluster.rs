@@ -198,7 +198,7 @@ fn a_copied_binary_runs_from_any_folder_with_its_embedded_detector() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
-    assert!(cfg.contains("perception = \"nanodet (embedded nanodet-coco-416.onnx ("), "{cfg}");
+    assert!(cfg.contains("perception = \"nanodet (rten, embedded nanodet-coco-416.onnx ("), "{cfg}");
     assert!(cfg.contains("renderers = ["), "the adapter actually used is recorded:\n{cfg}");
     let recs = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
     assert_eq!(recs.lines().count(), 1);

@@ -280,11 +280,33 @@ pub struct NanodetConfig {
     pub nms_iou: f32,
     /// Mask = box pixels whose depth is within this (m) of the box's central median depth.
     pub mask_depth_tolerance_m: f32,
+    /// The ONNX runtime: `rten` (the default: inference 1.18× faster than tract's on the bundled homes' views,
+    /// both within 4e-5 of ONNX Runtime's outputs; `BENCHMARKS.md`, issue 17) or `tract`. Both run on the
+    /// calling thread.
+    pub runtime: NanodetRuntime,
+}
+
+/// Which pure-Rust ONNX runtime runs NanoDet.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NanodetRuntime {
+    #[default]
+    Rten,
+    Tract,
+}
+
+impl NanodetRuntime {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            NanodetRuntime::Rten => "rten",
+            NanodetRuntime::Tract => "tract",
+        }
+    }
 }
 
 impl Default for NanodetConfig {
     fn default() -> Self {
-        NanodetConfig { model: None, score_threshold: 0.4, nms_iou: 0.5, mask_depth_tolerance_m: 0.4 }
+        NanodetConfig { model: None, score_threshold: 0.4, nms_iou: 0.5, mask_depth_tolerance_m: 0.4, runtime: NanodetRuntime::Rten }
     }
 }
 

@@ -105,10 +105,12 @@ pub fn build(name: &str, table: &toml::Table, body: BodyParams) -> Option<Result
 }
 
 /// What backends an agent will use (perception, VLM with its description), for the run's record.
-/// The detector for run records, with the weights it loads: `nanodet (embedded nanodet-coco-416.onnx (… bytes))`.
+/// The detector for run records, with the weights it loads: `nanodet (rten, embedded nanodet-coco-416.onnx (… bytes))`.
 fn perception_name(p: &crate::config::PerceptionConfig) -> String {
     match p.kind {
-        crate::config::PerceptionKind::Nanodet => format!("nanodet ({})", crate::perception::nanodet::model_source(&p.nanodet).describe()),
+        crate::config::PerceptionKind::Nanodet => {
+            format!("nanodet ({}, {})", p.nanodet.runtime.as_str(), crate::perception::nanodet::model_source(&p.nanodet).describe())
+        }
         k => k.as_str().to_string(),
     }
 }

@@ -1,5 +1,6 @@
-//! The NanoDet COCO-80 detector (`agent/models/nanodet-coco-416.onnx`, provenance beside it) run with
-//! tract-onnx. The vendored model is compiled into the binary ([`EMBEDDED_MODEL`]), so a `mcnav` copied to a
+//! The NanoDet COCO-80 detector (`agent/models/nanodet-coco-416.onnx`, provenance beside it) run with rten
+//! (the default) or tract-onnx (`perception.nanodet.runtime`), both pure Rust, on the calling thread. The
+//! vendored model is compiled into the binary ([`EMBEDDED_MODEL`]), so a `mcnav` copied to a
 //! cluster node needs no file from the build tree; `perception.nanodet.model` or `$MCNAV_NANODET` loads another.
 //!
 //! Input `[1, 3, 416, 416]` RGB in [0, 1] (the view is resized bilinearly, not letterboxed). Six outputs, two
@@ -10,7 +11,7 @@
 //! the box and the depth inside it ([`super::mask_from_box`]).
 
 use super::{mask_from_box, Detection, Detector};
-use crate::config::NanodetConfig;
+use crate::config::{NanodetConfig, NanodetRuntime};
 use api::{AgentError, Observation, OracleView};
 use std::path::PathBuf;
 use tract_onnx::prelude::*;
@@ -22,14 +23,29 @@ const BINS: usize = 11;
 pub const COCO_TO_PROJECT: &[(usize, &str)] =
     &[(56, "chair"), (57, "sofa"), (58, "plant"), (59, "bed"), (60, "table"), (61, "toilet"), (62, "tv_monitor"), (71, "sink"), (72, "refrigerator")];
 
-type Model = std::sync::Arc<TypedRunnableModel>;
+/// The loaded network in one of the two runtimes.
+enum Model {
+    Tract(std::sync::Arc<TypedRunnableModel>),
+    /// rten's model with a one-thread pool of its own, so that a detector uses one core like tract's
+    /// (`eval -j N` runs N detectors side by side).
+    Rten {
+        model: Box<rten::Model>,
+        pool: std::sync::Arc<rten::ThreadPool>,
+    },
+}
 
 pub struct NanodetDetector {
     cfg: NanodetConfig,
     model: Model,
     pub source: ModelSource,
     input: Vec<f32>,
+    /// Seconds spent in the last [`raw_detect`](Self::raw_detect)'s stages: pre-processing, inference,
+    /// decoding and NMS (`mcnav bench perception`).
+    pub last_stage_seconds: [f64; 4],
 }
+
+/// The stages of [`NanodetDetector::last_stage_seconds`], in order.
+pub const STAGES: [&str; 4] = ["preprocess", "inference", "decode", "nms"];
 
 /// The vendored model's bytes, compiled in.
 pub const EMBEDDED_MODEL: &[u8] = include_bytes!("../../models/nanodet-coco-416.onnx");
@@ -168,41 +184,85 @@ pub fn preprocess(rgb: &[u8], w: usize, h: usize, out: &mut Vec<f32>) {
 impl NanodetDetector {
     pub fn load(cfg: &NanodetConfig) -> Result<NanodetDetector, AgentError> {
         let source = model_source(cfg);
-        let err = |e: TractError| AgentError(format!("NanoDet model {}: {e:#}", source.describe()));
-        let proto = match &source {
-            ModelSource::Embedded => tract_onnx::onnx().model_for_read(&mut std::io::Cursor::new(EMBEDDED_MODEL)),
+        let bytes = match &source {
+            ModelSource::Embedded => EMBEDDED_MODEL.to_vec(),
             ModelSource::File(path) => {
                 if !path.is_file() {
                     return Err(AgentError(format!("NanoDet model not found at {} (set perception.nanodet.model or $MCNAV_NANODET)", path.display())));
                 }
-                tract_onnx::onnx().model_for_path(path)
+                std::fs::read(path).map_err(|e| AgentError(format!("NanoDet model {}: {e}", path.display())))?
             }
         };
-        let model = proto
-            .map_err(err)?
-            .with_input_fact(0, f32::fact([1, 3, INPUT, INPUT]).into())
-            .map_err(err)?
-            .into_optimized()
-            .map_err(err)?
-            .into_runnable()
-            .map_err(err)?;
-        Ok(NanodetDetector { cfg: cfg.clone(), model, source, input: Vec::new() })
+        let model = match cfg.runtime {
+            NanodetRuntime::Tract => {
+                let err = |e: TractError| AgentError(format!("NanoDet model {} (tract): {e:#}", source.describe()));
+                let m = tract_onnx::onnx()
+                    .model_for_read(&mut std::io::Cursor::new(bytes))
+                    .map_err(err)?
+                    .with_input_fact(0, f32::fact([1, 3, INPUT, INPUT]).into())
+                    .map_err(err)?
+                    .into_optimized()
+                    .map_err(err)?
+                    .into_runnable()
+                    .map_err(err)?;
+                Model::Tract(m)
+            }
+            NanodetRuntime::Rten => {
+                let m = rten::Model::load(bytes).map_err(|e| AgentError(format!("NanoDet model {} (rten): {e}", source.describe())))?;
+                Model::Rten { model: Box::new(m), pool: std::sync::Arc::new(rten::ThreadPool::with_num_threads(1)) }
+            }
+        };
+        Ok(NanodetDetector { cfg: cfg.clone(), model, source, input: Vec::new(), last_stage_seconds: [0.0; 4] })
+    }
+
+    /// The network's outputs for `self.input`, as `(shape, values)` pairs in the model's output order.
+    fn infer(&self) -> Result<Vec<(Vec<usize>, Vec<f32>)>, AgentError> {
+        match &self.model {
+            Model::Tract(m) => {
+                let input = Tensor::from_shape(&[1, 3, INPUT, INPUT], &self.input).map_err(|e| AgentError(format!("nanodet input: {e}")))?;
+                let outputs = m.run(tvec!(input.into())).map_err(|e| AgentError(format!("nanodet run: {e:#}")))?;
+                outputs
+                    .iter()
+                    .map(|o| {
+                        let v = o.try_as_plain_ram().and_then(|p| p.as_slice::<f32>()).map_err(|e| AgentError(format!("nanodet output: {e}")))?;
+                        Ok((o.shape().to_vec(), v.to_vec()))
+                    })
+                    .collect()
+            }
+            Model::Rten { model, pool } => {
+                use rten_tensor::prelude::*;
+                let input = rten_tensor::TensorView::from_data(&[1, 3, INPUT, INPUT], &self.input[..]);
+                let inputs = vec![(model.input_ids()[0], input.into())];
+                let opts = rten::RunOptions::default().with_thread_pool(Some(pool.clone()));
+                let outputs = model.run(inputs, model.output_ids(), Some(opts)).map_err(|e| AgentError(format!("nanodet run (rten): {e}")))?;
+                outputs
+                    .into_iter()
+                    .map(|o| {
+                        let t: rten_tensor::Tensor<f32> = o.try_into().map_err(|e| AgentError(format!("nanodet output (rten): {e:?}")))?;
+                        Ok((t.shape().to_vec(), t.to_vec()))
+                    })
+                    .collect()
+            }
+        }
     }
 
     /// Raw boxes (input pixels) for an RGB8 image of `w × h`: classes of interest with score ≥ `thr`, after NMS.
     pub fn raw_detect(&mut self, rgb: &[u8], w: usize, h: usize, classes: &[usize], thr: f32) -> Result<Vec<RawBox>, AgentError> {
+        let t = std::time::Instant::now();
         preprocess(rgb, w, h, &mut self.input);
-        let input = Tensor::from_shape(&[1, 3, INPUT, INPUT], &self.input).map_err(|e| AgentError(format!("nanodet input: {e}")))?;
-        let outputs = self.model.run(tvec!(input.into())).map_err(|e| AgentError(format!("nanodet run: {e:#}")))?;
+        let t_pre = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let outputs = self.infer()?;
+        let t_infer = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
         let mut boxes = Vec::new();
         for g in [13usize, 26, 52] {
             let n = g * g;
             let mut scores = None;
             let mut dists = None;
-            for o in outputs.iter() {
-                let shape = o.shape();
+            for (shape, v) in outputs.iter() {
+                let v = v.as_slice();
                 if shape.len() == 3 && shape[1] == n {
-                    let v = o.try_as_plain_ram().and_then(|p| p.as_slice::<f32>()).map_err(|e| AgentError(format!("nanodet output: {e}")))?;
                     if shape[2] == 80 {
                         scores = Some(v);
                     } else if shape[2] == 4 * BINS {
@@ -215,7 +275,22 @@ impl NanodetDetector {
             };
             decode_level(s, d, g, classes, thr, &mut boxes);
         }
-        Ok(nms(boxes, self.cfg.nms_iou))
+        let t_decode = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let kept = nms(boxes, self.cfg.nms_iou);
+        self.last_stage_seconds = [t_pre, t_infer, t_decode, t.elapsed().as_secs_f64()];
+        Ok(kept)
+    }
+
+    /// The network's raw outputs for an RGB8 image (pre-processed as [`raw_detect`](Self::raw_detect) does),
+    /// with the input tensor: for comparing runtimes (`mcnav bench perception --dump`).
+    pub fn raw_outputs(&mut self, rgb: &[u8], w: usize, h: usize) -> Result<(Vec<f32>, Vec<(Vec<usize>, Vec<f32>)>), AgentError> {
+        preprocess(rgb, w, h, &mut self.input);
+        Ok((self.input.clone(), self.infer()?))
+    }
+
+    pub fn runtime(&self) -> NanodetRuntime {
+        self.cfg.runtime
     }
 }
 

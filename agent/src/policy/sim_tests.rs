@@ -160,6 +160,37 @@ fn nanodet_loads_quickly_and_finds_objects_in_the_bundled_flat() {
     assert!(found.iter().any(|(c, _)| c == "chair" || c == "bed" || c == "plant"), "no chair, bed or plant found: {found:?}");
 }
 
+/// rten (the default runtime) and tract run the same network: on real renders their raw outputs agree to
+/// 1e-4 and they give the same detections.
+#[test]
+fn nanodet_runtimes_agree_on_the_bundled_flat() {
+    use crate::config::{NanodetConfig, NanodetRuntime};
+    let load = |runtime| NanodetDetector::load(&NanodetConfig { runtime, ..Default::default() }).expect("vendored model");
+    let (mut rten, mut tract) = (load(NanodetRuntime::Rten), load(NanodetRuntime::Tract));
+    assert_eq!((rten.runtime(), tract.runtime()), (NanodetRuntime::Rten, NanodetRuntime::Tract));
+    let mut w = TestWorld::new(sim::scene::load(flat_path()).unwrap(), 640, 480);
+    let mut detections = 0;
+    for (pos, yaw) in FLAT_VIEWS {
+        let (rgb, _, _) = w.observe(Vec3::from(*pos), yaw.to_radians());
+        let ((xa, a), (xb, b)) = (rten.raw_outputs(&rgb, 640, 480).unwrap(), tract.raw_outputs(&rgb, 640, 480).unwrap());
+        assert_eq!(xa, xb, "same input tensor");
+        assert_eq!(a.len(), 6);
+        for ((sa, va), (sb, vb)) in a.iter().zip(&b) {
+            assert_eq!(sa, sb);
+            let d = va.iter().zip(vb).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+            assert!(d < 1e-4, "outputs {sa:?} differ by {d}");
+        }
+        let (da, db) = (nanodet_on_flat(&mut rten, Vec3::from(*pos), *yaw), nanodet_on_flat(&mut tract, Vec3::from(*pos), *yaw));
+        assert_eq!(da.len(), db.len(), "{da:?} vs {db:?}");
+        for (x, y) in da.iter().zip(&db) {
+            assert_eq!((&x.0, x.2, x.3), (&y.0, y.2, y.3));
+            assert!((x.1 - y.1).abs() < 1e-4);
+        }
+        detections += da.len();
+    }
+    assert!(detections > 0, "the views show detectable objects");
+}
+
 /// Views of the bundled flat (body position, yaw in degrees) facing its chairs, plant and bed.
 const FLAT_VIEWS: &[([f32; 3], f32)] = &[([2.7, 0.0, 3.8], 0.0), ([3.0, 0.0, 2.5], 60.0), ([6.3, 0.0, 2.8], -130.0), ([6.2, 0.0, 2.5], 0.0)];
 
