@@ -104,6 +104,7 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             shard: None,
             quiet: true,
             no_diagnosis: false,
+            batch_render: "auto".into(),
             video: video::VideoMode::None,
             scene_dataset: None,
         };

@@ -70,6 +70,10 @@ pub struct EvalArgs {
     /// instance ids back only when an oracle or a video needs them. Recorded as `diagnosis = false`.
     #[arg(long, default_value_t = false)]
     pub no_diagnosis: bool,
+    /// Render the `-j` workers' views in shared GPU submissions: auto (when the adapter is a GPU and `-j` > 1),
+    /// on, or off. The records are the same either way.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "on", "off"])]
+    pub batch_render: String,
 }
 
 /// Build agents by name: the harness agents, or the MCNav agents from the `agent` crate.
@@ -149,6 +153,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
         jobs: a.run.jobs.max(1),
         backend: a.run.backend,
         navmesh_cache: crate::cli_util::navmesh_cache_dir(),
+        batch_render: a.batch_render.parse().map_err(|e: String| anyhow!(e))?,
         backend_stats: Some(backend_stats),
     };
     // Ctrl-C, and SIGTERM (what Slurm and Kubernetes send before they stop or requeue a task): stop starting

@@ -152,6 +152,27 @@ fn compare_pairs_two_runs_episode_by_episode() {
     assert!(md.contains("McNemar exact p") && md.contains("paired bootstrap"), "{md}");
 }
 
+/// `--batch-render on`: two workers' views rendered in shared submissions on one device, over the five bundled
+/// homes, give the records of one unbatched worker, byte for byte.
+#[test]
+fn batched_rendering_across_workers_changes_no_record() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("alone"), tmp.path().join("batched"));
+    let ds = Path::new(ROOT).join("episodes/on/val");
+    let ds = ds.to_str().unwrap();
+    for (o, extra) in [(&a, ["-j", "1", "--batch-render", "off"]), (&b, ["-j", "2", "--batch-render", "on"])] {
+        let mut args = eval_args(ds, o.to_str().unwrap(), "forward", &["--set", "max_episode_steps=25"]);
+        args.extend_from_slice(&extra);
+        let out = mcnav(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let recs = std::fs::read_to_string(a.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.lines().count(), 20);
+    let scenes: std::collections::BTreeSet<&str> = recs.lines().map(|l| l.split("\"key\":\"").nth(1).unwrap().split(':').next().unwrap()).collect();
+    assert_eq!(scenes.len(), 5, "{scenes:?}");
+    assert_eq!(recs, std::fs::read_to_string(b.join("episodes.jsonl")).unwrap(), "batched records differ");
+}
+
 /// `--no-diagnosis`: the same episodes and measures, no failure modes, recorded in `config.toml`.
 #[test]
 fn no_diagnosis_changes_no_measure_and_drops_only_the_failure_modes() {
@@ -294,6 +315,7 @@ fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<bench:
         jobs: 1,
         backend: Backend::Auto,
         navmesh_cache: None,
+        batch_render: Default::default(),
         backend_stats: None,
     };
     evaluate(&sp, &|| Ok(EvalAgent::ShortestPath), None, &stop, &|_| {}).unwrap();
@@ -308,6 +330,7 @@ fn run_with(agent_budget: Option<u32>, max_steps: u32, out: &Path) -> Vec<bench:
         jobs: 1,
         backend: Backend::Auto,
         navmesh_cache: None,
+        batch_render: Default::default(),
         backend_stats: None,
     };
     evaluate(&opts, &|| Ok(EvalAgent::Policy(Box::new(Flaky { n: 0, budget: agent_budget, paths: paths.clone() }))), None, &stop, &|_| {}).unwrap();

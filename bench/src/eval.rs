@@ -29,9 +29,57 @@ pub struct EvalOptions {
     pub jobs: usize,
     pub backend: Backend,
     pub navmesh_cache: Option<PathBuf>,
+    /// Render the workers' views in shared submissions on one device ([`sim::batch::RenderBatcher`]): `Auto`
+    /// does when the adapter is a GPU (one environment per submission cannot fill one), not on a software
+    /// rasteriser. The records are the same either way.
+    pub batch_render: BatchRender,
     /// Statistics of the run's shared backends (e.g. the VLM's calls, cache hits, failures, latency), asked for
     /// when the summary is written and put in `summary.json` under `backend_stats`.
     pub backend_stats: Option<BackendStatsFn>,
+}
+
+/// See [`EvalOptions::batch_render`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BatchRender {
+    #[default]
+    Auto,
+    On,
+    Off,
+}
+
+impl std::str::FromStr for BatchRender {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(BatchRender::Auto),
+            "on" => Ok(BatchRender::On),
+            "off" => Ok(BatchRender::Off),
+            _ => Err(format!("batch render '{s}': expected auto, on or off")),
+        }
+    }
+}
+
+/// How long a worker's view waits for the other workers' before its batch is rendered without them.
+pub const BATCH_MAX_WAIT: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// A worker's membership of the batcher, for the time its scene is loaded (left on drop, early returns too).
+struct Member<'a>(Option<&'a sim::batch::RenderBatcher>);
+
+impl<'a> Member<'a> {
+    fn join(b: Option<&'a sim::batch::RenderBatcher>) -> Member<'a> {
+        if let Some(b) = b {
+            b.join();
+        }
+        Member(b)
+    }
+}
+
+impl Drop for Member<'_> {
+    fn drop(&mut self) {
+        if let Some(b) = self.0 {
+            b.leave();
+        }
+    }
 }
 
 /// See [`EvalOptions::backend_stats`]: backend name → a JSON object; a `"line"` string in it is shown in
@@ -156,7 +204,18 @@ pub fn evaluate(
     let _lock = crate::run_lock::RunLock::acquire(dir)?;
     // The adapter this invocation renders with, as the driver names it (opened once here, so a machine without
     // a renderer fails before any episode; each scene opens its own).
-    let renderer = sim::render::RenderContext::new(opts.backend).map_err(|e| format!("renderer ({}): {e}", opts.backend.as_str()))?.describe();
+    let probe = sim::render::RenderContext::new(opts.backend).map_err(|e| format!("renderer ({}): {e}", opts.backend.as_str()))?;
+    let renderer = probe.describe();
+    let batched = match opts.batch_render {
+        BatchRender::On => true,
+        BatchRender::Off => false,
+        BatchRender::Auto => !probe.is_cpu() && opts.jobs > 1,
+    };
+    // With batching, every worker's scenes live on this one device and their views share submissions.
+    let batcher = batched.then(|| sim::batch::RenderBatcher::new(std::sync::Arc::new(probe), BATCH_MAX_WAIT));
+    if batched {
+        log::info!("rendering the {} workers' views in shared submissions on {renderer}", opts.jobs.max(1));
+    }
     let cfg_path = dir.join("config.toml");
     let mut saved = cfg.clone();
     if cfg_path.is_file() {
@@ -220,8 +279,9 @@ pub fn evaluate(
                         let dataset = scene_dataset_for(&scenes_root, cfg.scene_dataset.as_deref(), eps[0].scene_dataset_config.as_deref())?;
                         let scene = sim::scene::load_with(&p, dataset.as_ref()).map_err(|e| e.to_string())?;
                         let sc = SimConfig { backend: opts.backend, navmesh_cache: opts.navmesh_cache.clone(), ..Default::default() };
-                        SceneWorld::new(scene, &cfg.profile, sc)
+                        SceneWorld::new_batched(scene, &cfg.profile, sc, batcher.as_ref())
                     });
+                    let _member = Member::join(batcher.as_deref().filter(|_| world.is_ok()));
                     timed.lock().unwrap().0.add("scene_load", t_load.elapsed().as_secs_f64());
                     let (mut world, scene_error) = match world {
                         Ok(w) => (Some(w), String::new()),

@@ -172,6 +172,16 @@ pub struct SceneWorld {
 
 impl SceneWorld {
     pub fn new(scene: Scene, profile: &Profile, sim_config: SimConfig) -> Result<SceneWorld, String> {
+        SceneWorld::new_batched(scene, profile, sim_config, None)
+    }
+
+    /// [`new`](Self::new), rendering through `batcher` (on its device) when given.
+    pub fn new_batched(
+        scene: Scene,
+        profile: &Profile,
+        sim_config: SimConfig,
+        batcher: Option<&std::sync::Arc<sim::batch::RenderBatcher>>,
+    ) -> Result<SceneWorld, String> {
         let mut cfg = sim_config;
         cfg.sensor = profile.sensor.clone();
         cfg.body = profile.body.clone();
@@ -189,7 +199,14 @@ impl SceneWorld {
             })
             .collect();
         instances.sort_by_key(|i| i.id);
-        let mut sim = Simulator::new(scene, cfg.clone()).map_err(|e| e.to_string())?;
+        let mut sim = match batcher {
+            Some(b) => {
+                let mut sim = Simulator::on_device(std::sync::Arc::new(scene), cfg.clone(), b.context().clone(), None).map_err(|e| e.to_string())?;
+                sim.attach_batcher(Some(b.clone()))?;
+                sim
+            }
+            None => Simulator::new(scene, cfg.clone()).map_err(|e| e.to_string())?,
+        };
         sim.navmesh().map_err(|e| e.to_string())?;
         let fs = NavMeshSettings { agent_radius_m: cfg.body.radius_m + FOLLOWER_MARGIN_M, ..cfg.navmesh_settings() };
         let follower_nav = NavMesh::for_scene(&sim.scene, &fs, cfg.navmesh_cache.as_deref())?;

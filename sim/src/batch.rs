@@ -9,11 +9,13 @@
 //! [`Simulator::observe`] gives (tested).
 
 use crate::body::{Action, StepOutcome};
-use crate::render::{render_batch, RenderContext, SceneRenderer};
+use crate::render::{render_batch, BatchJob, RenderContext, RenderError, SceneRenderer, SensorTarget};
 use crate::scene::Scene;
-use crate::sensor::Frame;
+use crate::sensor::{Frame, Pose};
 use crate::simulator::{anyhow_like, SimConfig, Simulator};
-use std::sync::Arc;
+use std::collections::BTreeMap;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
 
 /// N environments on one device.
 pub struct BatchSimulator {
@@ -85,6 +87,117 @@ impl BatchSimulator {
     }
 }
 
+// --- Batching across threads -------------------------------------------------------------------------------
+
+/// Gathers the renders of simulators that run on **different threads** (the workers of `eval -j N`) into one
+/// submission: each [`Simulator::observe`] of a simulator attached with [`Simulator::attach_batcher`] queues its
+/// view and waits; when every member has a view queued (or a member has waited `max_wait`), the waiting thread
+/// that completes the batch renders them all with [`render_batch`] and wakes the others. Frames are what each
+/// simulator renders alone (tested); only when they are rendered changes. Members join with
+/// [`RenderBatcher::join`] and leave with [`RenderBatcher::leave`] (a worker that ran out of work), so a batch
+/// never waits for a thread that will not render again.
+pub struct RenderBatcher {
+    ctx: Arc<RenderContext>,
+    max_wait: Duration,
+    state: Mutex<BatcherState>,
+    done: Condvar,
+}
+
+#[derive(Default)]
+struct BatcherState {
+    members: usize,
+    next_ticket: u64,
+    pending: Vec<QueuedJob>,
+    finished: BTreeMap<u64, Result<(), String>>,
+    /// Submissions and the views they held, for reports and tests.
+    batches: u64,
+    views: u64,
+}
+
+/// A queued view: pointers to the caller's renderer, target and frame, which the caller keeps borrowed (it waits
+/// in [`RenderBatcher::render`]) until the job is finished.
+struct QueuedJob {
+    ticket: u64,
+    renderer: *const SceneRenderer,
+    target: *mut SensorTarget,
+    frame: *mut Frame,
+    camera: Pose,
+}
+
+// SAFETY: the pointers come from references that the submitting thread holds, blocked in `render`, until the
+// job's result is in `finished`; only the one thread rendering the batch dereferences them meanwhile. The
+// pointees are wgpu handles and plain vectors, which are Send and Sync.
+unsafe impl Send for QueuedJob {}
+
+impl RenderBatcher {
+    pub fn new(ctx: Arc<RenderContext>, max_wait: Duration) -> Arc<RenderBatcher> {
+        Arc::new(RenderBatcher { ctx, max_wait, state: Mutex::new(BatcherState::default()), done: Condvar::new() })
+    }
+    pub fn context(&self) -> &Arc<RenderContext> {
+        &self.ctx
+    }
+    pub fn join(&self) {
+        self.lock().members += 1;
+    }
+    /// A member stops rendering: batches no longer wait for it.
+    pub fn leave(&self) {
+        let mut s = self.lock();
+        s.members = s.members.saturating_sub(1);
+        drop(s);
+        self.done.notify_all();
+    }
+    /// `(submissions, views)` rendered so far.
+    pub fn counts(&self) -> (u64, u64) {
+        let s = self.lock();
+        (s.batches, s.views)
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, BatcherState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queue one view and wait until it is rendered into `frame` (in a batch with the other members' views).
+    pub fn render(&self, renderer: &SceneRenderer, target: &mut SensorTarget, camera: &Pose, frame: &mut Frame) -> Result<(), RenderError> {
+        let mut s = self.lock();
+        let ticket = s.next_ticket;
+        s.next_ticket += 1;
+        s.pending.push(QueuedJob { ticket, renderer, target, frame, camera: *camera });
+        let mut waited = false;
+        loop {
+            if let Some(r) = s.finished.remove(&ticket) {
+                return r.map_err(RenderError::Readback);
+            }
+            let mine_pending = s.pending.iter().any(|j| j.ticket == ticket);
+            if mine_pending && (waited || s.pending.len() >= s.members.max(1)) {
+                let jobs = std::mem::take(&mut s.pending);
+                drop(s);
+                let result = self.render_jobs(&jobs);
+                s = self.lock();
+                s.batches += 1;
+                s.views += jobs.len() as u64;
+                for j in &jobs {
+                    s.finished.insert(j.ticket, result.clone());
+                }
+                self.done.notify_all();
+                continue;
+            }
+            let (g, timeout) = self.done.wait_timeout(s, self.max_wait).unwrap_or_else(|e| e.into_inner());
+            s = g;
+            waited = timeout.timed_out();
+        }
+    }
+
+    fn render_jobs(&self, jobs: &[QueuedJob]) -> Result<(), String> {
+        // SAFETY: see `QueuedJob`; every job's owner is blocked in `render` until its result is published.
+        let mut batch: Vec<BatchJob<'_>> =
+            jobs.iter().map(|j| unsafe { BatchJob { renderer: &*j.renderer, target: &mut *j.target, camera: j.camera, frame: &mut *j.frame } }).collect();
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| render_batch(&self.ctx, &mut batch))) {
+            Ok(r) => r.map_err(|e| e.to_string()),
+            Err(_) => Err("the batched render panicked".into()),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,5 +259,63 @@ mod tests {
             }
         }
         assert!(batch.step(&[None]).is_err(), "one action for three environments");
+    }
+}
+
+#[cfg(test)]
+mod batcher_tests {
+    use super::*;
+    use crate::render::Backend;
+    use crate::sensor::SensorSpec;
+
+    /// Two threads' simulators (two homes) on one device, their views gathered into shared submissions: every
+    /// frame equals the one an unbatched simulator renders, and the views went two to a submission.
+    #[test]
+    fn threads_share_submissions_and_frames_are_unchanged() {
+        let ctx = Arc::new(RenderContext::new(Backend::Auto).expect("renderer"));
+        let batcher = RenderBatcher::new(ctx.clone(), Duration::from_secs(2));
+        let config = SimConfig { sensor: SensorSpec { width: 128, height: 96, ..Default::default() }, ..Default::default() };
+        let homes = ["Studio", "3BedroomApartment"];
+        let steps = 6;
+        let frames: Vec<Vec<Frame>> = std::thread::scope(|s| {
+            let handles: Vec<_> = homes
+                .iter()
+                .map(|name| {
+                    let (ctx, batcher, config) = (ctx.clone(), batcher.clone(), config.clone());
+                    batcher.join();
+                    s.spawn(move || {
+                        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenes/{name}/{name}.glb"));
+                        let scene = Arc::new(crate::scene::load(&p).expect("bundled home"));
+                        let mut sim = Simulator::on_device(scene, config, ctx, None).expect("simulator");
+                        sim.attach_batcher(Some(batcher.clone())).expect("same device");
+                        let b = sim.scene.bounds();
+                        sim.set_state((b.min + b.max) * 0.5, 0.0);
+                        let mut out = Vec::new();
+                        for k in 0..steps {
+                            sim.step(if k % 2 == 0 { Action::TurnLeft } else { Action::MoveForward });
+                            out.push(sim.observe().expect("batched render").clone());
+                        }
+                        batcher.leave();
+                        // The same walk, unbatched.
+                        sim.attach_batcher(None).unwrap();
+                        sim.set_state((b.min + b.max) * 0.5, 0.0);
+                        for (k, f) in out.iter().enumerate() {
+                            sim.step(if k % 2 == 0 { Action::TurnLeft } else { Action::MoveForward });
+                            assert_eq!(sim.observe().expect("render"), f, "{name} step {k}");
+                        }
+                        out
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("worker")).collect()
+        });
+        assert_eq!(frames.len(), 2);
+        let (batches, views) = batcher.counts();
+        assert_eq!(views, 2 * steps as u64);
+        assert!(batches <= steps as u64 + 1, "{views} views in {batches} submissions");
+        let other = Arc::new(RenderContext::new(Backend::Auto).expect("renderer"));
+        let scene = Arc::new(crate::scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/Studio/Studio.glb")).unwrap());
+        let mut sim = Simulator::on_device(scene, config, other, None).unwrap();
+        assert!(sim.attach_batcher(Some(batcher)).is_err(), "a batcher on another device is refused");
     }
 }

@@ -44,6 +44,8 @@ pub struct Simulator {
     pub state: BodyState,
     navmesh: Option<NavMesh>,
     frame: Frame,
+    /// When set, observations are rendered in batches with other threads' simulators on the same device.
+    batcher: Option<Arc<crate::batch::RenderBatcher>>,
 }
 
 impl Simulator {
@@ -64,7 +66,7 @@ impl Simulator {
         };
         let target = SensorTarget::new(&ctx, &config.sensor)?;
         let world = CollisionWorld::new(&scene)?;
-        Ok(Simulator { scene, config, ctx, renderer, target, world, state: BodyState::default(), navmesh: None, frame: Frame::default() })
+        Ok(Simulator { scene, config, ctx, renderer, target, world, state: BodyState::default(), navmesh: None, frame: Frame::default(), batcher: None })
     }
 
     /// The renderer's settings (culling, shading), when this simulator is the only one drawing with it.
@@ -118,8 +120,23 @@ impl Simulator {
     /// Render the current view (RGB, planar depth, instance ids). The frame is reused between calls.
     pub fn observe(&mut self) -> anyhow_like::Result<&Frame> {
         let pose = self.camera_pose();
-        self.renderer.render_into(&self.ctx, &mut self.target, &pose, &mut self.frame)?;
+        match &self.batcher {
+            Some(b) => b.render(&self.renderer, &mut self.target, &pose, &mut self.frame)?,
+            None => self.renderer.render_into(&self.ctx, &mut self.target, &pose, &mut self.frame)?,
+        }
         Ok(&self.frame)
+    }
+
+    /// Render [`observe`](Self::observe)'s views through `batcher` (whose device this simulator must be on:
+    /// build it with [`on_device`](Self::on_device) and the batcher's context), or alone again with `None`.
+    pub fn attach_batcher(&mut self, batcher: Option<Arc<crate::batch::RenderBatcher>>) -> Result<(), String> {
+        if let Some(b) = &batcher {
+            if !Arc::ptr_eq(b.context(), &self.ctx) {
+                return Err("the batcher renders on another device than this simulator's".into());
+            }
+        }
+        self.batcher = batcher;
+        Ok(())
     }
 
     /// The last frame [`observe`](Self::observe) (or a batch) rendered.

@@ -195,6 +195,11 @@ impl RenderContext {
         }
     }
     /// One line for run records, e.g. `vulkan: llvmpipe (LLVM 15.0.6, 256 bits) [Cpu; llvmpipe Mesa 22.3.6]`.
+    /// Whether the adapter is a software rasteriser (lavapipe, llvmpipe) rather than a GPU.
+    pub fn is_cpu(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+
     pub fn describe(&self) -> String {
         describe_info(&self.info)
     }
