@@ -212,11 +212,46 @@ fn bench_sim_compares_culling_on_the_same_walk() {
     let out = stdout(&o);
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
     let drawn = |mode: &str| -> usize {
-        let line = out.lines().find(|l| l.starts_with(&format!("cull {mode}:"))).unwrap_or_else(|| panic!("no cull {mode} line: {out}"));
+        let line = out.lines().find(|l| l.starts_with(&format!("cull {mode} ids on:"))).unwrap_or_else(|| panic!("no cull {mode} line: {out}"));
         line.split("triangles_drawn_per_step: ").nth(1).unwrap().trim().parse().unwrap()
     };
     assert!(drawn("on") < drawn("off"), "{out}");
     assert!(out.contains("cull_on_over_off=") && out.lines().last().unwrap().starts_with("steps_per_s="), "{out}");
+}
+
+/// `bench sim --envs 2`: separate and batched environments on the same walks, with frames that match.
+#[test]
+fn bench_sim_batches_environments_and_frames_match() {
+    let o = mcnav(&["bench", "sim", "--scene", "scenes/Studio/Studio.glb", "--steps", "5", "--envs", "2", "--ids", "off", "--width", "96", "--height", "72"]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("environments: 2 (batched: 1 scene upload(s) shared"), "{out}");
+    assert!(out.contains("last frames identical (separate vs batched): true"), "{out}");
+    assert!(out.contains("batched_over_separate=") && out.lines().last().unwrap().starts_with("steps_per_s="), "{out}");
+    let refused = mcnav(&["bench", "sim", "--scene", "scenes/Studio/Studio.glb", "--envs", "2", "--cull", "both"]);
+    assert!(!refused.status.success() && String::from_utf8_lossy(&refused.stderr).contains("--envs N compares"));
+}
+
+/// `bench perception`: both runtimes time the NanoDet path on views of every bundled home; `--dump` writes what
+/// the ONNX Runtime script reads.
+#[test]
+fn bench_perception_times_both_runtimes_and_dumps_inputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dump = tmp.path().join("dump");
+    let o = mcnav(&["bench", "perception", "--views", "1", "--dump", dump.to_str().unwrap()]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    for needle in ["rten: load", "tract: load", "inference", "tract_over_rten=", "detect_ms_per_frame="] {
+        assert!(out.contains(needle), "no {needle}: {out}");
+    }
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dump.join("meta.json")).unwrap()).unwrap();
+    let frames = meta["frames"].as_u64().unwrap();
+    assert!(frames >= 5, "one view of each bundled home: {meta}");
+    assert_eq!(meta["runtime"], "rten");
+    assert_eq!(std::fs::metadata(dump.join("inputs.f32")).unwrap().len(), frames * 3 * 416 * 416 * 4);
+    let per_frame: u64 =
+        meta["output_shapes"].as_array().unwrap().iter().map(|s| s.as_array().unwrap().iter().map(|d| d.as_u64().unwrap()).product::<u64>()).sum();
+    assert_eq!(std::fs::metadata(dump.join("outputs.f32")).unwrap().len(), frames * per_frame * 4);
 }
 
 /// Issue 18 (item 9): an `--out` that cannot be created is named. The parent is a regular file, so this holds

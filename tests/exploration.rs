@@ -1,5 +1,6 @@
 //! Issue 20's rule, asserted from the agents' events on a bundled home: no strategy ends an ObjectNav episode
-//! while reachable frontiers remain. The episode is 3BedroomApartment:0 of the bundled ObjectNav set, where the
+//! while reachable frontiers remain, and missed-goal re-exploration takes turns with the frontiers instead of
+//! chaining scans until the step budget is spent. The episode is 3BedroomApartment:0 of the bundled ObjectNav set, where the
 //! full agent once gave up nine frontiers in three steps as "reached" (a path existed but no step from its cell
 //! improved on it) and stopped with `exploration_done` and twelve frontier clusters left.
 
@@ -53,6 +54,33 @@ fn no_agent_ends_an_objectnav_episode_while_reachable_frontiers_remain() {
             let retried = ev[..i].iter().any(|x| kind(x) == "exploration_reopened");
             assert!(left == 0 || retried, "{agent} ({outcome}): exploration_done at step {} with {left} frontier clusters left and none retried", e["step"]);
         }
-        eprintln!("{agent}: {outcome}, {} events", ev.len());
+        // Missed-goal re-exploration takes turns with the frontiers: a re-exploration temporary goal starts no
+        // sooner than 20 steps (`decision_interval_steps`) after the previous temporary goal ended, unless the base
+        // had no frontier left.
+        let mut ended: Option<u64> = None;
+        let mut reexplorations = 0;
+        for (i, e) in ev.iter().enumerate().filter(|(_, e)| kind(e) == "temp_goal") {
+            let step = e["step"].as_u64().unwrap();
+            match e["phase"].as_str().unwrap_or("") {
+                "started" if e["kind"] == "reexploration" => {
+                    reexplorations += 1;
+                    let why = ev[..i].iter().rev().find(|x| kind(x) == "decision").map(|x| x["why"].as_str().unwrap_or("").to_string());
+                    let exhausted = why.as_deref() == Some("exploration_exhausted");
+                    if let (Some(end), false) = (ended, exhausted) {
+                        assert!(
+                            step >= end + 20,
+                            "{agent} ({outcome}): re-exploration at step {step}, {} steps after a temporary goal ended ({why:?})",
+                            step - end
+                        );
+                    }
+                }
+                "done" | "abandoned" | "handed_over" => ended = Some(step),
+                _ => {}
+            }
+        }
+        if agent == "mcnav" {
+            assert!(reexplorations > 0, "the full agent re-explores in this home");
+        }
+        eprintln!("{agent}: {outcome}, {} events, {reexplorations} re-explorations", ev.len());
     }
 }

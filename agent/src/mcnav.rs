@@ -25,6 +25,16 @@
 //!    goal re-validation over the goal-category nodes (ℓ_rev > `tau_rev`), else missed-goal re-exploration over
 //!    C_LLM nodes (ℓ_ree > `tau_ree`), else the base's frontier.
 //!
+//! **Exploration rule (issue 20).** The memory layer recovers missed goals; it never ends the search:
+//! - only the base system issues STOP (at a matched goal, or with `exploration_done` once no reachable frontier
+//!   is left after its retries), and the memory layer may only override one (`stop_overridden`);
+//! - missed-goal re-exploration takes turns with frontier exploration: the decision point at the end of a
+//!   temporary goal considers goal re-validation only, so after a re-exploration scan the base's frontiers get
+//!   at least `decision_interval_steps` before the next one, unless no frontier is left (`exploration_exhausted`,
+//!   where both strategies are considered). Without this, nodes of the many co-occurring categories (C_LLM) with
+//!   ℓ_ree > τ_ree chain one scan after another until the step budget is spent with frontiers unexplored;
+//! - goal re-validation may chain (its nodes are the goal category's, bounded by the blacklist).
+//!
 //! **Rematch after a re-validation scan.** The base candidates near the node are re-opened for the base's own
 //! matching (keypoints for IIN, category for ON/TN); with `dc` on and IIN/TN the VLM double check of the node's
 //! best view from the scan may also confirm the nearest base candidate. If no base candidate near the node ends up
@@ -671,7 +681,11 @@ impl Mcnav {
     /// A decision point: Algorithm 1's strategy choice. Starts a temporary goal when one is chosen.
     fn decision_point(&mut self, why: &str) -> Strategy {
         self.last_decision = self.step;
-        let params = SelectParams { gr: self.cfg.gr, mgr: self.cfg.mgr, tau_rev: self.cfg.tau_rev, tau_ree: self.cfg.tau_ree };
+        // Missed-goal re-exploration takes turns with the frontiers: when a temporary goal has just ended, only
+        // goal re-validation may start another at once; re-exploration is considered again at the next interval
+        // decision (after `decision_interval_steps` of default exploration), or at once when no frontier is left.
+        let mgr = self.cfg.mgr && why != "temp_goal_ended";
+        let params = SelectParams { gr: self.cfg.gr, mgr, tau_rev: self.cfg.tau_rev, tau_ree: self.cfg.tau_ree };
         let mut rev_detail = Vec::new();
         let mut ree_detail = Vec::new();
         let me = std::cell::RefCell::new(&mut *self);
