@@ -1,6 +1,6 @@
 //! Issue 20's rule, asserted from the agents' events on a bundled home: no strategy ends an ObjectNav episode
 //! while reachable frontiers remain, and missed-goal re-exploration takes turns with the frontiers instead of
-//! chaining scans until the step budget is spent. The episode is 3BedroomApartment:0 of the bundled ObjectNav set, where the
+//! chaining scans until the step budget is spent (nor scans again where an earlier scan already looked). The episode is 3BedroomApartment:0 of the bundled ObjectNav set, where the
 //! full agent once gave up nine frontiers in three steps as "reached" (a path existed but no step from its cell
 //! improved on it) and stopped with `exploration_done` and twelve frontier clusters left.
 
@@ -59,11 +59,15 @@ fn no_agent_ends_an_objectnav_episode_while_reachable_frontiers_remain() {
         // had no frontier left.
         let mut ended: Option<u64> = None;
         let mut reexplorations = 0;
+        let mut covered: std::collections::BTreeSet<u64> = Default::default();
         for (i, e) in ev.iter().enumerate().filter(|(_, e)| kind(e) == "temp_goal") {
             let step = e["step"].as_u64().unwrap();
             match e["phase"].as_str().unwrap_or("") {
                 "started" if e["kind"] == "reexploration" => {
                     reexplorations += 1;
+                    // A node whose vicinity an earlier scan covered is not scanned again.
+                    let node = e["node"].as_u64().unwrap();
+                    assert!(!covered.contains(&node), "{agent}: re-exploration of node {node} at step {step}, covered by an earlier scan");
                     let why = ev[..i].iter().rev().find(|x| kind(x) == "decision").map(|x| x["why"].as_str().unwrap_or("").to_string());
                     let exhausted = why.as_deref() == Some("exploration_exhausted");
                     if let (Some(end), false) = (ended, exhausted) {
@@ -74,7 +78,10 @@ fn no_agent_ends_an_objectnav_episode_while_reachable_frontiers_remain() {
                         );
                     }
                 }
-                "done" | "abandoned" | "handed_over" => ended = Some(step),
+                "done" | "abandoned" | "handed_over" => {
+                    ended = Some(step);
+                    covered.extend(e["detail"]["covered"].as_array().into_iter().flatten().filter_map(|n| n.as_u64()));
+                }
                 _ => {}
             }
         }

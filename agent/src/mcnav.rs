@@ -33,6 +33,8 @@
 //!   at least `decision_interval_steps` before the next one, unless no frontier is left (`exploration_exhausted`,
 //!   where both strategies are considered). Without this, nodes of the many co-occurring categories (C_LLM) with
 //!   ℓ_ree > τ_ree chain one scan after another until the step budget is spent with frontiers unexplored;
+//! - a re-exploration scan counts for every related node within `spatial_radius_m` of where it was made
+//!   (`temp_goal` done, `covered`): they are not scanned again from the same place;
 //! - goal re-validation may chain (its nodes are the goal category's, bounded by the blacklist).
 //!
 //! **Rematch after a re-validation scan.** The base candidates near the node are re-opened for the base's own
@@ -796,8 +798,18 @@ impl Mcnav {
                 }
                 match t.kind {
                     TempKind::Reexploration => {
+                        // The scan covered the vicinity (N_j's radius) of every related node around where it was
+                        // made: scanning there again for another of them would look at the same place.
+                        let here = Vec2::new(pose.position.x, pose.position.z);
+                        let r = self.cfg.spatial_radius_m;
+                        let covered: Vec<u32> = self
+                            .related_nodes()
+                            .into_iter()
+                            .filter(|&id| id != t.node && self.cogmap.node(id).is_some_and(|n| (n.center - here).length() <= r))
+                            .collect();
                         self.reexplored.insert(t.node);
-                        self.end_temp("done", json!({}));
+                        self.reexplored.extend(covered.iter().copied());
+                        self.end_temp("done", json!({"covered": covered}));
                     }
                     TempKind::Revalidation => {
                         let ok = self.rematch(obs, t);
