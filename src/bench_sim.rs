@@ -25,6 +25,9 @@ pub struct SimBench<'a> {
     pub config: SimConfig,
 }
 
+/// Most environments one bench opens (each separate environment of the baseline has its own device).
+const MAX_ENVS: usize = 64;
+
 /// The walk's action for one step: 60 % forward, 40 % turns.
 fn walk_action(rng: &mut ChaCha8Rng) -> Action {
     match rng.random_range(0..10) {
@@ -51,8 +54,8 @@ fn modes(flag: &str, first: bool) -> Vec<bool> {
 }
 
 pub fn run(b: &SimBench) -> Result<()> {
-    if b.envs == 0 {
-        bail!("--envs must be at least 1");
+    if b.envs == 0 || b.envs > MAX_ENVS {
+        bail!("--envs {}: must be within 1..={MAX_ENVS} (the baseline opens one device per environment)", b.envs);
     }
     if b.steps == 0 {
         bail!("--steps must be at least 1");

@@ -230,6 +230,8 @@ fn bench_sim_batches_environments_and_frames_match() {
     assert!(out.contains("batched_over_separate=") && out.lines().last().unwrap().starts_with("steps_per_s="), "{out}");
     let refused = mcnav(&["bench", "sim", "--scene", "scenes/Studio/Studio.glb", "--envs", "2", "--cull", "both"]);
     assert!(!refused.status.success() && String::from_utf8_lossy(&refused.stderr).contains("--envs N compares"));
+    let too_many = mcnav(&["bench", "sim", "--scene", "scenes/Studio/Studio.glb", "--envs", "100000"]);
+    assert!(!too_many.status.success() && String::from_utf8_lossy(&too_many.stderr).contains("must be within 1..=64"));
 }
 
 /// `bench perception`: both runtimes time the NanoDet path on views of every bundled home; `--dump` writes what
