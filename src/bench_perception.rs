@@ -24,18 +24,14 @@ pub struct PerceptionBench<'a> {
     pub backend: Backend,
 }
 
-/// The bundled homes: every `scenes/<name>/<name>.glb`.
+/// The bundled homes: the `root/NAME/NAME.glb` scenes of [`bench::task::generate::find_scenes`].
 fn homes(root: &Path) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(root).with_context(|| root.display().to_string())? {
-        let dir = e?.path();
-        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let glb = dir.join(format!("{name}.glb"));
-        if glb.is_file() {
-            out.push(glb);
-        }
-    }
-    out.sort();
+    let out: Vec<PathBuf> = bench::task::generate::find_scenes(root)
+        .map_err(anyhow::Error::msg)?
+        .into_iter()
+        .map(|e| e.path)
+        .filter(|p| p.extension().is_some_and(|x| x == "glb"))
+        .collect();
     if out.is_empty() {
         bail!("{}: no <name>/<name>.glb homes", root.display());
     }
@@ -130,8 +126,11 @@ pub fn run(b: &PerceptionBench) -> Result<()> {
 /// model's order, concatenated) and `DIR/meta.json` (shapes, the runtime and its mean inference time).
 fn dump(dir: &Path, det: &mut NanodetDetector, frames: &[Vec<u8>], rt: NanodetRuntime, inference_ms: f64, preprocess_ms: f64) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
-    let mut inputs = std::io::BufWriter::new(std::fs::File::create(dir.join("inputs.f32"))?);
-    let mut outputs = std::io::BufWriter::new(std::fs::File::create(dir.join("outputs.f32"))?);
+    let create = |name: &str| {
+        let p = dir.join(name);
+        std::fs::File::create(&p).map(std::io::BufWriter::new).with_context(|| p.display().to_string())
+    };
+    let (mut inputs, mut outputs) = (create("inputs.f32")?, create("outputs.f32")?);
     let mut shapes = Vec::new();
     for f in frames {
         let (x, outs) = det.raw_outputs(f, 640, 480).map_err(|e| anyhow::anyhow!("{}", e.0))?;
@@ -156,7 +155,8 @@ fn dump(dir: &Path, det: &mut NanodetDetector, frames: &[Vec<u8>], rt: NanodetRu
         "runtime_preprocess_ms_mean": preprocess_ms,
         "threads": 1,
     });
-    std::fs::write(dir.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
+    let meta_path = dir.join("meta.json");
+    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta)?).with_context(|| meta_path.display().to_string())?;
     println!("dumped {} frames to {}", frames.len(), dir.display());
     Ok(())
 }

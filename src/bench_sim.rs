@@ -119,27 +119,17 @@ fn single(b: &SimBench, s: sim::scene::Scene) -> Result<()> {
             rates.push((cull, ids, b.steps as f64 / secs));
         }
     }
+    // Each pair of runs that differ in one setting: its ratio, tagged with the other setting when that varies.
     let rate = |c: bool, i: bool| rates.iter().find(|r| r.0 == c && r.1 == i).map(|r| r.2);
-    if b.cull == "both" {
-        for ids in modes(b.ids, true) {
-            if let (Some(off), Some(on)) = (rate(false, ids), rate(true, ids)) {
-                println!(
-                    "cull_on_over_off={:.2}{}",
-                    on / off,
-                    if b.ids == "both" { format!(" (ids {})", if ids { "on" } else { "off" }) } else { String::new() }
-                );
-            }
+    let tag = |name: &str, v: bool, varies: bool| if varies { format!(" ({name} {})", if v { "on" } else { "off" }) } else { String::new() };
+    for &(_, ids, r) in rates.iter().filter(|r| b.cull == "both" && r.0) {
+        if let Some(off) = rate(false, ids) {
+            println!("cull_on_over_off={:.2}{}", r / off, tag("ids", ids, b.ids == "both"));
         }
     }
-    if b.ids == "both" {
-        for cull in modes(b.cull, false) {
-            if let (Some(on), Some(off)) = (rate(cull, true), rate(cull, false)) {
-                println!(
-                    "ids_off_over_on={:.2}{}",
-                    off / on,
-                    if b.cull == "both" { format!(" (cull {})", if cull { "on" } else { "off" }) } else { String::new() }
-                );
-            }
+    for &(cull, _, r) in rates.iter().filter(|r| b.ids == "both" && !r.1) {
+        if let Some(on) = rate(cull, true) {
+            println!("ids_off_over_on={:.2}{}", r / on, tag("cull", cull, b.cull == "both"));
         }
     }
     println!("steps_per_s={:.1}", rates.last().map(|r| r.2).unwrap_or(0.0));

@@ -51,7 +51,6 @@ pub struct Simulator {
 impl Simulator {
     /// A simulator with its own device (`config.backend`) and its own upload of `scene`.
     pub fn new(scene: Scene, config: SimConfig) -> anyhow_like::Result<Simulator> {
-        config.sensor.validate().map_err(anyhow_like::msg)?;
         let ctx = Arc::new(RenderContext::new(config.backend)?);
         Simulator::on_device(Arc::new(scene), config, ctx, None)
     }
