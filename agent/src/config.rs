@@ -314,9 +314,10 @@ impl Default for NanodetConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GoalConfig {
-    /// The task's success distance (m) (habitat ObjectNav 0.1 to view points ≈ 1 m from the object; IIN 1.0).
+    /// How far from the goal object a stop succeeds (m), used only when the harness gives no success rule
+    /// (`GoalSpec::success`; mcnav's runner always gives the profile's).
     pub success_distance_m: f32,
-    /// Stop when the nearest mapped cell of the goal object is within `success_distance_m − stop_margin_m`.
+    /// Stop when the nearest mapped cell of the goal object is within the success reach less this margin.
     pub stop_margin_m: f32,
     /// Detections (frames) of one candidate before ON/TN go for it (UniGoal `obj_min_detections` 3; 2 here:
     /// one-frame false positives are rejected, and a true object is seen in the next frame anyway).
@@ -659,11 +660,6 @@ impl AgentConfig {
         pos("turn_deg", self.turn_deg, 180.0)?;
         pos("body_radius_m", self.body_radius_m, 5.0)?;
         Ok(())
-    }
-
-    /// The stop radius: `success_distance_m − stop_margin_m`.
-    pub fn stop_distance_m(&self) -> f32 {
-        self.goal.success_distance_m - self.goal.stop_margin_m
     }
 }
 

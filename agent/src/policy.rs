@@ -11,8 +11,10 @@
 //!    other labels detected at that spot); IIN by category and
 //!    then keypoint verification against the goal image (`accept_inliers` anywhere; within
 //!    `verify_distance_m`, `reject_inliers` accepts at the stop distance and 3 close views below it reject).
-//!    The agent plans to the cells within the stop distance (`success_distance_m − stop_margin_m`) of the
-//!    candidate's mapped cells and stops there;
+//!    The agent plans to the cells within the stop distance of the candidate's mapped cells and stops there.
+//!    The stop distance follows the task's success rule from the harness (`GoalSpec::success`: the success
+//!    distance, plus the view-point radius when success is measured to view points) less `stop_margin_m`, and
+//!    is never below half of it; with no rule given, `success_distance_m` stands in for it;
 //! 3. stuck recovery (after `stuck_collisions` failed forward moves: a random earlier position ≥ 0.8 m away as
 //!    a temporary goal, as UniGoal does);
 //! 4. exploration: the long-term goal is the nearest frontier cluster by FMM path length (skipping those nearer
@@ -160,6 +162,9 @@ pub struct McnavBase {
     frame_dets: Vec<([u32; 4], String, f32, Option<usize>)>,
     /// The candidate the last decision pursued (None: exploring, recovering or looking around).
     pursued: Option<usize>,
+    /// How far from the goal object a stop still succeeds this episode: the task's rule when the harness gives it
+    /// ([`api::SuccessSpec::object_reach_m`]), else `goal.success_distance_m`.
+    success_reach_m: f32,
     /// The name its events and results carry (`mcnav-base`, or `mcnav` inside the full agent).
     name: &'static str,
 }
@@ -213,6 +218,7 @@ impl McnavBase {
             timings: Vec::new(),
             frame_dets: Vec::new(),
             pursued: None,
+            success_reach_m: cfg.goal.success_distance_m,
             name: "mcnav-base",
             cfg,
         }
@@ -401,10 +407,16 @@ impl McnavBase {
         Action::Stop
     }
 
+    /// The stop radius around the goal object: this episode's success reach less `goal.stop_margin_m` (the map's
+    /// distance to an object is an estimate), but never below half the reach.
+    pub fn stop_distance_m(&self) -> f32 {
+        (self.success_reach_m - self.cfg.goal.stop_margin_m).max(0.5 * self.success_reach_m)
+    }
+
     /// Go to candidate `k`; `None` when it cannot be pursued this step (rejected, or unreachable for now).
     fn pursue(&mut self, k: usize, pose: &AgentPose, final_fallback: bool) -> Option<Action> {
         let agent = Vec2::new(pose.position.x, pose.position.z);
-        let stop_d = self.cfg.stop_distance_m();
+        let stop_d = self.stop_distance_m();
         let d_near = self.nearest_cell_distance(&self.candidates[k], agent);
         let is_iin = self.task == Some(TaskKind::Iin);
         let cid = self.candidates[k].id;
@@ -442,7 +454,7 @@ impl McnavBase {
         // Unreachable, no improving step, or blocked right before it: close enough counts; else wait, then give
         // up.
         let accepted = !is_iin || self.candidates[k].status == Status::Confirmed || final_fallback;
-        if accepted && d_near <= self.cfg.goal.success_distance_m && (plan.action.is_none() || self.consecutive_collisions >= 2) {
+        if accepted && d_near <= self.success_reach_m && (plan.action.is_none() || self.consecutive_collisions >= 2) {
             return Some(self.stop("goal_close_unreachable", json!({"candidate": cid, "distance_m": d_near})));
         }
         if let Some(a) = plan.action {
@@ -765,12 +777,14 @@ impl McnavBase {
         self.timings.clear();
         self.frame_dets.clear();
         self.pursued = None;
+        self.success_reach_m = goal.success.map(|s| s.object_reach_m()).unwrap_or(self.cfg.goal.success_distance_m);
         let kp = self.goal_features.as_ref().map(|f| f.len());
         let matcher = self.goal_features.as_ref().map(|_| self.cfg.goal.matcher.kind.as_str());
         self.emit(json!({
             "event": "reset", "agent": self.name, "task": goal.task.map(|t| t.as_str()), "category": self.category,
             "perception": self.cfg.perception.kind.as_str(), "matcher": matcher, "goal_image_keypoints": kp,
             "semantic_channels": self.map.categories,
+            "stop_distance_m": self.stop_distance_m(),
         }));
         Ok(())
     }

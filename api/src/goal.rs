@@ -53,4 +53,39 @@ pub struct GoalSpec {
     pub text: Option<String>,
     /// Seed for the agent's randomness in this episode (derived from the run seed and the episode key).
     pub seed: u64,
+    /// The task's success rule, from the profile (public task configuration, not ground truth); `None` when the
+    /// harness does not say (the agent then uses its own `goal.success_distance_m`).
+    pub success: Option<SuccessSpec>,
+}
+
+/// habitat-lab's success rule as an agent may know it: `Success.success_distance` and what
+/// `DistanceToGoal.distance_to` measures to.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SuccessSpec {
+    /// `success_distance`, metres.
+    pub distance_m: f32,
+    pub measured_to: MeasuredTo,
+}
+
+/// What the success distance is measured to.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeasuredTo {
+    /// `POINT`: the goal object's position.
+    Point,
+    /// `VIEW_POINTS`: the dataset's view points, sampled within `radius_m` of the object (habitat's ObjectNav and
+    /// IIN datasets: about 1 m from the object's surface, `habitat-reference.md` §1e).
+    ViewPoints { radius_m: f32 },
+}
+
+impl SuccessSpec {
+    /// How far from the goal object (its nearest surface for view points, its position for `POINT`) a stop
+    /// position still succeeds: the success distance, plus the view-point radius when success is measured to
+    /// view points.
+    pub fn object_reach_m(&self) -> f32 {
+        match self.measured_to {
+            MeasuredTo::Point => self.distance_m,
+            MeasuredTo::ViewPoints { radius_m } => radius_m + self.distance_m,
+        }
+    }
 }

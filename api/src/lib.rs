@@ -25,7 +25,7 @@ pub use agent::{Agent, AgentError, DebugViews};
 pub use category::is_structural;
 pub use debug::{DebugOverlay, MapFrame, MapLabel, OverlayBox};
 pub use frame::EpisodeFrame;
-pub use goal::{GoalSpec, TaskKind};
+pub use goal::{GoalSpec, MeasuredTo, SuccessSpec, TaskKind};
 pub use observation::{AgentPose, Observation, RgbImage};
 pub use oracle::{OracleImage, OracleNeeds, OracleView, VisibleInstance};
 pub use sensor::{Intrinsics, SensorSpec};

@@ -200,7 +200,7 @@ impl<'a> GoalSighting<'a> {
                     FailureMode::NeverSawGoal
                 }
             }
-            Outcome::Timeout => {
+            Outcome::Timeout | Outcome::TimeLimit => {
                 if self.stuck() {
                     FailureMode::CollisionStuck
                 } else if seen && self.near {

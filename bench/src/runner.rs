@@ -29,6 +29,8 @@ pub enum Outcome {
     StoppedFar,
     /// The step limit was reached without STOP.
     Timeout,
+    /// The profile's wall-clock limit (`max_episode_seconds`) was reached without STOP.
+    TimeLimit,
     /// The agent returned an error or panicked; the episode counts as failed.
     AgentError,
     /// No goal is reachable from the start on the navmesh.
@@ -482,6 +484,8 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     let mut depth = Vec::new();
     let mut collided = false;
     let mut dtg = d0;
+    // habitat-lab's `_elapsed_seconds` counts from the end of reset.
+    let episode_clock = Instant::now();
     loop {
         if run.interrupt.load(Ordering::Relaxed) {
             return None;
@@ -587,13 +591,16 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
             rec.timing.add("video", t_video.elapsed().as_secs_f64());
         }
         rec.events.extend(events);
-        if stop || m.state.num_steps >= profile.max_episode_steps {
+        let out_of_time = profile.max_episode_seconds.is_some_and(|t| episode_clock.elapsed().as_secs_f64() >= t);
+        if stop || m.state.num_steps >= profile.max_episode_steps || out_of_time {
             rec.outcome = if m.success() > 0.0 {
                 Outcome::Success
             } else if stop {
                 Outcome::StoppedFar
-            } else {
+            } else if m.state.num_steps >= profile.max_episode_steps {
                 Outcome::Timeout
+            } else {
+                Outcome::TimeLimit
             };
             break;
         }
@@ -669,7 +676,8 @@ fn goal_spec(world: &SceneWorld, ep: &Episode, profile: &Profile, run: &EpisodeR
         _ if profile.category_from_dataset() => ep.object_category.clone(),
         _ => String::new(),
     };
-    let mut g = GoalSpec { task: Some(profile.task), category, seed: run.seed, ..Default::default() };
+    let success = Some(profile.measures.success_spec());
+    let mut g = GoalSpec { task: Some(profile.task), category, seed: run.seed, success, ..Default::default() };
     let mut goal_frame = None;
     match profile.task {
         TaskKind::On => {}

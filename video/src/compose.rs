@@ -121,6 +121,7 @@ fn outcome_text(o: Outcome) -> (&'static str, Rgb) {
         Outcome::Success => ("SUCCESS", [70, 230, 100]),
         Outcome::StoppedFar => ("STOPPED FAR", [255, 120, 60]),
         Outcome::Timeout => ("TIMEOUT", [255, 120, 60]),
+        Outcome::TimeLimit => ("TIME LIMIT", [255, 120, 60]),
         Outcome::AgentError => ("AGENT ERROR", [255, 60, 60]),
         Outcome::UnreachableGoal => ("UNREACHABLE GOAL", [255, 60, 60]),
         Outcome::HarnessError => ("HARNESS ERROR", [255, 60, 60]),

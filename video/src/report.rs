@@ -25,7 +25,7 @@ fn outcome_colour(o: Outcome) -> Rgb {
     match o {
         Outcome::Success => SR,
         Outcome::StoppedFar => [230, 140, 30],
-        Outcome::Timeout => [200, 90, 40],
+        Outcome::Timeout | Outcome::TimeLimit => [200, 90, 40],
         Outcome::AgentError => FAIL,
         Outcome::UnreachableGoal => [140, 90, 170],
         Outcome::HarnessError => [110, 110, 120],

@@ -72,6 +72,11 @@ pub struct Profile {
     pub task: TaskKind,
     /// `environment.max_episode_steps`.
     pub max_episode_steps: u32,
+    /// `environment.max_episode_seconds`: an optional wall-clock limit per episode (UniGoal uses 1000 s). An
+    /// episode that runs past it ends as habitat ends it (the measures are scored where the agent stands) with
+    /// outcome `time_limit`. Wall-clock limits make records depend on the machine, so none is set by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_episode_seconds: Option<f64>,
     pub measures: MeasureConfig,
     #[serde(default)]
     pub sensor: SensorSpec,
@@ -120,6 +125,14 @@ impl Profile {
         }
         if self.max_episode_steps == 0 {
             return Err("max_episode_steps must be > 0".into());
+        }
+        if let Some(t) = self.max_episode_seconds {
+            if !(t > 0.0) {
+                return Err(format!("max_episode_seconds {t} must be > 0"));
+            }
+        }
+        if !(self.measures.view_point_radius_m >= 0.0) {
+            return Err(format!("measures.view_point_radius_m {} must be ≥ 0", self.measures.view_point_radius_m));
         }
         if !(self.measures.success_distance > 0.0) {
             return Err(format!("measures.success_distance {} must be > 0", self.measures.success_distance));

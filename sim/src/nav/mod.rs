@@ -11,10 +11,12 @@
 
 mod build;
 mod cache;
+pub mod detour;
 mod field;
 #[cfg(test)]
 mod tests;
 
+pub use detour::{read_navmesh_file, write_navmesh_file, FoundPath, MultiGoal, PathFinder, RecastSettings};
 pub use field::DistanceField;
 
 use glam::Vec3;

@@ -16,6 +16,26 @@ pub struct MeasureConfig {
     pub success_distance: f32,
     /// `DistanceToGoal.distance_to`.
     pub distance_to: DistanceTo,
+    /// How far from the object the dataset's view points reach (m): habitat's ObjectNav and IIN datasets sample
+    /// them about 1 m from the object's surface. Not a measure setting: it is told to the agent with the success
+    /// rule ([`api::SuccessSpec`]), so its stop distance follows the profile.
+    #[serde(default = "default_view_point_radius")]
+    pub view_point_radius_m: f32,
+}
+
+fn default_view_point_radius() -> f32 {
+    1.0
+}
+
+impl MeasureConfig {
+    /// The success rule an agent is told at reset.
+    pub fn success_spec(&self) -> api::SuccessSpec {
+        let measured_to = match self.distance_to {
+            DistanceTo::ViewPoints => api::MeasuredTo::ViewPoints { radius_m: self.view_point_radius_m },
+            DistanceTo::Point => api::MeasuredTo::Point,
+        };
+        api::SuccessSpec { distance_m: self.success_distance, measured_to }
+    }
 }
 
 mod collisions;
@@ -185,7 +205,7 @@ impl Measures {
 mod tests {
     use super::*;
 
-    const CFG: MeasureConfig = MeasureConfig { success_distance: 0.2, distance_to: DistanceTo::ViewPoints };
+    const CFG: MeasureConfig = MeasureConfig { success_distance: 0.2, distance_to: DistanceTo::ViewPoints, view_point_radius_m: 1.0 };
 
     /// Walk a straight line toward a goal 1 m away: positions and distances by hand.
     fn walk(steps: &[(f32, f32)], stop_last: bool) -> Measures {

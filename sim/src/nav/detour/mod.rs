@@ -1,0 +1,740 @@
+//! habitat-sim's `PathFinder` on upstream Recast/Detour (`recastnavigation-sys`, Recast 1.6.0, zlib licence).
+//!
+//! Everything here follows `src/esp/nav/PathFinder.cpp` of habitat-sim: the bake ([`bake`]), the island system
+//! (connected components of polygons, in discovery order, with their radius and area; zero-area polygons
+//! disabled), the projection (`findNearestPoly` with half-extents 2, 4, 2 m), `snap_point`, `is_navigable`,
+//! `find_path` (multi-goal, `MAX_POLYS` = 256, a status other than exactly `DT_SUCCESS` is no path, length of the
+//! straight path from the raw start to the raw end), `get_random_navigable_point` (Detour's `findRandomPoint`,
+//! seeded from the caller's generator), and `try_step` with and without sliding, with its thin-wall nudge.
+//! [`file`] reads and writes habitat-sim's `.navmesh` container. Facts and citations:
+//! `habitat-reference.md` §5.
+
+mod bake;
+mod file;
+#[cfg(test)]
+mod tests;
+
+pub use file::{read_navmesh_file, write_navmesh_file};
+
+use bake::{POLYFLAGS_DISABLED, POLYFLAGS_OFF_ISLAND, POLYFLAGS_WALK};
+use glam::{Vec2, Vec3};
+use rand::{Rng, SeedableRng};
+use recastnavigation_sys as sys;
+use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::sync::Mutex;
+
+/// habitat-sim's `NavMeshSettings` (`src/esp/nav/PathFinder.h`), same fields, meanings and defaults; the agent
+/// fields are taken from the body when mcnav bakes for one. Units: metres, degrees; region sizes in cells;
+/// `detail_sample_dist` in cells, `detail_sample_max_error` in cell heights, as in Recast.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecastSettings {
+    pub cell_size: f32,
+    pub cell_height: f32,
+    pub agent_height: f32,
+    pub agent_radius: f32,
+    pub agent_max_climb: f32,
+    pub agent_max_slope: f32,
+    pub region_min_size: f32,
+    pub region_merge_size: f32,
+    pub edge_max_len: f32,
+    pub edge_max_error: f32,
+    pub verts_per_poly: f32,
+    pub detail_sample_dist: f32,
+    pub detail_sample_max_error: f32,
+    pub filter_low_hanging_obstacles: bool,
+    pub filter_ledge_spans: bool,
+    pub filter_walkable_low_height_spans: bool,
+    pub include_static_objects: bool,
+}
+
+impl Default for RecastSettings {
+    /// `NavMeshSettings::setDefaults`.
+    fn default() -> Self {
+        RecastSettings {
+            cell_size: 0.05,
+            cell_height: 0.2,
+            agent_height: 1.5,
+            agent_radius: 0.1,
+            agent_max_climb: 0.2,
+            agent_max_slope: 45.0,
+            region_min_size: 20.0,
+            region_merge_size: 20.0,
+            edge_max_len: 12.0,
+            edge_max_error: 1.3,
+            verts_per_poly: 6.0,
+            detail_sample_dist: 6.0,
+            detail_sample_max_error: 1.0,
+            filter_low_hanging_obstacles: true,
+            filter_ledge_spans: true,
+            filter_walkable_low_height_spans: true,
+            include_static_objects: false,
+        }
+    }
+}
+
+impl RecastSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |v: f32, n: &str| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("navmesh.{n} must be > 0 (got {v})")) };
+        pos(self.cell_size, "cell_size")?;
+        pos(self.cell_height, "cell_height")?;
+        pos(self.agent_height, "agent_height")?;
+        pos(self.edge_max_len, "edge_max_len")?;
+        for (v, n) in [
+            (self.agent_radius, "agent_radius"),
+            (self.agent_max_climb, "agent_max_climb"),
+            (self.region_min_size, "region_min_size"),
+            (self.region_merge_size, "region_merge_size"),
+            (self.edge_max_error, "edge_max_error"),
+            (self.detail_sample_dist, "detail_sample_dist"),
+            (self.detail_sample_max_error, "detail_sample_max_error"),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("navmesh.{n} must be ≥ 0 (got {v})"));
+            }
+        }
+        if !(self.agent_max_slope > 0.0 && self.agent_max_slope < 90.0) {
+            return Err(format!("navmesh.agent_max_slope {} must be in (0, 90) degrees", self.agent_max_slope));
+        }
+        if !(3.0..=6.0).contains(&self.verts_per_poly) || self.verts_per_poly.fract() != 0.0 {
+            return Err(format!("navmesh.verts_per_poly {} must be a whole number in [3, 6] (Detour's limit)", self.verts_per_poly));
+        }
+        Ok(())
+    }
+
+    /// Whether two settings bake the same navmesh (habitat-sim's `NavMeshSettings::operator==`, which compares
+    /// every field; `include_static_objects` matters only with objects, which mcnav scenes do not have).
+    pub fn same_bake(&self, o: &RecastSettings) -> bool {
+        RecastSettings { include_static_objects: false, ..self.clone() } == RecastSettings { include_static_objects: false, ..o.clone() }
+    }
+}
+
+/// A Detour polygon reference (32-bit, as habitat-sim builds Detour).
+pub type PolyRef = u32;
+
+/// habitat-sim's projection search box half-extents (`projectToPoly`, `polyPickExt`).
+const POLY_PICK_EXT: [f32; 3] = [2.0, 4.0, 2.0];
+/// `MAX_POLYS` of habitat-sim's `findPathInternal` and `tryStep`.
+const MAX_POLYS: usize = 256;
+/// The node pool of habitat-sim's query (`navQuery_->init(navMesh_, 2048)`).
+const MAX_NODES: i32 = 2048;
+
+/// The Detour objects, behind [`PathFinder`]'s lock: a query keeps a node pool, and island-restricted queries set
+/// polygon flags, so one query runs at a time.
+struct Detour {
+    mesh: *mut sys::dtNavMesh,
+    query: *mut sys::dtNavMeshQuery,
+    filter: sys::dtQueryFilter,
+}
+
+// SAFETY: the Detour objects are owned exclusively by this value (freed in Drop) and only used under the Mutex.
+unsafe impl Send for Detour {}
+
+impl Drop for Detour {
+    fn drop(&mut self) {
+        // SAFETY: both were allocated by Detour's allocators and are freed once; the mesh frees its tiles
+        // (added with DT_TILE_FREE_DATA).
+        unsafe {
+            if !self.query.is_null() {
+                sys::dtFreeNavMeshQuery(self.query);
+            }
+            if !self.mesh.is_null() {
+                sys::dtFreeNavMesh(self.mesh);
+            }
+        }
+    }
+}
+
+/// Connected components of the polygons (habitat-sim's `impl::IslandSystem`).
+#[derive(Clone, Debug, Default)]
+struct Islands {
+    poly_island: HashMap<PolyRef, u32>,
+    island_polys: Vec<Vec<PolyRef>>,
+    radius: Vec<f32>,
+    area: Vec<f32>,
+}
+
+/// A baked or loaded Detour navmesh with habitat-sim's queries.
+pub struct PathFinder {
+    detour: Mutex<Detour>,
+    islands: Islands,
+    settings: RecastSettings,
+    bounds: (Vec3, Vec3),
+    polygons: usize,
+}
+
+impl std::fmt::Debug for PathFinder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PathFinder").field("polygons", &self.polygons).field("islands", &self.islands.radius.len()).field("settings", &self.settings).finish()
+    }
+}
+
+impl Clone for PathFinder {
+    /// A copy through habitat-sim's file layout (the tile data is copied, the queries are new).
+    fn clone(&self) -> Self {
+        let bytes = self.to_navmesh_bytes();
+        PathFinder::from_navmesh_bytes(&bytes).expect("a navmesh re-reads its own bytes")
+    }
+}
+
+/// A multi-goal query with habitat-sim's cache (`MultiGoalShortestPath`): the ends' projections and lower bounds
+/// on their distances persist between calls from a moving start, so the per-step distance to many view points
+/// runs few path searches.
+#[derive(Clone, Debug)]
+pub struct MultiGoal {
+    ends: Vec<Vec3>,
+    /// (poly, projected point) of each end; `None` when it does not project. Filled on first use.
+    projected: Option<Vec<Option<(PolyRef, Vec3)>>>,
+    min_dist: Vec<f32>,
+    prev_start: Vec3,
+}
+
+impl MultiGoal {
+    pub fn new(ends: &[Vec3]) -> MultiGoal {
+        MultiGoal { ends: ends.to_vec(), projected: None, min_dist: vec![0.0; ends.len()], prev_start: Vec3::ZERO }
+    }
+}
+
+/// A found path: its length (sum of 3-D segment lengths), its corner points, and which end it reaches.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FoundPath {
+    pub length_m: f32,
+    pub points: Vec<Vec3>,
+    pub end_index: usize,
+}
+
+thread_local! {
+    /// The generator Detour's `findRandomPoint` draws from (it takes a bare `float (*)()`).
+    static DETOUR_RNG: RefCell<Option<rand_chacha::ChaCha8Rng>> = const { RefCell::new(None) };
+}
+
+unsafe extern "C" fn detour_frand() -> f32 {
+    DETOUR_RNG.with(|r| r.borrow_mut().as_mut().map(|g| g.random::<f32>()).unwrap_or(0.5))
+}
+
+fn v3(a: [f32; 3]) -> Vec3 {
+    Vec3::from_array(a)
+}
+
+fn ok(status: u32) -> bool {
+    status & sys::DT_FAILURE == 0
+}
+
+impl PathFinder {
+    /// Bake from world-space triangles (habitat-sim's `PathFinder::build`).
+    pub fn build(tris: &[[Vec3; 3]], settings: &RecastSettings) -> Result<PathFinder, String> {
+        settings.validate()?;
+        let tile = bake::bake(tris, settings)?;
+        // SAFETY: the tile was made by dtCreateNavMeshData; on success the mesh owns it (DT_TILE_FREE_DATA).
+        unsafe {
+            let mesh = sys::dtAllocNavMesh();
+            if mesh.is_null() {
+                sys::dtFree(tile.data as *mut _);
+                return Err("could not allocate the Detour navmesh".into());
+            }
+            let status = (*mesh).init1(tile.data, tile.size, sys::dtTileFlags_DT_TILE_FREE_DATA as i32);
+            if !ok(status) {
+                sys::dtFree(tile.data as *mut _);
+                sys::dtFreeNavMesh(mesh);
+                return Err(format!("Detour refused the baked tile (status {status:#x})"));
+            }
+            PathFinder::with_mesh(mesh, settings.clone())
+        }
+    }
+
+    /// Wrap an initialised mesh: make the query, the island system, and disable zero-area polygons.
+    ///
+    /// # Safety
+    /// `mesh` must be an initialised Detour navmesh this call takes ownership of.
+    unsafe fn with_mesh(mesh: *mut sys::dtNavMesh, settings: RecastSettings) -> Result<PathFinder, String> {
+        let query = sys::dtAllocNavMeshQuery();
+        let mut filter = sys::dtQueryFilter::new();
+        filter.m_includeFlags = POLYFLAGS_WALK;
+        filter.m_excludeFlags = 0;
+        let detour = Detour { mesh, query, filter };
+        if query.is_null() || !ok((*query).init(mesh, MAX_NODES)) {
+            return Err("could not initialise the Detour query".into());
+        }
+        let (islands, bounds, polygons) = island_system(&detour);
+        Ok(PathFinder { detour: Mutex::new(detour), islands, settings, bounds, polygons })
+    }
+
+    pub fn settings(&self) -> &RecastSettings {
+        &self.settings
+    }
+    /// The tiles' bounding box (min, max).
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        self.bounds
+    }
+    pub fn polygon_count(&self) -> usize {
+        self.polygons
+    }
+    pub fn island_count(&self) -> usize {
+        self.islands.radius.len()
+    }
+    /// habitat-sim's `island_radius(island)`: the largest distance of the island's polygon vertices from their
+    /// mean.
+    pub fn island_radius(&self, island: u32) -> Option<f32> {
+        self.islands.radius.get(island as usize).copied()
+    }
+    /// habitat-sim's `navigable_area(island)`: the area of the island's walkable polygons, or of all (`None`).
+    pub fn navigable_area(&self, island: Option<u32>) -> f32 {
+        match island {
+            Some(i) => self.islands.area.get(i as usize).copied().unwrap_or(0.0),
+            None => self.islands.area.iter().sum(),
+        }
+    }
+    /// The island with the largest navigable area (ties: the lower id).
+    pub fn largest_island(&self) -> Option<u32> {
+        let a = &self.islands.area;
+        (0..a.len()).max_by(|&i, &j| a[i].total_cmp(&a[j]).then(j.cmp(&i))).map(|i| i as u32)
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Detour> {
+        self.detour.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// habitat-sim's `projectToPoly`: the nearest polygon within the search box and the nearest point on it.
+    pub fn project(&self, p: Vec3) -> Option<(PolyRef, Vec3)> {
+        project(&self.lock(), p)
+    }
+
+    /// habitat-sim's `snap_point`, optionally restricted to one island; `None` for its NaN result.
+    pub fn snap_point(&self, p: Vec3, island: Option<u32>) -> Option<Vec3> {
+        let mut d = self.lock();
+        self.with_island(&mut d, island, |d| project(d, p)).map(|(_, q)| q)
+    }
+
+    /// habitat-sim's `is_navigable(pt, max_y_delta)`: projects, |Δy| ≤ `max_y_delta`, horizontal offset < 1 cm.
+    pub fn is_navigable(&self, p: Vec3, max_y_delta: f32) -> bool {
+        match self.project(p) {
+            Some((_, q)) => (q.y - p.y).abs() <= max_y_delta && Vec2::new(p.x - q.x, p.z - q.z).length() <= 0.01,
+            None => false,
+        }
+    }
+
+    /// habitat-sim's `get_island(pt)`.
+    pub fn island_of(&self, p: Vec3) -> Option<u32> {
+        self.project(p).and_then(|(r, _)| self.islands.poly_island.get(&r).copied())
+    }
+
+    /// habitat-sim's `get_random_navigable_point(max_tries = 10, island)`: Detour's `findRandomPoint` (a polygon
+    /// by area, then a point in it), drawing from a generator seeded by `rng`; `None` after `max_tries` failures.
+    pub fn random_navigable_point(&self, rng: &mut impl Rng, island: Option<u32>, max_tries: u32) -> Option<Vec3> {
+        if self.navigable_area(island) <= 0.0 {
+            return None;
+        }
+        let seed: u64 = rng.random();
+        let mut d = self.lock();
+        DETOUR_RNG.with(|r| *r.borrow_mut() = Some(rand_chacha::ChaCha8Rng::seed_from_u64(seed)));
+        let found = self.with_island(&mut d, island, |d| {
+            (0..max_tries).find_map(|_| {
+                let (mut r, mut pt) = (0 as PolyRef, [f32::NAN; 3]);
+                // SAFETY: the query and filter are live; the outputs are local.
+                let status = unsafe { (*d.query).findRandomPoint(&d.filter, Some(detour_frand), &mut r, pt.as_mut_ptr()) };
+                (ok(status) && r != 0 && pt[0].is_finite()).then(|| v3(pt))
+            })
+        });
+        DETOUR_RNG.with(|r| *r.borrow_mut() = None);
+        found
+    }
+
+    /// Run `f` with every polygon off `island` excluded (habitat-sim's `POLYFLAGS_OFF_ISLAND` dance).
+    fn with_island<T>(&self, d: &mut Detour, island: Option<u32>, f: impl FnOnce(&mut Detour) -> T) -> T {
+        let Some(i) = island else { return f(d) };
+        self.set_off_island(d, i, true);
+        d.filter.m_excludeFlags |= POLYFLAGS_OFF_ISLAND;
+        let out = f(d);
+        self.set_off_island(d, i, false);
+        d.filter.m_excludeFlags &= !POLYFLAGS_OFF_ISLAND;
+        out
+    }
+
+    fn set_off_island(&self, d: &mut Detour, island: u32, set: bool) {
+        for (k, polys) in self.islands.island_polys.iter().enumerate() {
+            if k as u32 == island {
+                continue;
+            }
+            for &r in polys {
+                let mut f = 0u16;
+                // SAFETY: r is a valid reference of this mesh (from the island system).
+                unsafe {
+                    (*d.mesh).getPolyFlags(r, &mut f);
+                    (*d.mesh).setPolyFlags(r, if set { f | POLYFLAGS_OFF_ISLAND } else { f & !POLYFLAGS_OFF_ISLAND });
+                }
+            }
+        }
+    }
+
+    fn connected(&self, a: PolyRef, b: PolyRef) -> bool {
+        match (self.islands.poly_island.get(&a), self.islands.poly_island.get(&b)) {
+            (Some(x), Some(y)) => x == y,
+            _ => false,
+        }
+    }
+
+    /// Geodesic distance from `start` to the nearest of `ends` (habitat-lab's `sim.geodesic_distance`): +∞ when
+    /// none is reachable or nothing projects.
+    pub fn geodesic_distance(&self, start: Vec3, ends: &[Vec3]) -> f32 {
+        self.find_path(&mut MultiGoal::new(ends), start).map_or(f32::INFINITY, |p| p.length_m)
+    }
+
+    /// habitat-sim's `find_path(MultiGoalShortestPath)`: the shortest of the paths from `start` to each end,
+    /// searching the ends in order of their lower bound and skipping those that cannot beat the best so far.
+    pub fn find_path(&self, goal: &mut MultiGoal, start: Vec3) -> Option<FoundPath> {
+        let d = self.lock();
+        let (start_ref, path_start) = project(&d, start)?;
+        if goal.projected.is_none() {
+            goal.projected = Some(goal.ends.iter().map(|&e| project(&d, e)).collect());
+        }
+        let projected = goal.projected.clone().unwrap_or_default();
+        if projected.iter().all(Option::is_none) {
+            return None;
+        }
+        if goal.ends.len() > 1 {
+            let moved = path_between(self, &d, start, goal.prev_start).map_or(f32::INFINITY, |p| p.0);
+            for (i, e) in goal.ends.iter().enumerate() {
+                goal.min_dist[i] = (goal.min_dist[i] - moved).max((*e - start).length());
+            }
+            goal.prev_start = start;
+        }
+        let mut order: Vec<usize> = (0..goal.ends.len()).collect();
+        order.sort_by(|&a, &b| goal.min_dist[a].total_cmp(&goal.min_dist[b]));
+        let mut best: Option<FoundPath> = None;
+        for i in order {
+            let Some((end_ref, path_end)) = projected[i] else { continue };
+            if goal.min_dist[i] > best.as_ref().map_or(f32::INFINITY, |b| b.length_m) {
+                continue;
+            }
+            if let Some((len, pts)) = self.path_internal(&d, start, start_ref, path_start, goal.ends[i], end_ref, path_end) {
+                if len < best.as_ref().map_or(f32::INFINITY, |b| b.length_m) {
+                    goal.min_dist[i] = len;
+                    best = Some(FoundPath { length_m: len, points: pts, end_index: i });
+                }
+            }
+        }
+        best
+    }
+
+    /// habitat-sim's `findPathInternal`.
+    fn path_internal(
+        &self,
+        d: &Detour,
+        start: Vec3,
+        start_ref: PolyRef,
+        path_start: Vec3,
+        end: Vec3,
+        end_ref: PolyRef,
+        path_end: Vec3,
+    ) -> Option<(f32, Vec<Vec3>)> {
+        if path_start == path_end {
+            return Some((0.0, vec![path_start, path_end]));
+        }
+        if !self.connected(start_ref, end_ref) {
+            return None;
+        }
+        let mut polys = [0 as PolyRef; MAX_POLYS];
+        let mut npolys = 0i32;
+        // SAFETY: buffers sized MAX_POLYS; query and filter live.
+        let status = unsafe {
+            (*d.query).findPath(
+                start_ref,
+                end_ref,
+                path_start.as_ref().as_ptr(),
+                path_end.as_ref().as_ptr(),
+                &d.filter,
+                polys.as_mut_ptr(),
+                &mut npolys,
+                MAX_POLYS as i32,
+            )
+        };
+        if status != sys::DT_SUCCESS || npolys == 0 {
+            return None;
+        }
+        let mut pts = vec![0f32; 3 * MAX_POLYS];
+        let mut npts = 0i32;
+        // SAFETY: as above; the straight path buffer holds MAX_POLYS points.
+        let status = unsafe {
+            (*d.query).findStraightPath(
+                start.as_ref().as_ptr(),
+                end.as_ref().as_ptr(),
+                polys.as_ptr(),
+                npolys,
+                pts.as_mut_ptr(),
+                std::ptr::null_mut(),
+                std::ptr::null_mut(),
+                &mut npts,
+                MAX_POLYS as i32,
+                0,
+            )
+        };
+        if status != sys::DT_SUCCESS || npts == 0 {
+            return None;
+        }
+        let points: Vec<Vec3> = pts[..3 * npts as usize].chunks(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        let len = points.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+        Some((len, points))
+    }
+
+    /// habitat-sim's `try_step(start, end)` (`sliding`) or `try_step_no_sliding`: where a move from `start`
+    /// toward `end` ends on the navmesh. Returns `start` when either end does not project or they are on
+    /// different islands.
+    pub fn try_step(&self, start: Vec3, end: Vec3, sliding: bool) -> Vec3 {
+        let d = self.lock();
+        let (Some((start_ref, path_start)), Some((end_ref, _))) = (project(&d, start), project(&d, end)) else { return start };
+        if !self.connected(start_ref, end_ref) {
+            return start;
+        }
+        let mut polys = [0 as PolyRef; MAX_POLYS];
+        let mut n = 0i32;
+        let mut out = [0f32; 3];
+        // SAFETY: buffers sized MAX_POLYS; query and filter live.
+        unsafe {
+            (*d.query).moveAlongSurface(
+                start_ref,
+                path_start.as_ref().as_ptr(),
+                end.as_ref().as_ptr(),
+                &d.filter,
+                out.as_mut_ptr(),
+                polys.as_mut_ptr(),
+                &mut n,
+                MAX_POLYS as i32,
+            );
+        }
+        if n == 0 {
+            return start;
+        }
+        let mut end_point = v3(out);
+        if !sliding {
+            if let Some(hit) = first_wall_hit(&d, &polys[..n as usize], path_start, end) {
+                end_point = hit;
+            }
+        }
+        let last = polys[n as usize - 1];
+        let mut h = end_point.y;
+        // SAFETY: `last` is a polygon moveAlongSurface visited.
+        if ok(unsafe { (*d.query).getPolyHeight(last, end_point.as_ref().as_ptr(), &mut h) }) {
+            end_point.y = h;
+        }
+        // Thin walls: if the end projects onto another island, nudge it 0.1 mm toward the last polygon's centre.
+        let end_island_ok = project(&d, end_point).is_some_and(|(r, _)| self.connected(start_ref, r));
+        if !end_island_ok {
+            let c = poly_verts(&d, last).iter().copied().sum::<Vec3>() / poly_verts(&d, last).len().max(1) as f32;
+            end_point += 1e-4 * (c - end_point).normalize_or_zero();
+        }
+        end_point
+    }
+
+    /// The navmesh's polygons as triangles (detail mesh), for drawing and tests: (vertices, island of each).
+    pub fn triangles(&self) -> Vec<([Vec3; 3], u32)> {
+        let d = self.lock();
+        let mut out = Vec::new();
+        for (island, polys) in self.islands.island_polys.iter().enumerate() {
+            for &r in polys {
+                for t in poly_triangles(&d, r) {
+                    out.push((t, island as u32));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The distance between two points on the navmesh (the single-goal path), for the multi-goal bound update.
+fn path_between(pf: &PathFinder, d: &Detour, a: Vec3, b: Vec3) -> Option<(f32, Vec<Vec3>)> {
+    let (ar, ap) = project(d, a)?;
+    let (br, bp) = project(d, b)?;
+    pf.path_internal(d, a, ar, ap, b, br, bp)
+}
+
+fn project(d: &Detour, p: Vec3) -> Option<(PolyRef, Vec3)> {
+    if !p.is_finite() {
+        return None;
+    }
+    let mut r: PolyRef = 0;
+    let mut q = [f32::NAN; 3];
+    // SAFETY: the query and filter are live; the outputs are local.
+    let status = unsafe { (*d.query).findNearestPoly(p.as_ref().as_ptr(), POLY_PICK_EXT.as_ptr(), &d.filter, &mut r, q.as_mut_ptr()) };
+    (status == sys::DT_SUCCESS && r != 0 && !q[0].is_nan()).then(|| (r, v3(q)))
+}
+
+/// The tile and polygon of a reference known to be valid.
+fn tile_poly(d: &Detour, r: PolyRef) -> (&sys::dtMeshTile, &sys::dtPoly) {
+    let mut tile: *const sys::dtMeshTile = std::ptr::null();
+    let mut poly: *const sys::dtPoly = std::ptr::null();
+    // SAFETY: callers pass references from this mesh (island system or Detour queries); both outputs are then
+    // set to live objects owned by the mesh, which outlives the borrow of `d`.
+    unsafe {
+        (*d.mesh).getTileAndPolyByRefUnsafe(r, &mut tile, &mut poly);
+        (&*tile, &*poly)
+    }
+}
+
+fn vert(tile: &sys::dtMeshTile, i: usize) -> Vec3 {
+    // SAFETY: i < header.vertCount for every polygon vertex index Detour stores.
+    unsafe { Vec3::new(*tile.verts.add(3 * i), *tile.verts.add(3 * i + 1), *tile.verts.add(3 * i + 2)) }
+}
+
+fn poly_verts(d: &Detour, r: PolyRef) -> Vec<Vec3> {
+    let (tile, poly) = tile_poly(d, r);
+    (0..poly.vertCount as usize).map(|k| vert(tile, poly.verts[k] as usize)).collect()
+}
+
+/// The detail triangles of a polygon (habitat-sim's `getPolygonTriangles`).
+fn poly_triangles(d: &Detour, r: PolyRef) -> Vec<[Vec3; 3]> {
+    let (tile, poly) = tile_poly(d, r);
+    // SAFETY: the polygon lies in this tile, so its index is below polyCount, as are the detail mesh entries.
+    unsafe {
+        let ip = (poly as *const sys::dtPoly).offset_from(tile.polys) as usize;
+        let pd = &*tile.detailMeshes.add(ip);
+        (0..pd.triCount as usize)
+            .map(|j| {
+                let t = tile.detailTris.add(4 * (pd.triBase as usize + j));
+                let mut tri = [Vec3::ZERO; 3];
+                for (k, v) in tri.iter_mut().enumerate() {
+                    let ti = *t.add(k) as usize;
+                    *v = if ti < poly.vertCount as usize {
+                        vert(tile, poly.verts[ti] as usize)
+                    } else {
+                        let b = 3 * (pd.vertBase as usize + ti - poly.vertCount as usize);
+                        Vec3::new(*tile.detailVerts.add(b), *tile.detailVerts.add(b + 1), *tile.detailVerts.add(b + 2))
+                    };
+                }
+                tri
+            })
+            .collect()
+    }
+}
+
+fn passes(d: &Detour, poly: &sys::dtPoly) -> bool {
+    (poly.flags & d.filter.m_includeFlags) != 0 && (poly.flags & d.filter.m_excludeFlags) == 0
+}
+
+/// The island system, the tiles' bounds and the polygon count; disables zero-area polygons (habitat-sim's
+/// `IslandSystem` constructor, then `removeZeroAreaPolys`).
+fn island_system(d: &Detour) -> (Islands, (Vec3, Vec3), usize) {
+    let mut isl = Islands::default();
+    let mut all = Vec::new();
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    // SAFETY: tiles and polygons are read through Detour's own accessors and counts.
+    unsafe {
+        let mesh = &*d.mesh;
+        for it in 0..mesh.getMaxTiles() {
+            let tile = mesh.getTile(it);
+            if tile.is_null() || (*tile).header.is_null() {
+                continue;
+            }
+            let h = &*(*tile).header;
+            lo = lo.min(v3(h.bmin));
+            hi = hi.max(v3(h.bmax));
+            let base = mesh.getPolyRefBase(tile);
+            for j in 0..h.polyCount as u32 {
+                all.push(base | j);
+            }
+        }
+        for &start in &all {
+            if !mesh.isValidPolyRef(start) || isl.poly_island.contains_key(&start) {
+                continue;
+            }
+            let id = isl.radius.len() as u32;
+            let mut polys = vec![start];
+            let mut verts = Vec::new();
+            isl.poly_island.insert(start, id);
+            let mut stack = vec![start];
+            while let Some(r) = stack.pop() {
+                let (tile, poly) = tile_poly(d, r);
+                verts.extend((0..poly.vertCount as usize).map(|k| vert(tile, poly.verts[k] as usize)));
+                let mut l = poly.firstLink;
+                while l != sys::DT_NULL_LINK {
+                    let link = &*tile.links.add(l as usize);
+                    l = link.next;
+                    let nr = link.ref_;
+                    if nr == 0 || isl.poly_island.contains_key(&nr) {
+                        continue;
+                    }
+                    let (_, np) = tile_poly(d, nr);
+                    if !passes(d, np) {
+                        continue;
+                    }
+                    isl.poly_island.insert(nr, id);
+                    polys.push(nr);
+                    stack.push(nr);
+                }
+            }
+            let c = verts.iter().copied().sum::<Vec3>() / verts.len().max(1) as f32;
+            isl.radius.push(verts.iter().map(|v| (*v - c).length()).fold(0.0, f32::max));
+            isl.island_polys.push(polys);
+        }
+        isl.area = vec![0.0; isl.radius.len()];
+        for &r in &all {
+            let area: f32 = poly_triangles(d, r).iter().map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[1]).length()).sum();
+            let (_, poly) = tile_poly(d, r);
+            if area < 1e-5 {
+                (*d.mesh).setPolyFlags(r, POLYFLAGS_DISABLED);
+            } else if poly.flags & POLYFLAGS_WALK != 0 {
+                if let Some(&i) = isl.poly_island.get(&r) {
+                    isl.area[i as usize] += area;
+                }
+            }
+        }
+    }
+    (isl, (lo, hi), all.len())
+}
+
+/// For `try_step_no_sliding`: where the segment from `start` to `end` first crosses a wall edge of the visited
+/// polygons, taking the crossing closest to `end` (habitat-sim's loop, with `dtIntersectSegSeg2D`).
+fn first_wall_hit(d: &Detour, polys: &[PolyRef], start: Vec3, end: Vec3) -> Option<Vec3> {
+    let mut best: Option<(f32, Vec3)> = None;
+    for &r in polys {
+        let (tile, poly) = tile_poly(d, r);
+        let nv = poly.vertCount as usize;
+        for j in 0..nv {
+            let wall = if poly.neis[j] == 0 {
+                true
+            } else if poly.neis[j] & sys::DT_EXT_LINK != 0 {
+                let mut passable = false;
+                let mut l = poly.firstLink;
+                while l != sys::DT_NULL_LINK {
+                    // SAFETY: link indices come from the tile's own chain.
+                    let link = unsafe { &*tile.links.add(l as usize) };
+                    l = link.next;
+                    if link.edge as usize == j && link.ref_ != 0 && passes(d, tile_poly(d, link.ref_).1) {
+                        passable = true;
+                        break;
+                    }
+                }
+                !passable
+            } else {
+                false
+            };
+            if !wall {
+                continue;
+            }
+            let vj = vert(tile, poly.verts[j] as usize);
+            let vi = vert(tile, poly.verts[(j + 1) % nv] as usize);
+            if let Some((s, t)) = intersect_seg_seg_2d(vj, vi, start, end) {
+                if (0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t) {
+                    let p = vj.lerp(vi, s);
+                    let d2 = Vec2::new(p.x - end.x, p.z - end.z).length_squared();
+                    if best.is_none_or(|(b, _)| d2 < b) {
+                        best = Some((d2, p));
+                    }
+                }
+            }
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
+/// Detour's `dtIntersectSegSeg2D` (x–z plane): parameters `s` along a→b and `t` along c→d, `None` if parallel.
+fn intersect_seg_seg_2d(ap: Vec3, aq: Vec3, bp: Vec3, bq: Vec3) -> Option<(f32, f32)> {
+    let perp = |u: Vec3, v: Vec3| u.x * v.z - u.z * v.x;
+    let (u, v, w) = (aq - ap, bq - bp, ap - bp);
+    let dd = perp(u, v);
+    if dd.abs() < 1e-6 {
+        return None;
+    }
+    Some((perp(v, w) / dd, perp(u, w) / dd))
+}
