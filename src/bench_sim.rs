@@ -94,7 +94,7 @@ fn single(b: &SimBench, s: sim::scene::Scene) -> Result<()> {
             for _ in 0..b.steps {
                 let a = walk_action(&mut rng);
                 let t = Instant::now();
-                if sim.step(a).collided {
+                if sim.step(a).map_err(|e| anyhow::anyhow!("{e}"))?.collided {
                     collisions += 1;
                 }
                 t_phys += t.elapsed().as_secs_f64();
@@ -167,7 +167,7 @@ fn batched(b: &SimBench, scene: Arc<sim::scene::Scene>) -> Result<()> {
     let t0 = Instant::now();
     for _ in 0..b.steps {
         for (sim, rng) in separate.iter_mut().zip(&mut rngs) {
-            sim.step(walk_action(rng));
+            sim.step(walk_action(rng)).map_err(|e| anyhow::anyhow!("{e}"))?;
             sim.observe().map_err(|e| anyhow::anyhow!("{e}"))?;
         }
     }

@@ -3,6 +3,7 @@
 mod ablate_cmd;
 mod agents;
 mod bench_cmd;
+mod bench_navmesh;
 mod bench_perception;
 mod bench_sim;
 mod cli_util;
@@ -334,6 +335,19 @@ enum BenchCmd {
         #[arg(long, default_value = "auto")]
         backend: Backend,
     },
+    /// Per home: Detour bake time vs the voxel heightfield's, heightfield vs Detour geodesics on seeded point pairs
+    /// (median and p99 relative difference), and the per-move cost of `try_step` vs the physics sweep; last lines
+    /// `geodesic_rel_diff_median=<x>` and `physics_over_try_step_median=<ratio>`.
+    Navmesh {
+        #[arg(long, default_value = "scenes")]
+        scenes: PathBuf,
+        #[arg(long, default_value_t = 1000)]
+        pairs: usize,
+        #[arg(long, default_value_t = 2000)]
+        moves: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Per-frame cost of composing + H.264-encoding the episode video frame vs rendering the observation; last line
     /// `video_over_render=<ratio>`.
     Video {
@@ -528,6 +542,9 @@ fn run(cli: Cli) -> Result<()> {
                 dump,
                 backend,
             })?
+        }
+        Cmd::Bench { cmd: BenchCmd::Navmesh { scenes, pairs, moves, seed } } => {
+            bench_navmesh::run(&bench_navmesh::NavmeshBench { scenes: &scenes, pairs, moves, seed })?;
         }
         Cmd::Bench { cmd: BenchCmd::Memory { steps } } => {
             let r = agent::memory::bench::bench_memory(steps);

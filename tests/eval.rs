@@ -562,3 +562,47 @@ fn iin_matcher_calibration_on_generated_episodes() {
         assert!(c.reject_inliers <= c.accept_inliers && c.fpr_at_accept <= 0.05 && (0.0..=1.0).contains(&c.auc));
     }
 }
+
+#[test]
+fn the_wall_clock_limit_ends_episodes_as_habitat_does() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    // A limit no step can stay under: every episode ends after its first action, scored where the agent stands.
+    let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "forward", &["--set", "max_episode_seconds=0.000001"]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let recs = read_records(&out.join("episodes.jsonl")).unwrap();
+    assert_eq!(recs.len(), 6);
+    for r in &recs {
+        assert_eq!(r.outcome, bench::runner::Outcome::TimeLimit, "{}", r.key);
+        assert_eq!((r.num_steps, r.actions.len()), (1, 1), "{}", r.key);
+        assert!(r.distance_to_goal.is_some_and(|d| d.is_finite()));
+    }
+    let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(cfg.contains("max_episode_seconds = 1e-6") || cfg.contains("max_episode_seconds = 0.000001"), "{cfg}");
+    let e = mcnav(&eval_args(&ds, tmp.path().join("bad").to_str().unwrap(), "forward", &["--set", "max_episode_seconds=0"]));
+    assert!(!e.status.success() && String::from_utf8_lossy(&e.stderr).contains("max_episode_seconds"), "{}", String::from_utf8_lossy(&e.stderr));
+}
+
+#[test]
+fn the_agents_stop_distance_follows_the_profiles_success_rule() {
+    let ds = dataset().to_str().unwrap().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    let stop_distance = |name: &str, extra: &[&str]| -> f64 {
+        let out = tmp.path().join(name);
+        let mut args = vec!["--set", "oracle.perception=true", "--set", "max_episode_steps=2", "--limit", "1"];
+        args.extend_from_slice(extra);
+        let o = mcnav(&eval_args(&ds, out.to_str().unwrap(), "mcnav-base", &args));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let recs = read_records(&out.join("episodes.jsonl")).unwrap();
+        let reset = recs[0].events.iter().find(|e| e["event"] == "reset").expect("a reset event");
+        reset["stop_distance_m"].as_f64().unwrap()
+    };
+    // mcnav-on: 0.2 m to view points, which lie within 1 m of the object; less the 0.25 m margin.
+    assert!((stop_distance("default", &[]) - 0.95).abs() < 1e-6);
+    assert!((stop_distance("wider", &["--set", "measures.success_distance=0.5"]) - 1.25).abs() < 1e-6);
+    assert!((stop_distance("radius", &["--set", "measures.view_point_radius_m=0.5"]) - 0.45).abs() < 1e-6);
+    // Measured to the object's position: the success distance alone, never below half of it.
+    assert!((stop_distance("point", &["--set", "measures.distance_to=\"point\"", "--set", "measures.success_distance=1.0"]) - 0.75).abs() < 1e-6);
+    assert!((stop_distance("tight", &["--set", "measures.distance_to=\"point\""]) - 0.1).abs() < 1e-6);
+}

@@ -187,6 +187,7 @@ impl SceneWorld {
         let mut cfg = sim_config;
         cfg.sensor = profile.sensor.clone();
         cfg.body = profile.body.clone();
+        cfg.navmesh = profile.navmesh.clone();
         let mut instances: Vec<InstanceTruth> = scene
             .semantics
             .instances
@@ -271,6 +272,8 @@ struct Follower<'a> {
     field: &'a DistanceField<'a>,
     fallback: &'a DistanceField<'a>,
     world: &'a sim::physics::CollisionWorld,
+    /// The step filter when the body moves on the navmesh (`body.motion = "navmesh"`); physics otherwise.
+    step_filter: Option<&'a sim::nav::PathFinder>,
     body: &'a sim::body::BodySpec,
     position: Vec3,
     yaw: f32,
@@ -284,6 +287,15 @@ impl Follower<'_> {
         self.field.distance(p).min(self.fallback.distance(p) + 1.0)
     }
 
+    /// Where `move_forward` from (`pos`, `yaw`) ends, with the body's motion model.
+    fn forward(&self, pos: Vec3, yaw: f32) -> Vec3 {
+        let dir = Vec3::new(-yaw.sin(), 0.0, -yaw.cos());
+        match self.step_filter {
+            Some(pf) => pf.try_step(pos, pos + dir * self.body.forward_step_m, self.body.sliding),
+            None => self.world.move_body(&self.body.shape(), pos, dir * self.body.forward_step_m, self.body.sliding).end,
+        }
+    }
+
     /// Smallest distance reachable within `depth` more actions from (`pos`, `yaw`), with physics; `last` is the
     /// previous turn (a turn straight back is pointless).
     fn search(&self, pos: Vec3, yaw: f32, depth: u32, last: Option<Action>) -> f32 {
@@ -293,10 +305,9 @@ impl Follower<'_> {
         }
         let turn = self.body.turn_deg.to_radians();
         let mut best = here;
-        let dir = Vec3::new(-yaw.sin(), 0.0, -yaw.cos());
-        let m = self.world.move_body(&self.body.shape(), pos, dir * self.body.forward_step_m, self.body.sliding);
-        if m.end.distance(pos) > 0.02 {
-            best = best.min(self.search(m.end, yaw, depth - 1, None));
+        let end = self.forward(pos, yaw);
+        if end.distance(pos) > 0.02 {
+            best = best.min(self.search(end, yaw, depth - 1, None));
         }
         if last != Some(Action::TurnRight) {
             best = best.min(self.search(pos, yaw + turn, depth - 1, Some(Action::TurnLeft)));
@@ -319,9 +330,8 @@ impl Follower<'_> {
         const DEPTH: u32 = 4;
         let turn = self.body.turn_deg.to_radians();
         let (pos, yaw) = (self.position, self.yaw);
-        let dir = Vec3::new(-yaw.sin(), 0.0, -yaw.cos());
-        let m = self.world.move_body(&self.body.shape(), pos, dir * self.body.forward_step_m, self.body.sliding);
-        let fwd = if m.end.distance(pos) > 0.02 { self.search(m.end, yaw, DEPTH - 1, None) } else { f32::INFINITY };
+        let end = self.forward(pos, yaw);
+        let fwd = if end.distance(pos) > 0.02 { self.search(end, yaw, DEPTH - 1, None) } else { f32::INFINITY };
         let left = self.search(pos, yaw + turn, DEPTH - 1, Some(Action::TurnLeft));
         let right = self.search(pos, yaw - turn, DEPTH - 1, Some(Action::TurnRight));
         let now = self.dist(pos);
@@ -418,16 +428,27 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     let start = world.sim.state.position;
     let frame = EpisodeFrame::new(start, ep.start_yaw());
     let targets = ep.goal_targets(profile.measures.distance_to);
-    let nav = match world.sim.navmesh() {
-        Ok(n) => n.clone(),
+    let (pf, nav) = match world.sim.pathfinder().and_then(|pf| Ok((pf, world.sim.navmesh()?.clone()))) {
+        Ok(n) => n,
         Err(e) => {
             rec.error = Some(format!("navmesh: {e}"));
             return Some(rec);
         }
     };
+    // DistanceToGoal: habitat-sim's multi-goal path on the Detour navmesh, its bounds cached across steps as
+    // habitat-lab caches the episode's `MultiGoalShortestPath`.
+    // A physics body stands on the mesh floor, up to one cell height below the navmesh surface the goals lie on:
+    // it is measured from its projection onto the navmesh.
+    let mut goal_paths = sim::nav::MultiGoal::new(&targets);
+    let physics = profile.body.motion == sim::body::Motion::Physics;
+    let mut geodesic = |p: Vec3| {
+        let at = if physics { pf.snap_point(p, None).unwrap_or(p) } else { p };
+        pf.find_path(&mut goal_paths, at).map_or(f32::INFINITY, |f| f.length_m)
+    };
+    // The privileged follower's fields, on the voxel heightfield (body radius, and with a margin).
     let field = DistanceField::new(&nav, &targets);
     let follower_field = DistanceField::new(&world.follower_nav, &targets);
-    let d0 = field.distance(start);
+    let d0 = geodesic(start);
     let mut m = Measures::reset(profile.measures, start, d0);
     rec.start_distance = d0.is_finite().then_some(d0);
     if !d0.is_finite() {
@@ -523,6 +544,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
                 field: &follower_field,
                 fallback: &field,
                 world: &world.sim.world,
+                step_filter: (profile.body.motion == sim::body::Motion::Navmesh).then_some(&*pf),
                 body: &profile.body,
                 position: state.position,
                 yaw: state.yaw_rad,
@@ -560,11 +582,21 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         let before = (m.state.num_steps, world.sim.state, dtg, collided, m.collisions(), m.state.path_length);
         let stop = action == Action::Stop;
         let t_physics = Instant::now();
-        collided = if stop { false } else { world.sim.step(action).collided };
+        collided = match stop {
+            true => false,
+            false => match world.sim.step(action) {
+                Ok(o) => o.collided,
+                Err(e) => {
+                    rec.outcome = Outcome::HarnessError;
+                    rec.error = Some(format!("step {}: {e}", m.state.num_steps));
+                    break;
+                }
+            },
+        };
         sighting.acted(collided);
         let p = world.sim.state.position;
         if m.needs_distance(p) {
-            dtg = field.distance(p);
+            dtg = geodesic(p);
         }
         m.update(p, dtg, stop, collided);
         rec.timing.add("physics", t_physics.elapsed().as_secs_f64());

@@ -70,7 +70,7 @@ impl BatchSimulator {
         if actions.len() != self.envs.len() {
             return Err(format!("{} actions for {} environments", actions.len(), self.envs.len()));
         }
-        Ok(self.envs.iter_mut().zip(actions).map(|(e, a)| a.map(|a| e.step(a))).collect())
+        self.envs.iter_mut().zip(actions).map(|(e, a)| a.map(|a| e.step(a).map_err(|e| e.to_string())).transpose()).collect()
     }
 
     /// [`Simulator::set_read_ids`] for every environment.
@@ -242,7 +242,7 @@ mod tests {
             let outcomes = batch.step(&step).expect("one action per environment");
             for (i, a) in alone.iter_mut().enumerate() {
                 if let Some(act) = step[i] {
-                    assert_eq!(outcomes[i].map(|o| o.collided), Some(a.step(act).collided), "env {i} step {k}");
+                    assert_eq!(outcomes[i].map(|o| o.collided), Some(a.step(act).unwrap().collided), "env {i} step {k}");
                 } else {
                     assert!(outcomes[i].is_none());
                 }
@@ -292,7 +292,7 @@ mod batcher_tests {
                         sim.set_state((b.min + b.max) * 0.5, 0.0);
                         let mut out = Vec::new();
                         for k in 0..steps {
-                            sim.step(if k % 2 == 0 { Action::TurnLeft } else { Action::MoveForward });
+                            sim.step(if k % 2 == 0 { Action::TurnLeft } else { Action::MoveForward }).unwrap();
                             out.push(sim.observe().expect("batched render").clone());
                         }
                         batcher.leave();
@@ -300,7 +300,7 @@ mod batcher_tests {
                         sim.attach_batcher(None).unwrap();
                         sim.set_state((b.min + b.max) * 0.5, 0.0);
                         for (k, f) in out.iter().enumerate() {
-                            sim.step(if k % 2 == 0 { Action::TurnLeft } else { Action::MoveForward });
+                            sim.step(if k % 2 == 0 { Action::TurnLeft } else { Action::MoveForward }).unwrap();
                             assert_eq!(sim.observe().expect("render"), f, "{name} step {k}");
                         }
                         out

@@ -1,7 +1,7 @@
 //! The simulator: one scene with its renderer, collision world, navmesh and one body.
 
-use crate::body::{Action, BodySpec, BodyState, StepOutcome};
-use crate::nav::{NavMesh, NavMeshSettings};
+use crate::body::{Action, BodySpec, BodyState, Motion, StepOutcome};
+use crate::nav::{NavMesh, NavMeshSettings, NavmeshConfig, NavmeshOrigin, PathFinder, RecastSettings};
 use crate::physics::{BodyShape, CollisionWorld};
 use crate::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
 use crate::scene::Scene;
@@ -18,10 +18,18 @@ pub struct SimConfig {
     pub backend: Backend,
     /// Where baked navmeshes are cached (`None`: no cache).
     pub navmesh_cache: Option<PathBuf>,
+    /// Which Detour navmesh the body moves and is measured on.
+    pub navmesh: NavmeshConfig,
 }
 
 impl SimConfig {
-    /// Navmesh bake settings for this body.
+    /// Recast bake settings for this body (habitat-sim's `NavMeshSettings` with the body's agent fields).
+    pub fn recast_settings(&self) -> RecastSettings {
+        self.navmesh.for_body(self.body.radius_m, self.body.height_m, self.body.max_climb_m)
+    }
+
+    /// Settings of the voxel heightfield (the harness map, episode generation and the privileged follower's
+    /// distance fields) for this body.
     pub fn navmesh_settings(&self) -> NavMeshSettings {
         NavMeshSettings {
             agent_radius_m: self.body.radius_m,
@@ -43,6 +51,7 @@ pub struct Simulator {
     pub world: CollisionWorld,
     pub state: BodyState,
     navmesh: Option<NavMesh>,
+    pathfinder: Option<(Arc<PathFinder>, NavmeshOrigin)>,
     frame: Frame,
     /// When set, observations are rendered in batches with other threads' simulators on the same device.
     batcher: Option<Arc<crate::batch::RenderBatcher>>,
@@ -65,7 +74,19 @@ impl Simulator {
         };
         let target = SensorTarget::new(&ctx, &config.sensor)?;
         let world = CollisionWorld::new(&scene)?;
-        Ok(Simulator { scene, config, ctx, renderer, target, world, state: BodyState::default(), navmesh: None, frame: Frame::default(), batcher: None })
+        Ok(Simulator {
+            scene,
+            config,
+            ctx,
+            renderer,
+            target,
+            world,
+            state: BodyState::default(),
+            navmesh: None,
+            pathfinder: None,
+            frame: Frame::default(),
+            batcher: None,
+        })
     }
 
     /// The renderer's settings (culling, shading), when this simulator is the only one drawing with it.
@@ -79,7 +100,28 @@ impl Simulator {
         self.target.set_read_ids(on);
     }
 
-    /// The navmesh for this body, baked (or loaded from the cache) on first use.
+    /// The Detour navmesh (habitat-sim's `PathFinder`) for this body, read or baked on first use per
+    /// `config.navmesh`: geodesic measures and [`Motion::Navmesh`] use it.
+    pub fn pathfinder(&mut self) -> anyhow_like::Result<Arc<PathFinder>> {
+        self.ensure_pathfinder()?;
+        Ok(self.pathfinder.as_ref().unwrap().0.clone())
+    }
+
+    /// Where [`pathfinder`](Self::pathfinder)'s navmesh came from, once it is loaded.
+    pub fn pathfinder_origin(&self) -> Option<&NavmeshOrigin> {
+        self.pathfinder.as_ref().map(|p| &p.1)
+    }
+
+    fn ensure_pathfinder(&mut self) -> anyhow_like::Result<()> {
+        if self.pathfinder.is_none() {
+            let settings = self.config.recast_settings();
+            let pf = PathFinder::for_scene(&self.scene, &self.config.navmesh, &settings, self.config.navmesh_cache.as_deref()).map_err(anyhow_like::msg)?;
+            self.pathfinder = Some((Arc::new(pf.0), pf.1));
+        }
+        Ok(())
+    }
+
+    /// The voxel heightfield for this body, baked (or loaded from the cache) on first use.
     pub fn navmesh(&mut self) -> anyhow_like::Result<&NavMesh> {
         if self.navmesh.is_none() {
             let nm = NavMesh::for_scene(&self.scene, &self.config.navmesh_settings(), self.config.navmesh_cache.as_deref()).map_err(anyhow_like::msg)?;
@@ -92,10 +134,14 @@ impl Simulator {
         self.config.body.shape()
     }
 
-    /// Place the body with a heading (pitch resets to level). The position is put on the floor below it and
-    /// pushed out of walls when possible; otherwise it is used as given.
+    /// Place the body with a heading (pitch resets to level). With [`Motion::Navmesh`] the position is used as
+    /// given (habitat-sim's `set_state`); with [`Motion::Physics`] it is put on the floor below it and pushed out
+    /// of walls when possible, otherwise used as given.
     pub fn set_state(&mut self, position: Vec3, yaw_rad: f32) {
-        let placed = self.world.place_body(&self.body_shape(), position).unwrap_or(position);
+        let placed = match self.config.body.motion {
+            Motion::Navmesh => position,
+            Motion::Physics => self.world.place_body(&self.body_shape(), position).unwrap_or(position),
+        };
         self.state = BodyState { position: placed, yaw_rad, pitch_rad: 0.0 };
     }
 
@@ -111,9 +157,17 @@ impl Simulator {
         self.state.camera_pose(&self.config.sensor)
     }
 
-    /// Apply one discrete action with collision.
-    pub fn step(&mut self, action: Action) -> StepOutcome {
-        self.state.step(action, &self.config.body, &self.world)
+    /// Apply one action with collision (`config.body.motion`). With the navmesh, a navmesh that cannot be read
+    /// or baked is an error.
+    pub fn step(&mut self, action: Action) -> anyhow_like::Result<StepOutcome> {
+        match self.config.body.motion {
+            Motion::Physics => Ok(self.state.step(action, &self.config.body, &self.world)),
+            Motion::Navmesh => {
+                self.ensure_pathfinder()?;
+                let pf = &self.pathfinder.as_ref().unwrap().0;
+                Ok(self.state.step_on_navmesh(action, &self.config.body, pf))
+            }
+        }
     }
 
     /// Render the current view (RGB, planar depth, instance ids). The frame is reused between calls.

@@ -91,7 +91,7 @@ pub fn bench_video(scene: Scene, cfg: SimConfig, steps: usize, seed: u64, out: &
         tc += (t2 - t1).as_secs_f64();
         enc.encode_rgb(&canvas.rgb)?;
         te += t2.elapsed().as_secs_f64();
-        sim.step(a);
+        sim.step(a).map_err(|e| e.to_string())?;
     }
     let t = Instant::now();
     let bytes = write_mp4(out, &enc.finish())?;

@@ -1,8 +1,12 @@
 //! Episode generation for any scene set: ObjectNav, InstanceImageNav and text-goal datasets in Habitat's
 //! formats.
 //!
+//! - Points are drawn on the voxel heightfield (fast distance fields, clearance from obstacles) and then put on
+//!   the Detour navmesh the harness measures on (habitat-sim's `snap_point`; a point that moves more than 5 cm
+//!   sideways or lands off the main Detour island is dropped), so starts and view points lie on its surface as
+//!   habitat's do.
 //! - Starts: navigable points on the main island, clear of obstacles by the body radius, yaw-only rotations.
-//! - Geodesic start → goal distance in `[min_geodesic_m, max_geodesic_m]`; episodes whose geodesic/euclidean
+//! - Geodesic start → goal distance (Detour, as measured at reset) in `[min_geodesic_m, max_geodesic_m]`; episodes whose geodesic/euclidean
 //!   ratio is ≤ `min_ratio` are kept only with probability `easy_keep_probability` (habitat's pointnav generator
 //!   samples such "straight-line" episodes down the same way).
 //! - View points: navmesh points within `view_point_radius_m` of the object's bounding box, on the main island,
@@ -19,7 +23,7 @@ use api::TaskKind;
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use sim::nav::{DistanceField, NavMesh};
+use sim::nav::{NavMesh, PathFinder};
 use sim::render::{Backend, RenderContext, SceneRenderer, SensorTarget};
 use sim::scene::{categories::OBJECTNAV_CATEGORIES, Instance, Scene};
 use sim::sensor::{Pose, SensorSpec};
@@ -92,6 +96,7 @@ pub fn find_scenes(root: &Path) -> Result<Vec<SceneEntry>, String> {
 struct Ctx<'a> {
     scene: &'a Scene,
     nav: &'a NavMesh,
+    pf: &'a PathFinder,
     ctx: &'a RenderContext,
     renderer: &'a SceneRenderer,
     small: SensorTarget,
@@ -123,8 +128,8 @@ impl Ctx<'_> {
                 let dz = (lo.z - z).max(0.0).max(z - hi.z);
                 if (dx * dx + dz * dz).sqrt() <= r && (dx > 0.0 || dz > 0.0) {
                     let p = Vec3::new(x, lo.y.min(centre.y), z);
-                    if let Some(q) = self.nav.snap_point(p, Some(self.island)) {
-                        if (q.x - x).abs() < 0.01 && (q.z - z).abs() < 0.01 && (q.y - lo.y).abs() < 1.5 {
+                    if let Some(q) = self.nav.snap_point(p, Some(self.island)).and_then(|q| on_detour(self.pf, q)) {
+                        if (q.x - x).abs() < 0.06 && (q.z - z).abs() < 0.06 && (q.y - lo.y).abs() < 1.5 {
                             let eye = q + Vec3::Y * self.camera_height;
                             let px = self.visible_pixels(eye, centre, inst.id);
                             if px >= opts.min_view_pixels {
@@ -144,6 +149,13 @@ impl Ctx<'_> {
         }
         out
     }
+}
+
+/// `p` put on the Detour navmesh's main island, when that moves it at most 5 cm sideways.
+fn on_detour(pf: &PathFinder, p: Vec3) -> Option<Vec3> {
+    let main = pf.largest_island()?;
+    let q = pf.snap_point(p, Some(main))?;
+    (glam::Vec2::new(q.x - p.x, q.z - p.z).length() <= 0.05).then_some(q)
 }
 
 fn round4(x: f64) -> f64 {
@@ -175,13 +187,14 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
     for (si, entry) in scenes.iter().enumerate() {
         let scene = sim::scene::load(&entry.path).map_err(|e| e.to_string())?;
         let nav = NavMesh::for_scene(&scene, &cfg.navmesh_settings(), navmesh_cache)?;
+        let (pf, _) = PathFinder::for_scene(&scene, &cfg.navmesh, &cfg.recast_settings(), navmesh_cache)?;
         let Some(island) = nav.main_island() else {
             log(&format!("{}: no navmesh, skipped", entry.scene_id));
             continue;
         };
         let renderer = SceneRenderer::new(&ctx, &scene).map_err(|e| e.to_string())?;
         let small = SensorTarget::new(&ctx, &SensorSpec { width: 128, height: 96, hfov_deg: 79.0, ..SensorSpec::default() }).map_err(|e| e.to_string())?;
-        let mut c = Ctx { scene: &scene, nav: &nav, ctx: &ctx, renderer: &renderer, small, island, camera_height: cfg.sensor.position[1] };
+        let mut c = Ctx { scene: &scene, nav: &nav, pf: &pf, ctx: &ctx, renderer: &renderer, small, island, camera_height: cfg.sensor.position[1] };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ ((si as u64 + 1) * 0x9E37_79B9_7F4A_7C15));
         // Goal objects with view points.
         let mut goals: Vec<(Instance, ObjectGoal)> = Vec::new();
@@ -230,12 +243,12 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
             e.1.push(inst.id);
         }
         let keys: Vec<String> = fields.keys().cloned().collect();
-        let dfs: BTreeMap<String, DistanceField> = fields.iter().map(|(k, (pts, _))| (k.clone(), DistanceField::new(&nav, pts))).collect();
         while made < opts.per_scene && tries < opts.per_scene * 200 {
             tries += 1;
             let key = &keys[made % keys.len()];
             let Some(start) = nav.random_point(&mut rng, Some(island)) else { break };
-            let d = dfs[key].distance(start);
+            let Some(start) = on_detour(&pf, start) else { continue };
+            let d = pf.geodesic_distance(start, &fields[key].0);
             if !(d >= opts.min_geodesic_m && d <= opts.max_geodesic_m) {
                 continue;
             }
@@ -268,11 +281,10 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
                     .goals
                     .iter()
                     .min_by(|a, b| {
-                        let da = DistanceField::new(&nav, &a.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>())
-                            .distance(start);
-                        let db = DistanceField::new(&nav, &b.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>())
-                            .distance(start);
-                        da.total_cmp(&db)
+                        let d = |g: &ObjectGoal| {
+                            pf.geodesic_distance(start, &g.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)).collect::<Vec<_>>())
+                        };
+                        d(a).total_cmp(&d(b))
                     })
                     .map(|g| g.object_id);
             } else {

@@ -82,6 +82,10 @@ pub struct Profile {
     pub sensor: SensorSpec,
     #[serde(default)]
     pub body: BodySpec,
+    /// The Detour navmesh: `source = "rebuild"` (bake for the body, habitat-lab ≥ 0.2.5) or `"file"` (the
+    /// scene's `.navmesh`, as habitat-lab ≤ 0.2.3 and UniGoal), and habitat-sim's bake settings.
+    #[serde(default)]
+    pub navmesh: sim::nav::NavmeshConfig,
     #[serde(default)]
     pub oracle: OracleConfig,
     /// The agent's settings, passed through to it (validated by the agent).
@@ -118,6 +122,7 @@ impl Profile {
     pub fn validate(&self) -> Result<(), String> {
         self.sensor.validate().map_err(|e| format!("sensor: {e}"))?;
         self.body.validate().map_err(|e| format!("body: {e}"))?;
+        self.navmesh.validate()?;
         if let Some(v) = self.agent.get("goal").and_then(|g| g.get("category_from")) {
             if !matches!(v.as_str(), Some("inferred") | Some("dataset")) {
                 return Err(format!("agent.goal.category_from = {v}: expected \"inferred\" or \"dataset\""));
@@ -231,6 +236,27 @@ mod tests {
         assert_eq!((iin.max_episode_steps, iin.measures.success_distance, iin.sensor.max_depth_m), (1000, 1.0, 30.0));
         let u = Profile::resolve("unigoal-iin", &[]).unwrap();
         assert_eq!((u.body.radius_m, u.body.sliding, u.measures.success_distance), (0.10, true, 1.0));
+        // UniGoal's YAML sets turn_angle twice; PyYAML keeps the last (15°). Its task sets a 1000 s wall clock,
+        // and habitat-lab 0.2.3 loads the scene's navmesh file.
+        assert_eq!((u.body.turn_deg, u.max_episode_seconds, u.navmesh.source), (15.0, Some(1000.0), sim::nav::NavmeshSource::File));
+        for n in ["objectnav-hm3d", "mcnav-on", "mcnav-iin", "mcnav-tn"] {
+            let p = Profile::resolve(n, &[]).unwrap();
+            assert_eq!((p.body.motion, p.navmesh.source, p.max_episode_seconds), (sim::body::Motion::Navmesh, sim::nav::NavmeshSource::Rebuild, None), "{n}");
+        }
+    }
+
+    #[test]
+    fn navmesh_settings_are_checked_and_agent_fields_come_from_the_body() {
+        let p = Profile::resolve("mcnav-on", &["navmesh.settings.cell_height=0.1".into(), "body.motion=\"physics\"".into()]).unwrap();
+        assert_eq!((p.navmesh.settings.cell_height, p.body.motion), (0.1, sim::body::Motion::Physics));
+        let e = Profile::resolve("mcnav-on", &["navmesh.settings.agent_radius=0.3".into()]).unwrap_err();
+        assert!(e.contains("navmesh.settings.agent_radius") && e.contains("body.radius_m"), "{e}");
+        let e = Profile::resolve("mcnav-on", &["navmesh.settings.verts_per_poly=9".into()]).unwrap_err();
+        assert!(e.contains("verts_per_poly"), "{e}");
+        let e = Profile::resolve("mcnav-on", &["navmesh.source=\"disk\"".into()]).unwrap_err();
+        assert!(e.contains("navmesh") || e.contains("disk"), "{e}");
+        let e = Profile::resolve("mcnav-on", &["body.motion=\"teleport\"".into()]).unwrap_err();
+        assert!(e.contains("teleport") || e.contains("motion"), "{e}");
     }
 
     #[test]

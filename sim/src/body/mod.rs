@@ -29,11 +29,35 @@ pub struct BodySpec {
     pub tilt_deg: f32,
     /// Slide along walls (Habitat `allow_sliding`; false in habitat-lab ObjectNav).
     pub sliding: bool,
+    /// How a move is filtered: habitat-sim's navmesh step filter (the default) or a physical sweep.
+    pub motion: Motion,
+}
+
+/// `body.motion`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Motion {
+    /// habitat-sim's `step_filter`: `try_step` (sliding) or `try_step_no_sliding` on the Detour navmesh; the body
+    /// stands on the navmesh surface; `collided` by habitat's 1e-5 rule. Start poses are used as given.
+    #[default]
+    Navmesh,
+    /// A rapier/parry cylinder swept against the scene mesh, stepping up to `max_climb_m` and dropping onto the
+    /// floor; start poses are put on the floor below them. For URDF robots and sliding studies.
+    Physics,
 }
 
 impl Default for BodySpec {
     fn default() -> Self {
-        BodySpec { radius_m: 0.18, height_m: 0.88, max_climb_m: 0.2, forward_step_m: 0.25, turn_deg: 30.0, tilt_deg: 30.0, sliding: false }
+        BodySpec {
+            radius_m: 0.18,
+            height_m: 0.88,
+            max_climb_m: 0.2,
+            forward_step_m: 0.25,
+            turn_deg: 30.0,
+            tilt_deg: 30.0,
+            sliding: false,
+            motion: Motion::Navmesh,
+        }
     }
 }
 
@@ -134,10 +158,10 @@ impl BodyState {
         Pose::new(self.position + rot * Vec3::from(sensor.position), rot * Quat::from_rotation_x(self.pitch_rad))
     }
 
-    /// Apply one action. Turns and tilts never collide; `stop` does nothing (the task ends the episode).
+    /// Apply one action with the physical sweep ([`Motion::Physics`]). Turns and tilts never collide; `stop`
+    /// does nothing (the task ends the episode).
     pub fn step(&mut self, action: Action, spec: &BodySpec, world: &CollisionWorld) -> StepOutcome {
         match action {
-            Action::Stop => StepOutcome::default(),
             Action::MoveForward => {
                 let start = self.position;
                 let r = world.move_body(&spec.shape(), start, self.forward() * spec.forward_step_m, spec.sliding);
@@ -146,6 +170,32 @@ impl BodyState {
                 }
                 StepOutcome { collided: r.collided, moved_m: (self.position - start).length() }
             }
+            _ => self.turn_or_look(action, spec),
+        }
+    }
+
+    /// Apply one action with habitat-sim's navmesh step filter ([`Motion::Navmesh`]): `move_forward` goes to
+    /// `try_step(start, start + forward · step, sliding)`, and collides when
+    /// `‖filtered − start‖² + 1e-5 < ‖end − start‖²` (`ObjectControls.action`).
+    pub fn step_on_navmesh(&mut self, action: Action, spec: &BodySpec, nav: &crate::nav::PathFinder) -> StepOutcome {
+        match action {
+            Action::MoveForward => {
+                let start = self.position;
+                let end = start + self.forward() * spec.forward_step_m;
+                let filtered = nav.try_step(start, end, spec.sliding);
+                if filtered.is_finite() {
+                    self.position = filtered;
+                }
+                let collided = (self.position - start).length_squared() + 1e-5 < (end - start).length_squared();
+                StepOutcome { collided, moved_m: (self.position - start).length() }
+            }
+            _ => self.turn_or_look(action, spec),
+        }
+    }
+
+    fn turn_or_look(&mut self, action: Action, spec: &BodySpec) -> StepOutcome {
+        match action {
+            Action::Stop | Action::MoveForward => StepOutcome::default(),
             Action::TurnLeft | Action::TurnRight => {
                 let sign = if action == Action::TurnLeft { 1.0 } else { -1.0 };
                 let turn = spec.turn_deg.to_radians();

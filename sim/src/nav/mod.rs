@@ -16,7 +16,7 @@ mod field;
 #[cfg(test)]
 mod tests;
 
-pub use detour::{read_navmesh_file, write_navmesh_file, FoundPath, MultiGoal, PathFinder, RecastSettings};
+pub use detour::{read_navmesh_file, write_navmesh_file, FoundPath, MultiGoal, NavmeshConfig, NavmeshOrigin, NavmeshSource, PathFinder, RecastSettings};
 pub use field::DistanceField;
 
 use glam::Vec3;

@@ -11,10 +11,12 @@
 
 mod bake;
 mod file;
+mod source;
 #[cfg(test)]
 mod tests;
 
 pub use file::{read_navmesh_file, write_navmesh_file};
+pub use source::{sibling_navmeshes, NavmeshConfig, NavmeshOrigin, NavmeshSource};
 
 use bake::{POLYFLAGS_DISABLED, POLYFLAGS_OFF_ISLAND, POLYFLAGS_WALK};
 use glam::{Vec2, Vec3};

@@ -269,3 +269,55 @@ fn settings_are_validated() {
     assert!(e.contains("cell_size"), "{e}");
     assert!(PathFinder::build(&[], &RecastSettings::default()).unwrap_err().contains("no finite triangles"));
 }
+
+#[test]
+fn a_sibling_navmesh_file_is_used_when_asked_and_bakes_are_cached_as_navmesh_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = two_rooms();
+    scene.source = dir.path().join("home.basis.glb");
+    assert_eq!(sibling_navmeshes(&scene.source), vec![dir.path().join("home.basis.navmesh"), dir.path().join("home.navmesh")]);
+    // A navmesh for another body, saved beside the scene as HM3D ships them.
+    let other = RecastSettings { agent_radius: 0.4, ..settings() };
+    let file_pf = PathFinder::build(&scene.triangles().collect::<Vec<_>>(), &other).unwrap();
+    write_navmesh_file(&file_pf, &dir.path().join("home.basis.navmesh")).unwrap();
+    let cache = dir.path().join("cache");
+    let file_cfg = NavmeshConfig { source: NavmeshSource::File, ..Default::default() };
+    let (pf, origin) = PathFinder::for_scene(&scene, &file_cfg, &settings(), Some(&cache)).unwrap();
+    assert_eq!(origin, NavmeshOrigin::File(dir.path().join("home.basis.navmesh")));
+    assert_eq!(pf.settings().agent_radius, 0.4, "the file is used as it is");
+    // Rebuild ignores the file, bakes for the body and caches the bake in the same format.
+    let (pf, origin) = PathFinder::for_scene(&scene, &NavmeshConfig::default(), &settings(), Some(&cache)).unwrap();
+    assert_eq!((origin, pf.settings().agent_radius), (NavmeshOrigin::Baked, 0.18));
+    let cached: Vec<_> = std::fs::read_dir(&cache).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(cached.len(), 1);
+    assert!(cached[0].extension().is_some_and(|e| e == "navmesh"));
+    let (again, origin) = PathFinder::for_scene(&scene, &NavmeshConfig::default(), &settings(), Some(&cache)).unwrap();
+    assert_eq!(origin, NavmeshOrigin::Cache(cached[0].clone()));
+    assert_eq!(again.to_navmesh_bytes(), pf.to_navmesh_bytes());
+    // A damaged cache file is rebaked and rewritten; a damaged sibling file is an error naming it.
+    std::fs::write(&cached[0], b"MSET but not really").unwrap();
+    let (_, origin) = PathFinder::for_scene(&scene, &NavmeshConfig::default(), &settings(), Some(&cache)).unwrap();
+    assert_eq!(origin, NavmeshOrigin::Baked);
+    assert_eq!(std::fs::read(&cached[0]).unwrap(), pf.to_navmesh_bytes());
+    std::fs::write(dir.path().join("home.basis.navmesh"), b"garbage!").unwrap();
+    let e = PathFinder::for_scene(&scene, &file_cfg, &settings(), None).unwrap_err();
+    assert!(e.contains("home.basis.navmesh") && e.contains("MSET"), "{e}");
+}
+
+#[test]
+fn the_body_moves_with_habitats_step_filter_and_collision_rule() {
+    use crate::body::{Action, BodySpec, BodyState, Motion};
+    let pf = bake(&two_rooms());
+    let spec = BodySpec { motion: Motion::Navmesh, ..BodySpec::default() };
+    // Facing the outer wall x = 0 (yaw +90° faces −X), 1.05 m from it: the walkable edge is at x = 0.25.
+    let mut st = BodyState::new(Vec3::new(1.05, 0.0, 1.5), std::f32::consts::FRAC_PI_2);
+    let outs: Vec<_> = (0..5).map(|_| st.step_on_navmesh(Action::MoveForward, &spec, &pf)).collect();
+    assert!(outs[..3].iter().all(|o| !o.collided), "{outs:?}");
+    assert!(outs[3..].iter().all(|o| o.collided), "{outs:?}");
+    assert!((st.position.x - 0.25).abs() < 0.03, "{}", st.position);
+    assert!(outs[4].moved_m < 1e-3, "{outs:?}");
+    // Turns never collide and do not move the body.
+    let before = st.position;
+    assert!(!st.step_on_navmesh(Action::TurnLeft, &spec, &pf).collided);
+    assert_eq!(st.position, before);
+}
