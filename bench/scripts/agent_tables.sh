@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT="${1:-results/tables}"
 J="${2:-2}"
-BIN=./target/release/mcnav
+BIN="${MCNAV_BIN:-./target/release/mcnav}"
 for task in on iin tn; do
   "$BIN" eval --profile "mcnav-$task" --episodes "episodes/$task/val" --agent mcnav-base --set oracle.perception=true -j "$J" --quiet --out "$OUT/base-$task"
   "$BIN" eval --profile "mcnav-$task" --episodes "episodes/$task/val" --agent mcnav --set oracle.perception=true --set oracle.vlm=true -j "$J" --quiet --out "$OUT/mcnav-$task"

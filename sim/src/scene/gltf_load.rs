@@ -101,6 +101,20 @@ fn load_bytes(path: &Path, bytes: &[u8], frame: AssetFrame) -> Result<Scene, Sce
     let mut image_tex: Vec<Option<usize>> = Vec::new();
     for img in doc.images() {
         let idx = img.index();
+        // Basis Universal (KTX2 or .basis, `KHR_texture_basisu`): decoded by the upstream transcoder.
+        if let Some(raw) = basis_bytes(&img, base, &buffers) {
+            match super::basis::decode(&raw) {
+                Ok(t) => {
+                    scene.textures.push(t);
+                    image_tex.push(Some(scene.textures.len() - 1));
+                }
+                Err(e) => {
+                    scene.warnings.push(format!("image {idx}: Basis texture not decoded ({e}); rendered untextured"));
+                    image_tex.push(None);
+                }
+            }
+            continue;
+        }
         match gltf::image::Data::from_source(img.source(), base, &buffers) {
             Ok(data) => match to_rgba8(&data) {
                 Some(t) => {
@@ -118,13 +132,13 @@ fn load_bytes(path: &Path, bytes: &[u8], frame: AssetFrame) -> Result<Scene, Sce
             }
         }
     }
-    if doc.extensions_used().any(|e| e == "KHR_texture_basisu") {
-        scene.warnings.push("Basis Universal (KTX2) textures are not decoded; those materials render untextured with their base colour".into());
-    }
     for m in doc.materials() {
         let pbr = m.pbr_metallic_roughness();
         let tex = pbr.base_color_texture().and_then(|t| {
-            let src = t.texture().source().index();
+            // `KHR_texture_basisu` names its KTX2 image in the extension (the texture's own source, if any, is a
+            // fallback in a common format); prefer the Basis image, as habitat-sim does.
+            let basisu = t.texture().extension_value("KHR_texture_basisu").and_then(|e| e.get("source")).and_then(|s| s.as_u64()).map(|s| s as usize);
+            let src = basisu.or_else(|| t.texture().source().map(|s| s.index()))?;
             image_tex.get(src).copied().flatten()
         });
         scene.materials.push(Material {
@@ -264,6 +278,27 @@ fn read_primitive(
     }
     m.complete(inst);
     Ok(Some(m))
+}
+
+/// The bytes of an image that is Basis Universal data (mime type `image/ktx2` or `image/x-basis`, or their
+/// signatures), from its buffer view or file; `None` for any other image.
+fn basis_bytes(img: &gltf::Image, base: Option<&Path>, buffers: &[gltf::buffer::Data]) -> Option<Vec<u8>> {
+    let is_basis_mime = |m: &str| m == "image/ktx2" || m == "image/x-basis";
+    let bytes = match img.source() {
+        gltf::image::Source::View { view, mime_type } => {
+            let b = buffers.get(view.buffer().index())?;
+            let data = b.get(view.offset()..view.offset() + view.length())?;
+            (is_basis_mime(mime_type) || super::basis::is_ktx2(data) || super::basis::is_basis(data)).then(|| data.to_vec())?
+        }
+        gltf::image::Source::Uri { uri, mime_type } => {
+            let by_name = uri.ends_with(".ktx2") || uri.ends_with(".basis") || mime_type.is_some_and(is_basis_mime);
+            if !by_name || uri.starts_with("data:") {
+                return None;
+            }
+            std::fs::read(base.unwrap_or(Path::new("")).join(percent_decode(uri.strip_prefix("file://").unwrap_or(uri)))).ok()?
+        }
+    };
+    Some(bytes)
 }
 
 fn to_rgba8(d: &gltf::image::Data) -> Option<Texture> {

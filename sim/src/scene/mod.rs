@@ -3,6 +3,7 @@
 //! Coordinates follow Habitat: metres, Y up, −Z forward, +X right. Loaders bake node transforms into the
 //! vertices, so every [`Mesh`] is in world space.
 
+mod basis;
 pub mod categories;
 pub mod dataset_config;
 mod gltf_load;

@@ -5,13 +5,15 @@
 //! disabled), the projection (`findNearestPoly` with half-extents 2, 4, 2 m), `snap_point`, `is_navigable`,
 //! `find_path` (multi-goal, `MAX_POLYS` = 256, a status other than exactly `DT_SUCCESS` is no path, length of the
 //! straight path from the raw start to the raw end), `get_random_navigable_point` (Detour's `findRandomPoint`,
-//! seeded from the caller's generator), and `try_step` with and without sliding, with its thin-wall nudge.
+//! seeded from the caller's generator), and `try_step` with and without sliding, with its thin-wall nudge ([`step`]:
+//! without sliding as the habitat-sim releases behind the published benchmarks do it).
 //! [`file`] reads and writes habitat-sim's `.navmesh` container. Facts and citations:
 //! `habitat-reference.md` §5.
 
 mod bake;
 mod file;
 mod source;
+mod step;
 #[cfg(test)]
 mod tests;
 
@@ -480,55 +482,6 @@ impl PathFinder {
         Some((len, points))
     }
 
-    /// habitat-sim's `try_step(start, end)` (`sliding`) or `try_step_no_sliding`: where a move from `start`
-    /// toward `end` ends on the navmesh. Returns `start` when either end does not project or they are on
-    /// different islands.
-    pub fn try_step(&self, start: Vec3, end: Vec3, sliding: bool) -> Vec3 {
-        let d = self.lock();
-        let (Some((start_ref, path_start)), Some((end_ref, _))) = (project(&d, start), project(&d, end)) else { return start };
-        if !self.connected(start_ref, end_ref) {
-            return start;
-        }
-        let mut polys = [0 as PolyRef; MAX_POLYS];
-        let mut n = 0i32;
-        let mut out = [0f32; 3];
-        // SAFETY: buffers sized MAX_POLYS; query and filter live.
-        unsafe {
-            (*d.query).moveAlongSurface(
-                start_ref,
-                path_start.as_ref().as_ptr(),
-                end.as_ref().as_ptr(),
-                &d.filter,
-                out.as_mut_ptr(),
-                polys.as_mut_ptr(),
-                &mut n,
-                MAX_POLYS as i32,
-            );
-        }
-        if n == 0 {
-            return start;
-        }
-        let mut end_point = v3(out);
-        if !sliding {
-            if let Some(hit) = first_wall_hit(&d, &polys[..n as usize], path_start, end) {
-                end_point = hit;
-            }
-        }
-        let last = polys[n as usize - 1];
-        let mut h = end_point.y;
-        // SAFETY: `last` is a polygon moveAlongSurface visited.
-        if ok(unsafe { (*d.query).getPolyHeight(last, end_point.as_ref().as_ptr(), &mut h) }) {
-            end_point.y = h;
-        }
-        // Thin walls: if the end projects onto another island, nudge it 0.1 mm toward the last polygon's centre.
-        let end_island_ok = project(&d, end_point).is_some_and(|(r, _)| self.connected(start_ref, r));
-        if !end_island_ok {
-            let c = poly_verts(&d, last).iter().copied().sum::<Vec3>() / poly_verts(&d, last).len().max(1) as f32;
-            end_point += 1e-4 * (c - end_point).normalize_or_zero();
-        }
-        end_point
-    }
-
     /// The navmesh's polygons as triangles (detail mesh), for drawing and tests: (vertices, island of each).
     pub fn triangles(&self) -> Vec<([Vec3; 3], u32)> {
         let d = self.lock();
@@ -683,60 +636,4 @@ fn island_system(d: &Detour) -> (Islands, (Vec3, Vec3), usize) {
         }
     }
     (isl, (lo, hi), all.len())
-}
-
-/// For `try_step_no_sliding`: where the segment from `start` to `end` first crosses a wall edge of the visited
-/// polygons, taking the crossing closest to `end` (habitat-sim's loop, with `dtIntersectSegSeg2D`).
-fn first_wall_hit(d: &Detour, polys: &[PolyRef], start: Vec3, end: Vec3) -> Option<Vec3> {
-    let mut best: Option<(f32, Vec3)> = None;
-    for &r in polys {
-        let (tile, poly) = tile_poly(d, r);
-        let nv = poly.vertCount as usize;
-        for j in 0..nv {
-            let wall = if poly.neis[j] == 0 {
-                true
-            } else if poly.neis[j] & sys::DT_EXT_LINK != 0 {
-                let mut passable = false;
-                let mut l = poly.firstLink;
-                while l != sys::DT_NULL_LINK {
-                    // SAFETY: link indices come from the tile's own chain.
-                    let link = unsafe { &*tile.links.add(l as usize) };
-                    l = link.next;
-                    if link.edge as usize == j && link.ref_ != 0 && passes(d, tile_poly(d, link.ref_).1) {
-                        passable = true;
-                        break;
-                    }
-                }
-                !passable
-            } else {
-                false
-            };
-            if !wall {
-                continue;
-            }
-            let vj = vert(tile, poly.verts[j] as usize);
-            let vi = vert(tile, poly.verts[(j + 1) % nv] as usize);
-            if let Some((s, t)) = intersect_seg_seg_2d(vj, vi, start, end) {
-                if (0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t) {
-                    let p = vj.lerp(vi, s);
-                    let d2 = Vec2::new(p.x - end.x, p.z - end.z).length_squared();
-                    if best.is_none_or(|(b, _)| d2 < b) {
-                        best = Some((d2, p));
-                    }
-                }
-            }
-        }
-    }
-    best.map(|(_, p)| p)
-}
-
-/// Detour's `dtIntersectSegSeg2D` (x–z plane): parameters `s` along a→b and `t` along c→d, `None` if parallel.
-fn intersect_seg_seg_2d(ap: Vec3, aq: Vec3, bp: Vec3, bq: Vec3) -> Option<(f32, f32)> {
-    let perp = |u: Vec3, v: Vec3| u.x * v.z - u.z * v.x;
-    let (u, v, w) = (aq - ap, bq - bp, ap - bp);
-    let dd = perp(u, v);
-    if dd.abs() < 1e-6 {
-        return None;
-    }
-    Some((perp(v, w) / dd, perp(u, w) / dd))
 }

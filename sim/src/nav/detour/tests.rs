@@ -320,4 +320,19 @@ fn the_body_moves_with_habitats_step_filter_and_collision_rule() {
     let before = st.position;
     assert!(!st.step_on_navmesh(Action::TurnLeft, &spec, &pf).collided);
     assert_eq!(st.position, before);
+    // Stopped on the wall edge, the body can leave it: straight back, and at 60° from the wall.
+    for _ in 0..5 {
+        st.step_on_navmesh(Action::TurnLeft, &spec, &pf);
+    }
+    let back = st.step_on_navmesh(Action::MoveForward, &spec, &pf);
+    assert!(!back.collided && (back.moved_m - 0.25).abs() < 1e-3, "{back:?} at {}", st.position);
+    let mut st = BodyState::new(Vec3::new(1.05, 0.0, 1.5), std::f32::consts::FRAC_PI_2);
+    for _ in 0..5 {
+        st.step_on_navmesh(Action::MoveForward, &spec, &pf);
+    }
+    for _ in 0..4 {
+        st.step_on_navmesh(Action::TurnLeft, &spec, &pf); // yaw 90° + 120° = 210°: away from the wall, 60° to it
+    }
+    let away = st.step_on_navmesh(Action::MoveForward, &spec, &pf);
+    assert!(!away.collided && (away.moved_m - 0.25).abs() < 1e-3, "{away:?} at {}", st.position);
 }
