@@ -101,7 +101,7 @@ enum Cmd {
         #[command(subcommand)]
         cmd: ScenesCmd,
     },
-    /// Geodesic (navmesh shortest-path) distance in metres, or `inf`.
+    /// Geodesic distance in metres on the Detour navmesh (as `eval` measures it), or `inf`.
     Geodesic {
         #[arg(long)]
         scene: PathBuf,
@@ -117,6 +117,12 @@ enum Cmd {
         /// Also print the path's waypoints.
         #[arg(long)]
         path: bool,
+        /// Use this habitat-sim `.navmesh` file instead of baking one for the body.
+        #[arg(long)]
+        navmesh: Option<PathBuf>,
+        /// Write the navmesh used to this `.navmesh` file (habitat-sim's layout).
+        #[arg(long)]
+        save_navmesh: Option<PathBuf>,
     },
     /// Evaluate an agent on a dataset under a profile; writes results/RUN/ (resumable).
     Eval(eval_cmd::EvalArgs),
@@ -476,21 +482,29 @@ fn run(cli: Cli) -> Result<()> {
             scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors, level, force)?
         }
         Cmd::Scenes { cmd: ScenesCmd::Validate { dir, backend } } => scenes_cmd::validate_dir(&dir, backend, cli_util::navmesh_cache_dir())?,
-        Cmd::Geodesic { scene, from, to, radius_m, height_m, path } => {
+        Cmd::Geodesic { scene, from, to, radius_m, height_m, path, navmesh, save_navmesh } => {
             if to.is_empty() {
                 bail!("--to needs at least one X,Y,Z");
             }
-            let s = load_scene(&scene)?;
-            let settings = sim::nav::NavMeshSettings { agent_radius_m: radius_m, agent_height_m: height_m, ..Default::default() };
-            let nm = sim::nav::NavMesh::for_scene(&s, &settings, cli_util::navmesh_cache_dir().as_deref()).map_err(anyhow::Error::msg)?;
-            let d = nm.geodesic_distance(from, &to);
-            if d.is_finite() {
-                println!("{d:.4}");
-            } else {
-                println!("inf");
+            let pf = match navmesh {
+                Some(file) => sim::nav::read_navmesh_file(&file).map_err(anyhow::Error::msg)?,
+                None => {
+                    let s = load_scene(&scene)?;
+                    let cfg = sim::nav::NavmeshConfig::default();
+                    let settings = cfg.for_body(radius_m, height_m, sim::body::BodySpec::default().max_climb_m);
+                    sim::nav::PathFinder::for_scene(&s, &cfg, &settings, cli_util::navmesh_cache_dir().as_deref()).map_err(anyhow::Error::msg)?.0
+                }
+            };
+            if let Some(out) = save_navmesh {
+                sim::nav::write_navmesh_file(&pf, &out).map_err(anyhow::Error::msg)?;
+            }
+            let found = pf.find_path(&mut sim::nav::MultiGoal::new(&to), from);
+            match &found {
+                Some(p) => println!("{:.4}", p.length_m),
+                None => println!("inf"),
             }
             if path {
-                for p in nm.shortest_path(from, &to).unwrap_or_default() {
+                for p in found.map(|f| f.points).unwrap_or_default() {
                     println!("  {:.3},{:.3},{:.3}", p.x, p.y, p.z);
                 }
             }

@@ -47,6 +47,18 @@ fn geodesic_and_scene_info() {
     // Far outside the flat: nothing projects (Detour's ±2 m search box) → unreachable.
     let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "2.5,0,3.5", "--to", "20,0,20"]);
     assert_eq!(stdout(&o).trim(), "inf");
+    // The navmesh written by one call answers the next the same way, read back from habitat-sim's layout.
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("flat.navmesh");
+    let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "2.5,0,3.5", "--to", "7,0,2", "--save-navmesh", file.to_str().unwrap()]);
+    assert!(o.status.success() && std::fs::read(&file).unwrap().starts_with(b"TESM"));
+    let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "2.5,0,3.5", "--to", "7,0,2", "--navmesh", file.to_str().unwrap()]);
+    let again: f32 = stdout(&o).trim().parse().unwrap();
+    assert_eq!(again, d);
+    std::fs::write(&file, b"not a navmesh").unwrap();
+    let o = mcnav(&["geodesic", "--scene", FLAT, "--from", "2.5,0,3.5", "--to", "7,0,2", "--navmesh", file.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("flat.navmesh") && e.contains("MSET"), "{e}");
     let o = mcnav(&["scene", "info", FLAT]);
     let s = stdout(&o);
     assert!(s.contains("triangles: 7836") && s.contains("chair: 3") && s.contains("navigable_area_m2"), "{s}");

@@ -602,7 +602,5 @@ fn the_agents_stop_distance_follows_the_profiles_success_rule() {
     assert!((stop_distance("default", &[]) - 0.95).abs() < 1e-6);
     assert!((stop_distance("wider", &["--set", "measures.success_distance=0.5"]) - 1.25).abs() < 1e-6);
     assert!((stop_distance("radius", &["--set", "measures.view_point_radius_m=0.5"]) - 0.45).abs() < 1e-6);
-    // Measured to the object's position: the success distance alone, never below half of it.
-    assert!((stop_distance("point", &["--set", "measures.distance_to=\"point\"", "--set", "measures.success_distance=1.0"]) - 0.75).abs() < 1e-6);
-    assert!((stop_distance("tight", &["--set", "measures.distance_to=\"point\""]) - 0.1).abs() < 1e-6);
+    // (Success measured to the object's position: agent::policy's `stop_distance_follows_the_success_rule`.)
 }

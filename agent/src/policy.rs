@@ -1396,6 +1396,22 @@ mod overlay_tests {
         }
     }
 
+    #[test]
+    fn stop_distance_follows_the_success_rule() {
+        use api::{MeasuredTo, SuccessSpec};
+        let mut a = McnavBase::with_detector(AgentConfig::default(), Box::new(FixedChair));
+        let mut at = |success: Option<SuccessSpec>| {
+            a.reset(&GoalSpec { task: Some(TaskKind::On), category: "chair".into(), success, ..Default::default() }, None).unwrap();
+            a.stop_distance_m()
+        };
+        let views = |d, r| Some(SuccessSpec { distance_m: d, measured_to: MeasuredTo::ViewPoints { radius_m: r } });
+        let point = |d| Some(SuccessSpec { distance_m: d, measured_to: MeasuredTo::Point });
+        // Reach less the 0.25 m margin; never below half the reach.
+        for (s, want) in [(views(0.2, 1.0), 0.95), (views(1.0, 1.0), 1.75), (point(1.0), 0.75), (point(0.2), 0.1), (None, 0.75)] {
+            assert!((at(s) - want).abs() < 1e-6, "{s:?}: {}", at(s));
+        }
+    }
+
     /// An agent with no look-around after `steps` turns in front of a flat wall 2 m away.
     fn agent_in_front_of_a_wall(steps: u32) -> McnavBase {
         let cfg = AgentConfig { initial_spin_steps: 0, ..AgentConfig::default() };
