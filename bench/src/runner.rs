@@ -428,7 +428,9 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
     let start = world.sim.state.position;
     let frame = EpisodeFrame::new(start, ep.start_yaw());
     let targets = ep.goal_targets(profile.measures.distance_to);
-    let (pf, nav) = match world.sim.pathfinder().and_then(|pf| Ok((pf, world.sim.navmesh()?.clone()))) {
+    // The privileged follower also needs the voxel heightfield, for its distance fields.
+    let follower = matches!(agent, EvalAgent::ShortestPath);
+    let (pf, nav) = match world.sim.pathfinder().and_then(|pf| Ok((pf, if follower { Some(world.sim.navmesh()?.clone()) } else { None }))) {
         Ok(n) => n,
         Err(e) => {
             rec.error = Some(format!("navmesh: {e}"));
@@ -446,8 +448,7 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         pf.find_path(&mut goal_paths, at).map_or(f32::INFINITY, |f| f.length_m)
     };
     // The privileged follower's fields, on the voxel heightfield (body radius, and with a margin).
-    let field = DistanceField::new(&nav, &targets);
-    let follower_field = DistanceField::new(&world.follower_nav, &targets);
+    let fields = nav.as_ref().map(|nav| (DistanceField::new(nav, &targets), DistanceField::new(&world.follower_nav, &targets)));
     let d0 = geodesic(start);
     let mut m = Measures::reset(profile.measures, start, d0);
     rec.start_distance = d0.is_finite().then_some(d0);
@@ -540,18 +541,21 @@ pub fn run_episode_with(world: &mut SceneWorld, agent: &mut EvalAgent, run: &Epi
         };
         let t_agent = Instant::now();
         let chosen = match agent {
-            EvalAgent::ShortestPath => Ok(Follower {
-                field: &follower_field,
-                fallback: &field,
-                world: &world.sim.world,
-                step_filter: (profile.body.motion == sim::body::Motion::Navmesh).then_some(&*pf),
-                body: &profile.body,
-                position: state.position,
-                yaw: state.yaw_rad,
-                distance_to_goal: dtg,
-                success_distance: profile.measures.success_distance,
-            }
-            .next_action()),
+            EvalAgent::ShortestPath => match &fields {
+                Some((field, follower_field)) => Ok(Follower {
+                    field: follower_field,
+                    fallback: field,
+                    world: &world.sim.world,
+                    step_filter: (profile.body.motion == sim::body::Motion::Navmesh).then_some(&*pf),
+                    body: &profile.body,
+                    position: state.position,
+                    yaw: state.yaw_rad,
+                    distance_to_goal: dtg,
+                    success_distance: profile.measures.success_distance,
+                }
+                .next_action()),
+                None => Err("the follower's distance fields were not built".to_string()),
+            },
             EvalAgent::Policy(a) => {
                 let visible = if oracle_on { world.visible_instances(&frame_obs.instance, &frame) } else { Vec::new() };
                 let view = oracle_on.then_some(OracleView {
