@@ -296,7 +296,7 @@ impl Follower<'_> {
         }
     }
 
-    /// Smallest distance reachable within `depth` more actions from (`pos`, `yaw`), with physics; `last` is the
+    /// Smallest distance reachable within `depth` more actions from (`pos`, `yaw`), moving as the body does; `last` is the
     /// previous turn (a turn straight back is pointless).
     fn search(&self, pos: Vec3, yaw: f32, depth: u32, last: Option<Action>) -> f32 {
         let here = self.dist(pos);
