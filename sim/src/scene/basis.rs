@@ -43,6 +43,10 @@ fn transcode(basis: &[u8]) -> Result<Texture, String> {
     if !t.validate_header(basis) {
         return Err("the Basis header is invalid".into());
     }
+    // Full validation (header and data CRC-16s, slice ranges) before the C++ transcoder reads the data.
+    if !t.validate_file_checksums(basis, true) {
+        return Err("the Basis file is damaged (checksum or slice ranges)".into());
+    }
     let desc = t.image_level_description(basis, 0, 0).ok_or("the Basis file has no image 0, level 0")?;
     t.prepare_transcoding(basis).map_err(|_| "the Basis transcoder refused the file (codebooks or tables)".to_string())?;
     let params = TranscodeParameters { image_index: 0, level_index: 0, ..Default::default() };
@@ -297,6 +301,12 @@ mod tests {
             assert_eq!((t.width, t.height), (64, 64));
             let mean: f64 = t.rgba.iter().zip(src.as_raw()).map(|(a, b)| a.abs_diff(*b) as f64).sum::<f64>() / t.rgba.len() as f64;
             assert!(mean < 12.0, "{format:?}: mean difference from the source {mean}");
+            // A flipped byte in the slice data is caught by the file's checksums, not decoded as garbage (KTX2
+            // carries no such checksums; its repacked files get fresh ones).
+            let mut bad = file.clone();
+            let n = bad.len();
+            bad[n - 5] ^= 0x5a;
+            assert!(decode(&bad).unwrap_err().contains("damaged"), "{format:?}: {:?}", decode(&bad).err().unwrap_or_default());
         }
     }
 
