@@ -115,6 +115,15 @@ pub fn run_eval(a: &EvalArgs) -> Result<bench::eval::Summary> {
     let received: Vec<&str> = if probe.needs_follower() { vec!["follower"] } else { probe.oracle_needs().names() };
     backends.insert("oracle_received".into(), if received.is_empty() { "none".into() } else { received.join(", ") });
     backends.insert("renderer_requested".into(), a.run.backend.as_str().into());
+    let source = match profile.navmesh.source {
+        sim::nav::NavmeshSource::Rebuild => "baked for the body",
+        sim::nav::NavmeshSource::File => "the scene's .navmesh file, else baked for the body",
+    };
+    let motion = match profile.body.motion {
+        sim::body::Motion::Navmesh => "navmesh step filter",
+        sim::body::Motion::Physics => "physics sweep",
+    };
+    backends.insert("navmesh".into(), format!("recast/detour 1.6.0 ({source}); motion: {motion}"));
     drop(probe);
     let config = RunConfig {
         profile_name: a.run.profile.clone(),

@@ -580,6 +580,7 @@ fn the_wall_clock_limit_ends_episodes_as_habitat_does() {
     }
     let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(cfg.contains("max_episode_seconds = 1e-6") || cfg.contains("max_episode_seconds = 0.000001"), "{cfg}");
+    assert!(cfg.contains("recast/detour 1.6.0 (baked for the body); motion: navmesh step filter"), "the run records its navmesh: {cfg}");
     let e = mcnav(&eval_args(&ds, tmp.path().join("bad").to_str().unwrap(), "forward", &["--set", "max_episode_seconds=0"]));
     assert!(!e.status.success() && String::from_utf8_lossy(&e.stderr).contains("max_episode_seconds"), "{}", String::from_utf8_lossy(&e.stderr));
 }

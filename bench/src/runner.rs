@@ -211,6 +211,19 @@ impl SceneWorld {
             None => Simulator::new(scene, cfg.clone()).map_err(|e| e.to_string())?,
         };
         sim.navmesh().map_err(|e| e.to_string())?;
+        // The Detour navmesh is loaded with the scene, so a bad `.navmesh` fails the scene, and its source is logged.
+        sim.pathfinder().map_err(|e| e.to_string())?;
+        if let Some(origin) = sim.pathfinder_origin() {
+            let asked_file = cfg.navmesh.source == sim::nav::NavmeshSource::File;
+            if asked_file && !matches!(origin, sim::nav::NavmeshOrigin::File(_)) {
+                log::warn!(
+                    "{}: navmesh.source = \"file\" but no .navmesh beside the scene; using one baked for the body ({origin})",
+                    sim.scene.source.display()
+                );
+            } else {
+                log::info!("{}: navmesh {origin}", sim.scene.source.display());
+            }
+        }
         let fs = NavMeshSettings { agent_radius_m: cfg.body.radius_m + FOLLOWER_MARGIN_M, ..cfg.navmesh_settings() };
         let follower_nav = NavMesh::for_scene(&sim.scene, &fs, cfg.navmesh_cache.as_deref())?;
         Ok(SceneWorld { sim, follower_nav, instances })

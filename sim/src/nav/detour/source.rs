@@ -50,7 +50,7 @@ impl NavmeshConfig {
     }
 }
 
-/// Where a simulator's navmesh came from (recorded with runs).
+/// Where a simulator's navmesh came from (logged when the runner loads a scene).
 #[derive(Clone, Debug, PartialEq)]
 pub enum NavmeshOrigin {
     /// Read from the scene's sibling file.
