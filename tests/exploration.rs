@@ -91,3 +91,73 @@ fn no_agent_ends_an_objectnav_episode_while_reachable_frontiers_remain() {
         eprintln!("{agent}: {outcome}, {} events, {reexplorations} re-explorations", ev.len());
     }
 }
+
+/// Issue 20's ObjectNav double check, asserted from the full agent's events with the real NanoDet detector on
+/// three bundled episodes where the base stops at a goal candidate the cognitive map has not confirmed yet
+/// (NanoDet sees it in two frames; the map confirms a node after four): the map-consistency check first looks at
+/// the candidate (only turns, at most `dc_look_steps` = 8 steps) and answers only then, so a candidate is never
+/// rejected on the strength of frames the agent did not take. Before, the check rejected it at once and the agent
+/// walked away from a true chair (`2BedroomApartmentWithBowWindow:1`, where mcnav-base succeeds in 22 steps).
+#[test]
+fn the_objectnav_double_check_looks_at_a_candidate_before_it_rejects_it() {
+    let keys = ["2BedroomApartmentWithBowWindow:1", "Studio:0", "1BedroomApartmentWithRoundWall:1"];
+    let tmp = tempfile::tempdir().unwrap();
+    let mut ds = Dataset::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val")).unwrap();
+    ds.episodes.retain(|e| keys.contains(&e.key().as_str()));
+    assert_eq!(ds.episodes.len(), keys.len());
+    let eps = tmp.path().join("on/val");
+    ds.save(&eps).unwrap();
+    let run = tmp.path().join("mcnav");
+    let args = [
+        "eval",
+        "--profile",
+        "mcnav-on",
+        "--episodes",
+        eps.to_str().unwrap(),
+        "--agent",
+        "mcnav",
+        "--set",
+        "agent.base.perception.kind=\"nanodet\"",
+        "--set",
+        "oracle.vlm=true",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ];
+    let o = mcnav(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut looks = 0;
+    for line in std::fs::read_to_string(run.join("episodes.jsonl")).unwrap().lines() {
+        let r: serde_json::Value = serde_json::from_str(line).unwrap();
+        let key = r["key"].as_str().unwrap().to_string();
+        let actions: Vec<char> = r["actions"].as_str().unwrap().chars().collect();
+        let ev = r["events"].as_array().unwrap();
+        let kind = |e: &serde_json::Value| e["event"].as_str().unwrap_or("").to_string();
+        let mut looked: BTreeMap<u64, u64> = BTreeMap::new(); // candidate → step the look began
+        for e in ev {
+            let step = e["step"].as_u64().unwrap_or(0);
+            match kind(e).as_str() {
+                "double_check_looking" => {
+                    let c = e["candidate"].as_u64().unwrap();
+                    assert!(!looked.contains_key(&c), "{key}: candidate {c} looked at twice");
+                    looked.insert(c, step);
+                    looks += 1;
+                }
+                "double_check" if e["kind"] == "map_consistency" && e["passed"] == false => {
+                    let c = e["target"]["candidate"].as_u64().unwrap();
+                    let began = *looked.get(&c).unwrap_or_else(|| panic!("{key}: candidate {c} rejected at step {step} without a look"));
+                    let n = e["looked_steps"].as_u64().unwrap();
+                    assert!(n <= 8, "{key}: a look of {n} steps");
+                    if n > 0 {
+                        assert_eq!(began + n, step, "{key}: the look at {c} began at {began} and lasted {n} steps, answered at {step}");
+                        // Action k is taken after the observation of step k: the look's actions are turns.
+                        let taken: String = actions[began as usize..step as usize].iter().collect();
+                        assert!(taken.chars().all(|a| a == '2' || a == '3'), "{key}: look actions {taken:?} (1 = forward, 0 = stop)");
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    assert!(looks > 0, "no look in {keys:?}: the base never stopped at an unconfirmed candidate here");
+}

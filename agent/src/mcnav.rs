@@ -14,11 +14,10 @@
 //! 4. double check before committing to a goal (`dc`): IIN when the base confirms a candidate by keypoints, TN
 //!    when the base starts pursuing a candidate (category match): the VLM's double_check on the current view,
 //!    pass iff `is_match` and confidence ≥ `tau_t`; ON when the base is about to stop at a candidate: map
-//!    consistency (a confirmed node of the goal category within `dc_region_m` of the candidate). A failed check
-//!    rejects the candidate and the base decides again. For ON, a candidate turned down only because the map had
-//!    not confirmed such a node *yet* (`double_check_deferred`) is re-opened when it does (`double_check_evidence`):
-//!    the check is re-evaluated as the map grows, once per candidate, rather than answered for good at the
-//!    first stop;
+//!    consistency (a confirmed node of the goal category within `dc_region_m` of the candidate), after looking
+//!    at the candidate for up to `dc_look_steps` steps when the map has no node there yet. A failed check
+//!    rejects the candidate and the base decides again; an ON candidate so rejected is re-opened if the map
+//!    later confirms a goal-category node in its region. Details in [`double_check`];
 //! 5. a base candidate being pursued has priority (the goal is matched). Otherwise an active temporary goal is
 //!    driven (go to the node, 360° scan, rematch); otherwise, at a decision point (every
 //!    `decision_interval_steps`, when a temporary goal ends, or when the base has no frontier left), Algorithm 1:
@@ -45,203 +44,32 @@
 //!
 //! Events (besides the base's): `memory_init`, `node_confirmed`, `decision` (strategy, per-node s_spa/s_int/s_ext/
 //! ℓ_rev and ℓ_ree), `temp_goal` (started / arrived / abandoned / done / handed_over), `blacklist` (from, to,
-//! reason), `double_check` (kind, candidate, passed, confidence), `double_check_deferred`, `double_check_evidence`,
+//! reason), `double_check` (kind, candidate, passed, confidence; ON: nodes, looked_steps), `double_check_looking`,
+//! `double_check_deferred`, `double_check_evidence`, `double_check_waived`,
 //! `vlm_error`. [`crate::reason`] derives the
 //! agent's own reason for a failed episode from them.
 
-use crate::config::AgentConfig;
-use crate::memory::{s_spa, select, Blacklist, CognitiveMap, MemoryConfig, Scored, SelectParams, Strategy};
+mod config;
+mod double_check;
+mod strategies;
+
+pub use config::McnavConfig;
+
+use crate::memory::{Blacklist, CognitiveMap, Strategy};
 use crate::perception::{build_detector, Detector};
 use crate::policy::McnavBase;
 use crate::vlm::{
-    norm_name, AttributeExtractionRequest, CallContext, CooccurringObjectsRequest, DescriptionObjectsRequest, DoubleCheckRequest, Goal, KeyLandmarksRequest,
-    ReexplorationRequest, RevalidationRequest, TargetCategoryRequest, Vlm, VlmError, VlmExt, VlmImage,
+    norm_name, AttributeExtractionRequest, CallContext, CooccurringObjectsRequest, DescriptionObjectsRequest, Goal, KeyLandmarksRequest, TargetCategoryRequest,
+    Vlm, VlmError, VlmExt, VlmImage,
 };
 use api::Action;
 use api::{Agent, AgentError, DebugViews, GoalSpec, Observation, OracleImage, OracleNeeds, OracleView, TaskKind};
-use glam::{Vec2, Vec3};
-use serde::{Deserialize, Serialize};
+use glam::Vec2;
+use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::Instant;
-
-/// The full agent's configuration: the base system's, the cognitive map's, the module switches and thresholds.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct McnavConfig {
-    pub base: AgentConfig,
-    pub memory: MemoryConfig,
-    /// Dynamic cognitive map (Table 2 "CMap"). Off: no memory; `gr`, `mgr`, `bl` and the ON map-consistency check
-    /// have nothing to work on.
-    pub cmap: bool,
-    /// Goal re-validation ("GR").
-    pub gr: bool,
-    /// Missed-goal re-exploration ("MGR").
-    pub mgr: bool,
-    /// Blacklist ("BL").
-    pub bl: bool,
-    /// Double check ("DC").
-    pub dc: bool,
-    /// τ_rev: re-validation threshold on ℓ_rev (paper: 0.7).
-    pub tau_rev: f64,
-    /// τ_ree: re-exploration threshold on ℓ_ree (paper: 0.5).
-    pub tau_ree: f64,
-    /// τ_t: double-check confidence threshold (paper: 0.7).
-    pub tau_t: f64,
-    /// C_base: categories always kept in the cognitive map (the paper: chair, plant, sofa, bed, toilet, tv, table, …).
-    pub c_base: Vec<String>,
-    /// The names C_LLM may be chosen from (what the detector can find; the project categories).
-    pub c_llm_vocabulary: Vec<String>,
-    /// At most this many C_LLM objects.
-    pub c_llm_max: usize,
-    /// r of N_j for s_spa (m).
-    pub spatial_radius_m: f32,
-    /// Steps between decision points while the base explores (the paper's long-term goal interval: 20).
-    pub decision_interval_steps: u32,
-    /// A temporary goal is reached within this distance (m) of the node's centre.
-    pub arrive_radius_m: f32,
-    /// Left turns of the 360° scan; 0 = 360 / turn angle.
-    pub scan_turns: u32,
-    /// A temporary goal not reached in this many steps is abandoned.
-    pub temp_goal_timeout_steps: u32,
-    /// Failed re-validations in a row before a temporary blacklisting (paper: 3).
-    pub bl_fail_limit: u32,
-    /// "Significant new evidence" lifting a temporary blacklisting: a new top view better by this much.
-    pub bl_lift_margin: f32,
-    /// ON double check: half-size (m) of the map region around the candidate searched for goal-category nodes.
-    pub dc_region_m: f32,
-    /// Base candidates within this distance (m) of a node belong to it (rematch, hand-over).
-    pub rematch_radius_m: f32,
-    /// A node whose temporary goal was abandoned (unreachable, timeout) is not chosen again for this many steps.
-    pub cooldown_steps: u32,
-}
-
-impl Default for McnavConfig {
-    fn default() -> Self {
-        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
-        McnavConfig {
-            base: AgentConfig::default(),
-            memory: MemoryConfig::default(),
-            cmap: true,
-            gr: true,
-            mgr: true,
-            bl: true,
-            dc: true,
-            tau_rev: 0.7,
-            tau_ree: 0.5,
-            tau_t: 0.7,
-            c_base: s(&[
-                "chair",
-                "sofa",
-                "plant",
-                "bed",
-                "toilet",
-                "tv_monitor",
-                "table",
-                "sink",
-                "nightstand",
-                "lamp",
-                "bathtub",
-                "cabinet",
-                "desk",
-                "refrigerator",
-            ]),
-            c_llm_vocabulary: s(&[
-                "bathtub",
-                "bed",
-                "bench",
-                "cabinet",
-                "chair",
-                "curtain",
-                "desk",
-                "dishwasher",
-                "fireplace",
-                "lamp",
-                "laptop",
-                "mirror",
-                "nightstand",
-                "oven",
-                "piano",
-                "picture",
-                "plant",
-                "refrigerator",
-                "rug",
-                "shelf",
-                "shower",
-                "sink",
-                "sofa",
-                "stove",
-                "table",
-                "toilet",
-                "tv_monitor",
-                "washing_machine",
-            ]),
-            c_llm_max: 5,
-            spatial_radius_m: 1.5,
-            decision_interval_steps: 20,
-            arrive_radius_m: 1.0,
-            scan_turns: 0,
-            temp_goal_timeout_steps: 150,
-            bl_fail_limit: 3,
-            bl_lift_margin: 0.05,
-            dc_region_m: 1.0,
-            rematch_radius_m: 1.5,
-            cooldown_steps: 100,
-        }
-    }
-}
-
-impl McnavConfig {
-    /// The base system alone (Table 2 row a).
-    pub fn base_only() -> Self {
-        McnavConfig { cmap: false, gr: false, mgr: false, bl: false, dc: false, ..Default::default() }
-    }
-
-    /// Table 2's rows a–f (CMap, GR, MGR, BL, DC) on top of `self`.
-    pub fn ablation_row(&self, row: char) -> Option<Self> {
-        let (cmap, gr, mgr, bl, dc) = match row {
-            'a' => (false, false, false, false, false),
-            'b' => (true, true, false, true, false),
-            'c' => (true, true, true, true, false),
-            'd' => (true, true, true, false, false),
-            'e' => (true, false, false, false, true),
-            'f' => (true, true, true, true, true),
-            _ => return None,
-        };
-        Some(McnavConfig { cmap, gr, mgr, bl, dc, ..self.clone() })
-    }
-
-    pub fn from_json(text: &str) -> Result<Self, String> {
-        let c: McnavConfig = serde_json::from_str(text).map_err(|e| format!("mcnav config: {e}"))?;
-        c.validate()?;
-        Ok(c)
-    }
-
-    pub fn validate(&self) -> Result<(), String> {
-        self.base.validate()?;
-        self.memory.validate()?;
-        for (n, v) in [("tau_rev", self.tau_rev), ("tau_ree", self.tau_ree), ("tau_t", self.tau_t)] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(format!("{n} = {v} must be in [0, 1]"));
-            }
-        }
-        if self.decision_interval_steps == 0 || self.bl_fail_limit == 0 {
-            return Err("decision_interval_steps and bl_fail_limit must be ≥ 1".into());
-        }
-        for (n, v) in [
-            ("spatial_radius_m", self.spatial_radius_m),
-            ("arrive_radius_m", self.arrive_radius_m),
-            ("dc_region_m", self.dc_region_m),
-            ("rematch_radius_m", self.rematch_radius_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{n} = {v} must be > 0"));
-            }
-        }
-        Ok(())
-    }
-}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -266,6 +94,13 @@ struct TempGoal {
     score: f64,
     started: u32,
     phase: Phase,
+}
+
+/// The ON double check looking at a candidate before it answers.
+#[derive(Clone, Copy, Debug)]
+struct DcLook {
+    candidate: u32,
+    started: u32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -311,6 +146,11 @@ pub struct Mcnav {
     dc_deferred: BTreeSet<u32>,
     /// Of those, the ones still waiting for map evidence: (candidate, centroid).
     dc_pending: Vec<(u32, Vec2)>,
+    /// The ON check's look in progress, and the candidates it has looked at.
+    dc_look: Option<DcLook>,
+    dc_looked: BTreeSet<u32>,
+    /// The ON check was waived: exploration ended with candidates it had set aside.
+    dc_waived: bool,
     last_pursued: Option<u32>,
     step: u32,
     /// Per-step wall time (ms) of the memory layer (cognitive-map update + double check + strategy selection,
@@ -358,6 +198,9 @@ impl Mcnav {
             dc_done: BTreeSet::new(),
             dc_deferred: BTreeSet::new(),
             dc_pending: Vec::new(),
+            dc_look: None,
+            dc_looked: BTreeSet::new(),
+            dc_waived: false,
             last_pursued: None,
             step: 0,
             memory_ms: Vec::new(),
@@ -480,352 +323,6 @@ impl Mcnav {
         if let Some(ch) = ch {
             let step = self.step;
             self.emit(json!({"event": "blacklist", "step": step, "node": ch.node, "from": ch.from, "to": ch.to, "reason": ch.reason}));
-        }
-    }
-
-    /// VLM double check of `image` against G.
-    fn vlm_double_check(&mut self, image: VlmImage, anchor: Option<Vec3>, what: Value) -> bool {
-        let req = DoubleCheckRequest { goal: self.goal.clone(), observation: image };
-        let mut ctx = self.ctx();
-        ctx.anchor = anchor;
-        let a = self.vlm.ask_or_fallback(&req, &ctx);
-        self.vlm_error("double_check", &a.error);
-        let conf = a.answer.confidence.unwrap_or(0.0);
-        let passed = a.answer.is_match && conf >= self.cfg.tau_t;
-        let step = self.step;
-        self.emit(
-            json!({"event": "double_check", "step": step, "kind": "vlm", "target": what, "is_match": a.answer.is_match, "confidence": conf, "passed": passed}),
-        );
-        passed
-    }
-
-    /// ON map consistency: a confirmed goal-category node in the region around `p`.
-    fn map_consistent(&mut self, candidate: u32, p: Vec2) -> bool {
-        let h = Vec2::splat(self.cfg.dc_region_m);
-        let c = norm_name(&self.goal.category);
-        let nodes: Vec<u32> = self.cogmap.in_region(p - h, p + h).filter(|n| norm_name(&n.category) == c).map(|n| n.id).collect();
-        let passed = !nodes.is_empty();
-        let step = self.step;
-        self.emit(
-            json!({"event": "double_check", "step": step, "kind": "map_consistency", "target": {"candidate": candidate}, "nodes": nodes, "passed": passed}),
-        );
-        passed
-    }
-
-    /// The double checks on the base's own goal decisions; returns the (possibly re-decided) action.
-    fn double_check_base(&mut self, obs: &Observation, base_events: &[Value], mut action: Action) -> Action {
-        if !self.cfg.dc {
-            return action;
-        }
-        let pose = obs.pose;
-        let agent = Vec2::new(pose.position.x, pose.position.z);
-        let task = self.task;
-        let mut rejected = false;
-        match task {
-            Some(TaskKind::Iin) => {
-                for e in base_events.iter().filter(|e| e["event"] == "candidate_confirmed" && e.get("reason").is_none()) {
-                    let Some(id) = e["candidate"].as_u64().map(|x| x as u32) else { continue };
-                    if !self.dc_done.insert(id) {
-                        continue;
-                    }
-                    let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid);
-                    let anchor = centroid.map(|c| Vec3::new(c.x, 0.5, c.y));
-                    if !self.vlm_double_check(self.obs_image(obs), anchor, json!({"candidate": id})) {
-                        self.base.reject_candidate(id, "double_check_failed", json!({"tau_t": self.cfg.tau_t}));
-                        rejected = true;
-                    }
-                }
-            }
-            Some(TaskKind::Tn) => {
-                if let Some(c) = self.base.pursued_candidate(agent) {
-                    if c.status != "rejected" && self.dc_done.insert(c.id) {
-                        let anchor = Some(Vec3::new(c.centroid.x, 0.5, c.centroid.y));
-                        if !self.vlm_double_check(self.obs_image(obs), anchor, json!({"candidate": c.id})) {
-                            self.base.reject_candidate(c.id, "double_check_failed", json!({"tau_t": self.cfg.tau_t}));
-                            rejected = true;
-                        }
-                    }
-                }
-            }
-            _ => {
-                // Set-aside candidates whose region now holds a confirmed goal-category node: the check would
-                // pass, so they are pursued again.
-                if self.cfg.cmap && !self.dc_pending.is_empty() {
-                    let h = Vec2::splat(self.cfg.dc_region_m);
-                    let c = norm_name(&self.goal.category);
-                    let pending = std::mem::take(&mut self.dc_pending);
-                    for (id, p) in pending {
-                        let nodes: Vec<u32> = self.cogmap.in_region(p - h, p + h).filter(|n| norm_name(&n.category) == c).map(|n| n.id).collect();
-                        if nodes.is_empty() {
-                            self.dc_pending.push((id, p));
-                        } else {
-                            let step = self.step;
-                            self.emit(json!({"event": "double_check_evidence", "step": step, "candidate": id, "nodes": nodes}));
-                            self.base.reopen_candidates_near(p, 0.05);
-                        }
-                    }
-                }
-                if self.cfg.cmap && action == Action::Stop {
-                    let stop = base_events.iter().rev().find(|e| e["event"] == "stop");
-                    let cand = stop
-                        .filter(|e| e["reason"] == "goal_reached" || e["reason"] == "best_candidate_after_exploration")
-                        .and_then(|e| e["detail"]["candidate"].as_u64());
-                    if let Some(id) = cand.map(|x| x as u32) {
-                        let centroid = self.base.candidate_infos().iter().find(|c| c.id == id).map(|c| c.centroid).unwrap_or(agent);
-                        if !self.map_consistent(id, centroid) {
-                            // No confirmed goal node there *yet* is no evidence against the candidate: the
-                            // cognitive map confirms a node only after several sightings. The candidate is set
-                            // aside, and re-opened once the map confirms a goal-category node in its region.
-                            if self.dc_deferred.insert(id) {
-                                let step = self.step;
-                                self.emit(json!({"event": "double_check_deferred", "step": step, "kind": "map_consistency", "candidate": id}));
-                                self.dc_pending.push((id, centroid));
-                            }
-                            self.base.reject_candidate(id, "double_check_failed", json!({"kind": "map_consistency"}));
-                            rejected = true;
-                        }
-                    }
-                }
-            }
-        }
-        if rejected {
-            let step = self.step;
-            if action == Action::Stop {
-                self.emit(json!({"event": "stop_overridden", "step": step, "reason": "double_check_failed"}));
-            }
-            action = self.base.redecide(&pose);
-            let more = self.base.drain_events();
-            self.events.extend(more);
-        }
-        action
-    }
-
-    fn goal_nodes(&self) -> Vec<u32> {
-        let step = self.step;
-        self.cogmap
-            .by_category(&self.goal.category)
-            .map(|n| n.id)
-            .filter(|id| !(self.cfg.bl && self.blacklist.blocked(*id)))
-            .filter(|id| self.cooldown.get(id).is_none_or(|&t| step >= t))
-            .filter(|id| !self.cogmap.node(*id).is_some_and(|n| n.views.is_empty()))
-            .collect()
-    }
-
-    fn related_nodes(&self) -> Vec<u32> {
-        let llm: BTreeSet<String> = self.c_llm.iter().map(|c| norm_name(c)).collect();
-        let goal = norm_name(&self.goal.category);
-        let step = self.step;
-        self.cogmap
-            .nodes()
-            .filter(|n| llm.contains(&norm_name(&n.category)) && norm_name(&n.category) != goal && !n.views.is_empty())
-            .map(|n| n.id)
-            .filter(|id| !self.reexplored.contains(id))
-            .filter(|id| !(self.cfg.bl && self.blacklist.blocked(*id)))
-            .filter(|id| self.cooldown.get(id).is_none_or(|&t| step >= t))
-            .collect()
-    }
-
-    /// ℓ_rev for every candidate goal node (VLM asked again only when a node's top view changed).
-    fn score_revalidation(&mut self, detail: &mut Vec<Value>) -> Vec<Scored> {
-        let mut out = Vec::new();
-        for id in self.goal_nodes() {
-            let node = self.cogmap.node(id).unwrap();
-            let (version, top_q, anchor, view) = (node.top_view_version, node.top_quality(), node.anchor(), node.views[0].image.clone());
-            let spa = s_spa(&self.cogmap.neighbour_categories(id, self.cfg.spatial_radius_m), &self.c_llm);
-            let fresh = self.rev_cache.get(&id).is_none_or(|c| c.version != version);
-            if fresh {
-                let req = RevalidationRequest { goal: self.goal.clone(), views: vec![view] };
-                let mut ctx = self.ctx();
-                ctx.anchor = Some(anchor);
-                let a = self.vlm.ask_or_fallback(&req, &ctx);
-                self.vlm_error("revalidation", &a.error);
-                self.rev_cache.insert(id, RevScore { version, s_int: a.answer.s_int, s_ext: a.answer.s_ext });
-            }
-            let r = self.rev_cache[&id];
-            let l = crate::memory::l_rev(r.s_int, r.s_ext, spa);
-            if fresh && self.cfg.bl {
-                let ch = self.blacklist.record_revalidation(id, l > self.cfg.tau_rev, top_q);
-                self.bl_change(ch);
-            }
-            detail.push(json!({"node": id, "s_spa": spa, "s_int": r.s_int, "s_ext": r.s_ext, "l_rev": l, "fresh": fresh}));
-            if !(self.cfg.bl && self.blacklist.blocked(id)) {
-                out.push(Scored { node: id, score: l });
-            }
-        }
-        out
-    }
-
-    fn score_reexploration(&mut self, detail: &mut Vec<Value>) -> Vec<Scored> {
-        let mut out = Vec::new();
-        for id in self.related_nodes() {
-            let node = self.cogmap.node(id).unwrap();
-            let version = node.views_version;
-            let fresh = self.ree_cache.get(&id).is_none_or(|c| c.0 != version);
-            if fresh {
-                let req = ReexplorationRequest {
-                    goal: self.goal.clone(),
-                    anchor_category: node.category.clone(),
-                    views: node.views.iter().map(|v| v.image.clone()).collect(),
-                };
-                let mut ctx = self.ctx();
-                ctx.anchor = Some(node.anchor());
-                let a = self.vlm.ask_or_fallback(&req, &ctx);
-                self.vlm_error("reexploration", &a.error);
-                self.ree_cache.insert(id, (version, a.answer.likelihood));
-            }
-            let l = self.ree_cache[&id].1;
-            detail.push(json!({"node": id, "category": self.cogmap.node(id).unwrap().category, "l_ree": l, "fresh": fresh}));
-            out.push(Scored { node: id, score: l });
-        }
-        out
-    }
-
-    /// A decision point: Algorithm 1's strategy choice. Starts a temporary goal when one is chosen.
-    fn decision_point(&mut self, why: &str) -> Strategy {
-        self.last_decision = self.step;
-        // Missed-goal re-exploration takes turns with the frontiers: when a temporary goal has just ended, only
-        // goal re-validation may start another at once; re-exploration is considered again at the next interval
-        // decision (after `decision_interval_steps` of default exploration), or at once when no frontier is left.
-        let mgr = self.cfg.mgr && why != "temp_goal_ended";
-        let params = SelectParams { gr: self.cfg.gr, mgr, tau_rev: self.cfg.tau_rev, tau_ree: self.cfg.tau_ree };
-        let mut rev_detail = Vec::new();
-        let mut ree_detail = Vec::new();
-        let me = std::cell::RefCell::new(&mut *self);
-        let (strategy, _, _) = select(params, || me.borrow_mut().score_revalidation(&mut rev_detail), || me.borrow_mut().score_reexploration(&mut ree_detail));
-        let step = self.step;
-        if !(rev_detail.is_empty() && ree_detail.is_empty() && strategy == Strategy::Default) {
-            self.emit(json!({"event": "decision", "step": step, "why": why, "strategy": strategy.name(), "choice": strategy, "revalidation": rev_detail, "reexploration": ree_detail}));
-        }
-        if let Some(node) = strategy.node() {
-            let target = self.cogmap.node(node).map(|n| n.center).unwrap_or_default();
-            let (kind, score) = match strategy {
-                Strategy::Revalidation { l_rev, .. } => (TempKind::Revalidation, l_rev),
-                Strategy::Reexploration { l_ree, .. } => (TempKind::Reexploration, l_ree),
-                Strategy::Default => unreachable!(),
-            };
-            self.temp = Some(TempGoal { kind, node, target, score, started: step, phase: Phase::Going });
-            self.emit(
-                json!({"event": "temp_goal", "step": step, "phase": "started", "kind": kind, "node": node, "x": target.x, "z": target.y, "score": score}),
-            );
-        }
-        strategy
-    }
-
-    fn end_temp(&mut self, phase: &str, extra: Value) {
-        if let Some(t) = self.temp.take() {
-            let step = self.step;
-            self.emit(json!({"event": "temp_goal", "step": step, "phase": phase, "kind": t.kind, "node": t.node, "detail": extra}));
-        }
-    }
-
-    /// Rematch at the end of a re-validation scan.
-    fn rematch(&mut self, obs: &Observation, t: TempGoal) -> bool {
-        let center = self.cogmap.node(t.node).map(|n| n.center).unwrap_or(t.target);
-        let reopened = self.base.reopen_candidates_near(center, self.cfg.rematch_radius_m);
-        let near: Vec<(u32, f32)> = self
-            .base
-            .candidate_infos()
-            .iter()
-            .filter(|c| c.status != "rejected" && (c.centroid - center).length() <= self.cfg.rematch_radius_m)
-            .map(|c| (c.id, (c.centroid - center).length()))
-            .collect();
-        for &(id, _) in &near {
-            self.handed.insert(id, t.node);
-        }
-        let mut confirmed = false;
-        if self.cfg.dc && matches!(self.task, Some(TaskKind::Iin) | Some(TaskKind::Tn)) {
-            if let Some(&(id, _)) = near.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
-                let view = self.cogmap.node(t.node).and_then(|n| {
-                    n.views
-                        .iter()
-                        .find(|v| match t.phase {
-                            Phase::Scanning { since, .. } => v.step >= since,
-                            Phase::Going => true,
-                        })
-                        .map(|v| v.image.clone())
-                });
-                let img = view.unwrap_or_else(|| self.obs_image(obs));
-                self.dc_done.insert(id);
-                if self.vlm_double_check(img, self.cogmap.node(t.node).map(|n| n.anchor()), json!({"node": t.node, "candidate": id})) {
-                    self.base.confirm_candidate(id, "revalidation_double_check");
-                    confirmed = true;
-                } else {
-                    self.base.reject_candidate(id, "double_check_failed", json!({"node": t.node}));
-                }
-            }
-        }
-        let agent = Vec2::new(obs.pose.position.x, obs.pose.position.z);
-        let pursued = self.base.pursued_candidate(agent).filter(|c| (c.centroid - center).length() <= self.cfg.rematch_radius_m);
-        let ok = confirmed || pursued.is_some();
-        let step = self.step;
-        self.emit(json!({"event": "rematch", "step": step, "node": t.node, "reopened": reopened, "candidates": near.iter().map(|c| c.0).collect::<Vec<_>>(), "matched": ok}));
-        ok
-    }
-
-    /// Drive the active temporary goal; None when it ended this step (or there is none).
-    fn drive_temp(&mut self, obs: &Observation) -> Option<Action> {
-        let mut t = self.temp?;
-        let pose = obs.pose;
-        match t.phase {
-            Phase::Going => {
-                if self.step >= t.started + self.cfg.temp_goal_timeout_steps {
-                    self.cooldown.insert(t.node, self.step + self.cfg.cooldown_steps);
-                    self.end_temp("abandoned", json!({"reason": "timeout"}));
-                    return None;
-                }
-                let plan = self.base.plan_to_point(&pose, t.target, self.cfg.arrive_radius_m);
-                match plan.action {
-                    Some(a) => Some(a),
-                    None if plan.distance_m.is_finite() => {
-                        t.phase = Phase::Scanning { left: self.scan_turns(), since: self.step };
-                        self.temp = Some(t);
-                        let step = self.step;
-                        self.emit(json!({"event": "temp_goal", "step": step, "phase": "arrived", "kind": t.kind, "node": t.node}));
-                        self.drive_temp(obs)
-                    }
-                    None => {
-                        self.cooldown.insert(t.node, self.step + self.cfg.cooldown_steps);
-                        self.end_temp("abandoned", json!({"reason": "unreachable"}));
-                        None
-                    }
-                }
-            }
-            Phase::Scanning { left, since } => {
-                if left > 0 {
-                    t.phase = Phase::Scanning { left: left - 1, since };
-                    self.temp = Some(t);
-                    return Some(Action::TurnLeft);
-                }
-                match t.kind {
-                    TempKind::Reexploration => {
-                        // The scan covered the vicinity (N_j's radius) of every related node around where it was
-                        // made: scanning there again for another of them would look at the same place.
-                        let here = Vec2::new(pose.position.x, pose.position.z);
-                        let r = self.cfg.spatial_radius_m;
-                        let covered: Vec<u32> = self
-                            .related_nodes()
-                            .into_iter()
-                            .filter(|&id| id != t.node && self.cogmap.node(id).is_some_and(|n| (n.center - here).length() <= r))
-                            .collect();
-                        self.reexplored.insert(t.node);
-                        self.reexplored.extend(covered.iter().copied());
-                        self.end_temp("done", json!({"covered": covered}));
-                    }
-                    TempKind::Revalidation => {
-                        let ok = self.rematch(obs, t);
-                        if !ok && self.cfg.bl {
-                            let ch = self.blacklist.arrival_failed(t.node);
-                            self.bl_change(ch);
-                        }
-                        if !ok && !self.cfg.bl {
-                            // Without the blacklist nothing stops the same node from being chosen again.
-                            self.rev_cache.remove(&t.node);
-                        }
-                        self.end_temp("done", json!({"matched": ok}));
-                    }
-                }
-                None
-            }
         }
     }
 
@@ -994,6 +491,9 @@ impl Agent for Mcnav {
         self.dc_done.clear();
         self.dc_deferred.clear();
         self.dc_pending.clear();
+        self.dc_look = None;
+        self.dc_looked.clear();
+        self.dc_waived = false;
         self.last_pursued = None;
         self.blacklist = Blacklist::new(self.cfg.bl_fail_limit, self.cfg.bl_lift_margin);
         self.cogmap.reset(&self.cfg.c_base);

@@ -70,6 +70,16 @@ impl ObjectNode {
     pub fn top_quality(&self) -> f32 {
         self.views.first().map_or(0.0, |v| v.quality)
     }
+    /// The share of the category votes that went to `category` (0 when never detected as it).
+    pub fn vote_share(&self, category: &str) -> f32 {
+        let total: f32 = self.votes.values().sum();
+        let c = norm_name(category);
+        if total > 0.0 {
+            self.votes.iter().filter(|(k, _)| **k == c).map(|(_, v)| *v).sum::<f32>() / total
+        } else {
+            0.0
+        }
+    }
     /// Number of voxels in P_j.
     pub fn size(&self) -> usize {
         self.points.len()
@@ -139,6 +149,11 @@ impl CognitiveMap {
     /// Confirmed nodes whose centre lies in the floor-plane rectangle `[min, max]` (x, z).
     pub fn in_region(&self, min: Vec2, max: Vec2) -> impl Iterator<Item = &ObjectNode> {
         self.nodes().filter(move |o| o.center.x >= min.x && o.center.x <= max.x && o.center.y >= min.y && o.center.y <= max.y)
+    }
+
+    /// Every object (confirmed or not) whose floor-plane centre lies in the box [min, max].
+    pub fn candidates_in_region(&self, min: Vec2, max: Vec2) -> impl Iterator<Item = &ObjectNode> {
+        self.objects.iter().filter(move |o| o.center.x >= min.x && o.center.x <= max.x && o.center.y >= min.y && o.center.y <= max.y)
     }
 
     /// N_j: the categories of the other confirmed nodes within `r` of node `id`.
