@@ -29,7 +29,7 @@
 //! | observation_room | room of the visible instances (by pixels); with `room_error` another listed room |
 //! | target_category | goal image: the target's category; description: the first listed category it names |
 //! | instance_verification | the goal image's target visible in the view → true w.p. `tp_rate`; another instance of its category → w.p. `fp_rate` + (`tp_rate` − `fp_rate`)·½·(attribute agreement); else `fp_rate_other` |
-//! | double_check | candidate of G's category: score s = 0.6·intrinsic match + 0.4·extrinsic match of G's text against what the view shows; confidence 0.2 + 0.7·s + N(0, σ), match iff ≥ 0.5; no candidate: match w.p. `fp_rate_other` |
+//! | double_check | candidate of G's category: score s = 0.6·intrinsic match + 0.4·extrinsic match of G's text against what the view shows (0 when either is 0: a stated attribute or room the view contradicts); confidence 0.2 + 0.7·s + N(0, σ), match iff ≥ 0.5; no candidate: match w.p. `fp_rate_other` |
 //! | object_detection | candidates of a visible category, each missed w.p. `detection_miss`; others added w.p. `fp_rate_other` |
 //! | key_landmarks | categories visible in the image by area (minus the target), each dropped w.p. `attribute_dropout` |
 //! | attribute_extraction | image: the target's annotated attributes (intrinsic) and its room and the other visible categories (extrinsic); text: the description itself; items dropped w.p. `attribute_dropout` |
@@ -38,10 +38,13 @@
 //! | cooccurring_objects | the priors' categories most often in a room with the category |
 //! | description_objects | the vocabulary's names (else the priors' categories) that occur in the text, each missed w.p. `detection_miss` |
 //!
-//! *Intrinsic match*: the share of the candidate's annotated attribute values (colour, material, …) that G's
-//! intrinsic text names (0.5 when it names no colour, material or visible instance's value). *Extrinsic match*: the share of the
-//! rooms and categories G's extrinsic text names (from the priors' and the view's vocabularies) that the views
-//! show (0.5 when it names none).
+//! *Intrinsic match*: over the candidate's describable attributes (colour, material, type; not ids or sizes)
+//! that G's intrinsic text constrains (names a value of that kind), the share it agrees with (names a word of
+//! the candidate's value); 0.5 when it constrains none. An attribute the text leaves unmentioned is no
+//! evidence either way. *Extrinsic match*: the mean over the rooms and categories G's extrinsic text names (from
+//! the priors' and the view's vocabularies) of 1 when the view shows it and ½ when it does not (one view does
+//! not show everything near an object); 0 when the text names a room and the candidate stands in another; 0.5
+//! when it names none.
 
 use super::priors::{room_type, PriorSet, Priors};
 use super::prompts::{match_allowed, norm_name, Goal, Rendered, BACKGROUND};
@@ -212,23 +215,55 @@ impl OracleVlm {
         }
     }
 
-    /// How well a goal text's intrinsic part fits the candidate's annotated attributes, in [0, 1].
-    fn intrinsic_match(text: Option<&str>, cand: &VisibleInstance, vis: &[(&VisibleInstance, u32)]) -> f64 {
+    /// How well a goal text's intrinsic part fits the candidate's annotated attributes, in [0, 1]: over the
+    /// candidate's describable attributes (colour, material, type, …; not ids or sizes) that the text
+    /// constrains, the share it agrees with (0.5 when it constrains none). The text constrains an attribute when
+    /// it names a value of that kind (a colour or material word, or a value some visible instance has, other than
+    /// a category's name); it agrees when it names a word of the candidate's own value. An attribute the text
+    /// does not mention is no evidence either way.
+    fn intrinsic_match(text: Option<&str>, cand: &VisibleInstance, vis: &[(&VisibleInstance, u32)], priors: &Priors) -> f64 {
         let Some(t) = text.filter(|t| !t.trim().is_empty() && t.trim() != "unknown") else { return 0.5 };
         let w = words(t);
-        let vals: Vec<BTreeSet<String>> = cand.attributes.values().map(|v| words(v)).filter(|v| !v.is_empty()).collect();
-        // Attribute words: common colours and materials, and every value a visible instance has. The text
-        // "names an attribute" only if it names one of those.
-        let known: BTreeSet<String> =
-            ATTRIBUTE_WORDS.iter().map(|w| w.to_string()).chain(vis.iter().flat_map(|(v, _)| v.attributes.values().flat_map(|x| words(x)))).collect();
-        if vals.is_empty() || !w.iter().any(|x| known.contains(x)) {
-            return 0.5;
+        let names: BTreeSet<String> =
+            priors.categories().into_iter().chain(vis.iter().map(|(v, _)| norm_name(&v.category))).flat_map(|c| words(&c.replace('_', " "))).collect();
+        let (mut constrained, mut agree) = (0usize, 0usize);
+        for (key, value) in &cand.attributes {
+            let k = key.to_lowercase();
+            if k.ends_with("_id") || k.ends_with("_m") || k == "id" {
+                continue;
+            }
+            let lexicon: &[&str] = match k.as_str() {
+                "color" | "colour" => COLOUR_WORDS,
+                "material" => MATERIAL_WORDS,
+                _ => &[],
+            };
+            let kind: BTreeSet<String> = lexicon
+                .iter()
+                .map(|x| x.to_string())
+                .chain(vis.iter().filter_map(|(v, _)| v.attributes.get(key)).flat_map(|x| words(x)))
+                .filter(|x| !MODIFIER_WORDS.contains(&x.as_str()) && !names.contains(x))
+                .collect();
+            let named: BTreeSet<&String> = w.iter().filter(|x| kind.contains(*x)).collect();
+            if named.is_empty() {
+                continue;
+            }
+            constrained += 1;
+            let own = words(value);
+            if named.iter().any(|x| own.contains(*x)) {
+                agree += 1;
+            }
         }
-        vals.iter().filter(|v| v.iter().all(|x| w.contains(x))).count() as f64 / vals.len() as f64
+        if constrained == 0 {
+            0.5
+        } else {
+            agree as f64 / constrained as f64
+        }
     }
 
-    /// How much of what a goal text's extrinsic part names (rooms, categories) the views show, in [0, 1].
-    fn extrinsic_match(text: Option<&str>, vis: &[(&VisibleInstance, u32)], priors: &Priors, category: &str) -> f64 {
+    /// How well what a goal text's extrinsic part names (rooms, categories) fits the view, in [0, 1]: the mean
+    /// over the named items of 1 (shown), ½ (not in this view: one view does not show everything near an
+    /// object) — and 0 when the text names a room and the candidate stands in another (0.5 when it names none).
+    fn extrinsic_match(text: Option<&str>, cand: Option<&VisibleInstance>, vis: &[(&VisibleInstance, u32)], priors: &Priors, category: &str) -> f64 {
         let Some(t) = text.filter(|t| !t.trim().is_empty() && t.trim() != "unknown") else { return 0.5 };
         let nt = norm_text(t);
         let shown_cats: BTreeSet<String> = vis.iter().map(|(v, _)| norm_name(&v.category)).collect();
@@ -243,8 +278,16 @@ impl OracleVlm {
         if named == 0 {
             return 0.5;
         }
-        let hit = named_cats.iter().filter(|c| shown_cats.contains(**c)).count() + named_rooms.iter().filter(|r| shown_rooms.contains(**r)).count();
-        hit as f64 / named as f64
+        let own_room = cand.and_then(|c| c.room.as_deref()).map(room_type);
+        if let Some(own) = &own_room {
+            if !named_rooms.is_empty() && !named_rooms.contains(&own) {
+                return 0.0;
+            }
+        }
+        let shown = |yes: bool| if yes { 1.0 } else { 0.5 };
+        let score: f64 = named_cats.iter().map(|c| shown(shown_cats.contains(*c))).sum::<f64>()
+            + named_rooms.iter().map(|r| shown(own_room.as_deref() == Some(r.as_str()) || shown_rooms.contains(*r))).sum::<f64>();
+        score / named as f64
     }
 
     fn similarity(
@@ -261,8 +304,8 @@ impl OracleVlm {
         let priors = self.priors_for(imgs);
         let (s_int, s_ext, why) = match self.candidate(&vis, category, anchor) {
             Some(c) => {
-                let i = Self::intrinsic_match(intrinsic, c, &vis);
-                let e = Self::extrinsic_match(extrinsic, &vis, priors, category);
+                let i = Self::intrinsic_match(intrinsic, c, &vis, priors);
+                let e = Self::extrinsic_match(extrinsic, Some(c), &vis, priors, category);
                 (0.1 + 0.8 * i, 0.1 + 0.8 * e, format!("a {category} in view: intrinsic match {i:.2}, extrinsic match {e:.2}"))
             }
             None => (0.05, 0.05, format!("no {category} in the views")),
@@ -400,9 +443,13 @@ impl OracleVlm {
                 let vis = self.visible(&[&r.observation]);
                 let (m, conf) = match self.candidate(&vis, &r.goal.category, ctx.anchor) {
                     Some(cand) => {
-                        let i = Self::intrinsic_match(r.goal.intrinsic.as_deref(), cand, &vis);
-                        let e = Self::extrinsic_match(r.goal.extrinsic.as_deref(), &vis, self.priors_for(&[&r.observation]), &r.goal.category);
-                        let conf = noisy(&mut rng, 0.2 + 0.7 * (0.6 * i + 0.4 * e), c.score_noise);
+                        let priors = self.priors_for(&[&r.observation]);
+                        let i = Self::intrinsic_match(r.goal.intrinsic.as_deref(), cand, &vis, priors);
+                        let e = Self::extrinsic_match(r.goal.extrinsic.as_deref(), Some(cand), &vis, priors, &r.goal.category);
+                        // A stated attribute or room that the view contradicts is a clear no, however well the
+                        // rest fits.
+                        let s = if i == 0.0 || e == 0.0 { 0.0 } else { 0.6 * i + 0.4 * e };
+                        let conf = noisy(&mut rng, 0.2 + 0.7 * s, c.score_noise);
                         (conf >= 0.5, conf)
                     }
                     None => {
@@ -527,12 +574,18 @@ impl Vlm for OracleVlm {
     }
 }
 
-/// Colour and material words a reader recognises as attributes in a goal description.
-const ATTRIBUTE_WORDS: &[&str] = &[
-    "red", "green", "blue", "yellow", "white", "black", "grey", "gray", "brown", "beige", "orange", "pink", "purple", "silver", "gold", "golden", "cream",
-    "dark", "light", "wood", "wooden", "metal", "metallic", "fabric", "leather", "glass", "plastic", "stone", "marble", "velvet", "wicker", "steel", "chrome",
-    "ceramic", "cotton",
+/// Colour words a reader recognises as a colour attribute in a goal description.
+const COLOUR_WORDS: &[&str] =
+    &["red", "green", "blue", "yellow", "white", "black", "grey", "gray", "brown", "beige", "orange", "pink", "purple", "silver", "gold", "golden", "cream"];
+
+/// Material words a reader recognises as a material attribute.
+const MATERIAL_WORDS: &[&str] = &[
+    "wood", "wooden", "metal", "metallic", "fabric", "leather", "glass", "plastic", "stone", "marble", "velvet", "wicker", "steel", "chrome", "ceramic",
+    "cotton",
 ];
+
+/// Words that qualify a value without naming one ("dark" blue).
+const MODIFIER_WORDS: &[&str] = &["dark", "light", "pale", "bright", "deep"];
 
 /// Share of the target's annotated attributes the other instance has with the same value (0.5 when it has none).
 fn attr_agreement(c: &VisibleInstance, g: &VisibleInstance) -> f64 {

@@ -877,3 +877,74 @@ fn vlm_errors_serialize_for_episode_records() {
     assert_eq!(v["detail"]["error"]["reason"], "out_of_range");
     assert_eq!(VlmConfig::default().parse_retries, 1);
 }
+
+/// The double check on the bundled TN episodes' real descriptions and the homes' real annotations (Sweet Home
+/// 3D: `catalog_id`, `color`, `size_m`, `type`): a noiseless oracle shown the goal instance alone accepts it at
+/// the paper's τ_t = 0.7, and rejects every other instance of its category that has another colour or stands in
+/// another type of room. (Before the intrinsic match ignored unmentioned attributes, the goal itself scored ≈ 0.5: its
+/// id, size and type are never in the text.)
+#[test]
+fn oracle_double_check_accepts_the_described_instance_and_rejects_look_alikes() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let ds = bench::task::Dataset::load(&root.join("episodes/tn/val")).unwrap();
+    // The bundled priors, as runs use them (they know the homes' room types).
+    let perfect = OracleVlm::new(OracleConfig {
+        score_noise: 0.0,
+        attribute_dropout: 0.0,
+        detection_miss: 0.0,
+        fp_rate_other: 0.0,
+        room_error: 0.0,
+        ..Default::default()
+    })
+    .unwrap();
+    let ctx = CallContext::seeded(0);
+    let (mut goals, mut others) = (0, 0);
+    for ep in &ds.episodes {
+        let stem = ep.scene_stem();
+        let sem: Value = serde_json::from_str(&std::fs::read_to_string(root.join(format!("scenes/{stem}/{stem}.semantic.json"))).unwrap()).unwrap();
+        let rooms: BTreeMap<u64, String> =
+            sem["regions"].as_array().unwrap().iter().map(|r| (r["id"].as_u64().unwrap(), r["name"].as_str().unwrap_or("").to_lowercase())).collect();
+        let inst = |v: &Value| {
+            let p = |k: &str| Vec3::from_array(serde_json::from_value::<[f32; 3]>(v["aabb"][k].clone()).unwrap());
+            VisibleInstance {
+                id: v["id"].as_u64().unwrap() as u32,
+                category: v["category"].as_str().unwrap().into(),
+                room: v["region"].as_u64().and_then(|r| rooms.get(&r)).cloned(),
+                attributes: serde_json::from_value(v["attributes"].clone()).unwrap(),
+                aabb_min: p("min"),
+                aabb_max: p("max"),
+                pixels: 0,
+            }
+        };
+        let all: Vec<VisibleInstance> = sem["instances"].as_array().unwrap().iter().map(inst).collect();
+        let goal_id: u32 = ep.goal_object_id.as_deref().unwrap().parse().unwrap();
+        let g = all.iter().find(|i| i.id == goal_id).unwrap();
+        let text = &ds.text_goals[&ep.goal_key().unwrap()];
+        let full = format!("{} {}", text.intrinsic_attributes, text.extrinsic_attributes);
+        let goal = Goal { category: g.category.clone(), intrinsic: Some(full.clone()), extrinsic: Some(full.clone()) };
+        let check = |i: &VisibleInstance| {
+            let a = perfect.ask(&DoubleCheckRequest { goal: goal.clone(), observation: alone(i) }, &ctx).unwrap();
+            a.is_match && a.confidence.unwrap() >= 0.7
+        };
+        assert!(check(g), "{}: the goal {} ({:?}, {:?}) fails the double check of \"{full}\"", ep.key(), g.id, g.attributes, g.room);
+        goals += 1;
+        for o in all.iter().filter(|o| o.id != g.id && o.category == g.category) {
+            // Another bedroom of the same home is not something a view shows ("bedroom #2" vs "#3"): room types.
+            let rt = |i: &VisibleInstance| i.room.as_deref().map(priors::room_type);
+            if o.attributes.get("color") != g.attributes.get("color") || rt(o) != rt(g) {
+                assert!(!check(o), "{}: {} ({:?}, {:?}) passes for \"{full}\"", ep.key(), o.id, o.attributes, o.room);
+                others += 1;
+            }
+        }
+    }
+    assert!(goals >= 20 && others > 0, "{goals} goals, {others} look-alikes");
+}
+
+/// A 40×30 view filled by one instance, with its oracle view.
+fn alone(i: &VisibleInstance) -> VlmImage {
+    let (w, h) = (40u32, 30u32);
+    let buf = vec![i.id; (w * h) as usize];
+    let v = VisibleInstance { pixels: w * h, ..i.clone() };
+    let o = api::OracleImage { scene: "test".into(), width: w, height: h, instance_ids: buf, visible: vec![v] };
+    VlmImage::new(image(w, h, 0)).with_oracle(Some(&o.view()))
+}
