@@ -1,7 +1,9 @@
 //! `mcnav ablate`: the paper's ablations on one dataset — Table 2 (rows a–f: which of CMap, GR, MGR, BL, DC are
 //! on) and Table 3 (four (τ_rev, τ_ree) pairs on the Table 2 row c configuration, which is the paper's Table 3
 //! row c: both report 60.1 / 22.6) — each an ordinary resumable `mcnav eval --agent mcnav` run in `OUT/<exp>/`,
-//! then `OUT/ablation.md` and `OUT/ablation.json` with SR/SPL beside the paper's numbers.
+//! then `OUT/ablation.md` and `OUT/ablation.json` with SR/SPL beside the paper's numbers, and the paper's orderings
+//! (b > a, c > b, c > d, e > a, f > c, f > a, the Table 3 pair c above the others) tested on the paired episodes:
+//! which hold, which are reversed, and which are resolved at this sample size.
 
 use crate::eval_cmd::{run_eval, EvalArgs, RunArgs};
 use anyhow::{anyhow, bail, Context, Result};
@@ -72,6 +74,58 @@ struct Row {
     paper_sr: f64,
     paper_spl: f64,
     failure_modes: std::collections::BTreeMap<String, usize>,
+}
+
+/// The paper's orderings (§5 and Tables 2–3): (better, worse) by its SR. GR helps (b > a), MGR helps (c > b),
+/// removing BL hurts (c > d), CMap with DC beats the base (e > a), DC on top helps (f > c), the full model beats
+/// the base (f > a), and τ = (0.7, 0.5) is the best threshold pair (t3c above t3a, t3b, t3d).
+const ORDERINGS: &[(&str, &str)] =
+    &[("t2b", "t2a"), ("t2c", "t2b"), ("t2c", "t2d"), ("t2e", "t2a"), ("t2f", "t2c"), ("t2f", "t2a"), ("t3c", "t3a"), ("t3c", "t3b"), ("t3c", "t3d")];
+
+/// One of the paper's orderings, tested on this dataset's paired episodes.
+#[derive(Serialize)]
+struct Ordering {
+    better: String,
+    worse: String,
+    paper_delta_sr: f64,
+    /// Here, better − worse (percentage points).
+    delta_sr: f64,
+    mcnemar_p: f64,
+    delta_spl: f64,
+    delta_spl_ci95: [f64; 2],
+    /// `holds` (same sign as the paper's), `reversed`, or `equal`.
+    verdict: &'static str,
+    /// SR difference significant (McNemar p < 0.05) or the SPL interval excluding 0.
+    resolved: bool,
+}
+
+/// The paper's orderings among the experiments run, each tested by [`bench::compare::compare`].
+fn orderings(out: &std::path::Path, rows: &[Row]) -> Result<Vec<Ordering>> {
+    let mut v = Vec::new();
+    for (better, worse) in ORDERINGS {
+        let (Some(b), Some(w)) = (rows.iter().find(|r| r.id == *better), rows.iter().find(|r| r.id == *worse)) else { continue };
+        let c = bench::compare::compare(&out.join(&w.run), &out.join(&b.run)).map_err(|e| anyhow!("ordering {better} > {worse}: {e}"))?;
+        let d = 100.0 * (c.sr_b - c.sr_a);
+        let spl = (100.0 * c.spl.mean, c.spl.ci95.map(|x| 100.0 * x));
+        v.push(Ordering {
+            better: better.to_string(),
+            worse: worse.to_string(),
+            paper_delta_sr: b.paper_sr - w.paper_sr,
+            delta_sr: d,
+            mcnemar_p: c.mcnemar_p,
+            delta_spl: spl.0,
+            delta_spl_ci95: spl.1,
+            verdict: if d.abs() < 1e-9 {
+                "equal"
+            } else if d > 0.0 {
+                "holds"
+            } else {
+                "reversed"
+            },
+            resolved: c.mcnemar_p < 0.05 || spl.1[0] > 0.0 || spl.1[1] < 0.0,
+        });
+    }
+    Ok(v)
 }
 
 pub fn ablate(a: AblateArgs) -> Result<()> {
@@ -149,9 +203,11 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
             failure_modes: s.failure_modes.clone(),
         });
     }
-    let md = markdown(&a, &rows);
+    let ords = orderings(&a.out, &rows)?;
+    let md = markdown(&a, &rows, &ords);
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
-    for (name, text) in [("ablation.md", md.clone()), ("ablation.json", serde_json::to_string_pretty(&rows)?)] {
+    let json = serde_json::json!({"experiments": rows, "orderings": ords});
+    for (name, text) in [("ablation.md", md.clone()), ("ablation.json", serde_json::to_string_pretty(&json)?)] {
         let p = a.out.join(name);
         std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
     }
@@ -159,7 +215,7 @@ pub fn ablate(a: AblateArgs) -> Result<()> {
     Ok(())
 }
 
-fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
+fn markdown(a: &AblateArgs, rows: &[Row], ords: &[Ordering]) -> String {
     let tick = |b: bool| if b { "✓" } else { "" };
     let ci = |c: [f64; 2]| format!("[{:.1}, {:.1}]", c[0], c[1]);
     let mut md = format!(
@@ -220,6 +276,29 @@ fn markdown(a: &AblateArgs, rows: &[Row]) -> String {
             r.paper_sr,
             r.paper_spl
         ));
+    }
+    if !ords.is_empty() {
+        let n = rows.iter().map(|r| r.episodes).min().unwrap_or(0);
+        md.push_str(&format!(
+            "\n## The paper's orderings at this sample size ({n} paired episodes)\n\nHere = better − worse on the same episodes: ΔSR with McNemar's exact \
+             test, ΔSPL with a paired bootstrap 95 % interval (`mcnav compare`). *Resolved*: p < 0.05 or the ΔSPL interval excludes 0.\n\n\
+             | ordering (paper) | paper ΔSR | ΔSR here | McNemar p | ΔSPL here [95 %] | direction | resolved |\n|---|---|---|---|---|---|---|\n"
+        ));
+        for o in ords {
+            md.push_str(&format!(
+                "| {} > {} | {:+.1} | {:+.1} | {:.3} | {:+.1} [{:+.1}, {:+.1}] | {} | {} |\n",
+                o.better,
+                o.worse,
+                o.paper_delta_sr,
+                o.delta_sr,
+                o.mcnemar_p,
+                o.delta_spl,
+                o.delta_spl_ci95[0],
+                o.delta_spl_ci95[1],
+                o.verdict,
+                if o.resolved { "yes" } else { "no" }
+            ));
+        }
     }
     let mut reasons: std::collections::BTreeSet<&str> = Default::default();
     for r in rows {

@@ -492,8 +492,20 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
         "Upper bound (oracle perception/VLM)",
         "settings differ",
         "SR 95 %",
+        "## The paper's orderings at this sample size (1 paired episodes)",
+        "| t2f > t2a | +5.6 |",
+        "| t3c > t3a | +5.8 |",
     ] {
         assert!(md.contains(needle), "{needle} missing:\n{md}");
+    }
+    // The orderings among the experiments run (t2f > t2a and t3c > t3a here), tested on the paired episodes.
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("ablation.json")).unwrap()).unwrap();
+    assert_eq!(json["experiments"].as_array().unwrap().len(), 4);
+    let ords = json["orderings"].as_array().unwrap();
+    assert_eq!(ords.iter().map(|o| format!("{}>{}", o["better"].as_str().unwrap(), o["worse"].as_str().unwrap())).collect::<Vec<_>>(), ["t2f>t2a", "t3c>t3a"]);
+    for o in ords {
+        assert!(["holds", "reversed", "equal"].contains(&o["verdict"].as_str().unwrap()), "{o}");
+        assert_eq!(o["resolved"], false, "one episode resolves nothing: {o}");
     }
     let cfg = |run: &str| std::fs::read_to_string(out.join(run).join("config.toml")).unwrap();
     let (a, f, t3a) = (cfg("t2a"), cfg("t2f"), cfg("t3a"));
@@ -502,8 +514,7 @@ fn ablate_runs_the_chosen_experiments_and_writes_the_table() {
     assert!(t3a.contains("tau_rev = 0.5") && t3a.contains("tau_ree = 0.3") && t3a.contains("dc = false") && t3a.contains("mgr = true"), "{t3a}");
     assert!(out.join("t2c/episodes.jsonl").is_file(), "Table 3 row c runs as (and reuses) Table 2 row c");
     assert!(!out.join("t3c").exists());
-    let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("ablation.json")).unwrap()).unwrap();
-    assert_eq!(rows.as_array().unwrap().len(), 4);
+    let rows = &json["experiments"];
     assert!(rows.as_array().unwrap().iter().all(|r| r["episodes"] == 1), "{rows}");
     // Unknown experiment names are refused.
     let o = mcnav(&["ablate", "--profile", "mcnav-iin", "--episodes", &ds, "--out", out.to_str().unwrap(), "--only", "t9z"]);
