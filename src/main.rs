@@ -248,6 +248,17 @@ enum SubmitCmd {
 enum EpisodesCmd {
     /// Generate ON / IIN / TN episodes for a scene set in Habitat's formats.
     Generate(eval_cmd::GenerateArgs),
+    /// What episode splits hold, side by side: episodes per scene and category, start–goal geodesic distance
+    /// quantiles and 1 m histogram, the geodesic/euclidean ratio, cross-floor episodes (Markdown on stdout).
+    Stats {
+        /// Split folders or files (`…/val/`, `…/val_mini/val_mini.json.gz`), e.g. `episodes/on/val` and
+        /// `../shared/data/habitat-episodes/objectnav_hm3d_v1/val_mini`.
+        #[arg(required = true)]
+        splits: Vec<PathBuf>,
+        /// Also write the statistics as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -526,6 +537,17 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Profiles => eval_cmd::profiles(),
         Cmd::Episodes { cmd: EpisodesCmd::Generate(a) } => eval_cmd::generate_cmd(a)?,
+        Cmd::Episodes { cmd: EpisodesCmd::Stats { splits, json } } => {
+            let mut all = Vec::new();
+            for p in &splits {
+                let ds = bench::task::Dataset::load(p).map_err(|e| anyhow::anyhow!("{e}"))?;
+                all.push(bench::task::stats::split_stats(&bench::task::stats::split_name(p), &ds));
+            }
+            print!("{}", bench::task::stats::markdown(&all));
+            if let Some(j) = json {
+                std::fs::write(&j, serde_json::to_string_pretty(&all)?).with_context(|| format!("cannot write {}", j.display()))?;
+            }
+        }
         Cmd::Bench { cmd: BenchCmd::Sim { scene, steps, seed, cull, ids, envs, render } } => {
             let cfg = render.sim_config()?;
             bench_sim::run(&bench_sim::SimBench { scene: &scene, steps, seed, cull: &cull, ids: &ids, envs, backend: render.backend, config: cfg })?
