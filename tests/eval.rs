@@ -93,6 +93,12 @@ fn shortest_path_is_near_perfect_and_threads_do_not_change_results() {
     }
     let md = std::fs::read_to_string(o1.join("summary.md")).unwrap();
     assert!(md.contains("Throughput (this invocation): ") && md.contains("steps/s"), "{md}");
+    // Per category and per scene with both intervals, as summary.json has them.
+    for head in ["| category | episodes | SR | SR 95 % | SPL | SPL 95 % | SoftSPL |", "| scene | episodes | SR | SR 95 % | SPL | SPL 95 % | SoftSPL |"] {
+        assert!(md.contains(head), "{head} missing:\n{md}");
+    }
+    let scene_row = md.lines().skip_while(|l| !l.starts_with("| scene |")).nth(2).unwrap_or("");
+    assert_eq!(scene_row.matches('[').count(), 2, "a scene row with an SR and an SPL interval: {scene_row}");
     // A rerun with nothing left to run times nothing.
     let out = mcnav(&eval_args(&ds, o1.to_str().unwrap(), "shortest-path", &["-j", "1"]));
     assert!(out.status.success());

@@ -260,15 +260,23 @@ pub fn summary_markdown(s: &Summary) -> String {
         }
         md.push('\n');
     }
-    md.push_str("| category | episodes | SR | SR 95 % | SPL | SoftSPL |\n|---|---|---|---|---|---|\n");
-    for (c, a) in &s.per_category {
-        md.push_str(&format!("| {c} | {} | {} | {} | {} | {:.3} |\n", a.num_episodes, pct(a.success), ci(a.success_ci95), pct(a.spl), a.soft_spl));
+    // Per category and per scene, with the same intervals as the overall line (Wilson for SR, bootstrap for SPL).
+    for (what, rows) in [("category", &s.per_category), ("scene", &s.per_scene)] {
+        md.push_str(&format!("| {what} | episodes | SR | SR 95 % | SPL | SPL 95 % | SoftSPL |\n|---|---|---|---|---|---|---|\n"));
+        for (c, a) in rows {
+            md.push_str(&format!(
+                "| {c} | {} | {} | {} | {} | {} | {:.3} |\n",
+                a.num_episodes,
+                pct(a.success),
+                ci(a.success_ci95),
+                pct(a.spl),
+                ci(a.spl_ci95),
+                a.soft_spl
+            ));
+        }
+        md.push('\n');
     }
-    md.push_str("\n| scene | episodes | SR | SPL |\n|---|---|---|---|\n");
-    for (c, a) in &s.per_scene {
-        md.push_str(&format!("| {c} | {} | {} | {} |\n", a.num_episodes, pct(a.success), pct(a.spl)));
-    }
-    md.push_str("\n| outcome | episodes |\n|---|---|\n");
+    md.push_str("| outcome | episodes |\n|---|---|\n");
     for (o, n) in &s.outcomes {
         md.push_str(&format!("| {o} | {n} |\n"));
     }
