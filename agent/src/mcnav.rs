@@ -404,8 +404,13 @@ impl Mcnav {
     }
 
     fn base_stop_reason<'a>(&self, base_events: &'a [Value]) -> Option<&'a str> {
-        base_events.iter().rev().find(|e| e["event"] == "stop").and_then(|e| e["reason"].as_str())
+        last_stop(base_events).and_then(|e| e["reason"].as_str())
     }
+}
+
+/// The base's last `stop` event of this step's events.
+fn last_stop(base_events: &[Value]) -> Option<&Value> {
+    base_events.iter().rev().find(|e| e["event"] == "stop")
 }
 
 fn id_of(c: &Option<crate::policy::CandidateInfo>) -> Option<u32> {

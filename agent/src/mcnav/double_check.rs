@@ -18,7 +18,7 @@
 //!
 //! A failed check rejects the candidate and the base decides again (`stop_overridden`).
 
-use super::{DcLook, Mcnav};
+use super::{last_stop, DcLook, Mcnav};
 use crate::planning::{action_toward, yaw_of};
 use crate::vlm::{norm_name, DoubleCheckRequest, VlmExt, VlmImage};
 use api::{Action, Agent, Observation, TaskKind};
@@ -152,11 +152,9 @@ impl Mcnav {
                 // Set-aside candidates whose region now holds a confirmed goal-category node: the check would
                 // pass, so they are pursued again.
                 if self.cfg.cmap && !self.dc_pending.is_empty() {
-                    let h = Vec2::splat(self.cfg.dc_region_m);
-                    let c = norm_name(&self.goal.category);
                     let pending = std::mem::take(&mut self.dc_pending);
                     for (id, p) in pending {
-                        let nodes: Vec<u32> = self.cogmap.in_region(p - h, p + h).filter(|n| norm_name(&n.category) == c).map(|n| n.id).collect();
+                        let nodes = self.goal_nodes_near(p);
                         if nodes.is_empty() {
                             self.dc_pending.push((id, p));
                         } else {
@@ -168,8 +166,9 @@ impl Mcnav {
                 }
                 // Exploration is over and candidates the check set aside are still waiting: the check is waived
                 // for them (the base's evidence is the best left), once an episode.
-                let exhausted = base_events.iter().rev().find(|e| e["event"] == "stop").is_some_and(|e| e["reason"] == "exploration_done");
-                if self.cfg.cmap && action == Action::Stop && exhausted && !self.dc_waived && !self.dc_pending.is_empty() {
+                let stop = (self.cfg.cmap && action == Action::Stop).then(|| last_stop(base_events)).flatten();
+                let exhausted = stop.is_some_and(|e| e["reason"] == "exploration_done");
+                if exhausted && !self.dc_waived && !self.dc_pending.is_empty() {
                     self.dc_waived = true;
                     let pending = std::mem::take(&mut self.dc_pending);
                     let mut reopened = Vec::new();
@@ -184,9 +183,7 @@ impl Mcnav {
                     self.events.extend(more);
                     return action;
                 }
-                let stop_at = (self.cfg.cmap && action == Action::Stop)
-                    .then(|| base_events.iter().rev().find(|e| e["event"] == "stop"))
-                    .flatten()
+                let stop_at = stop
                     .filter(|e| e["reason"] == "goal_reached" || e["reason"] == "best_candidate_after_exploration")
                     .and_then(|e| e["detail"]["candidate"].as_u64())
                     .map(|x| x as u32);
