@@ -22,6 +22,17 @@ pub fn percentile(samples: &[f64], q: f64) -> Option<f64> {
     Some(v[rank - 1])
 }
 
+/// Linear-interpolated quantile (`q` in [0, 1]) of *sorted* samples, NumPy's default (`numpy.quantile`), as
+/// dataset statistics quote medians; `None` for no samples. [`percentile`] is the nearest-rank one.
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let h = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    Some(sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -37,11 +37,7 @@ impl Quantiles {
             return Quantiles::default();
         }
         v.sort_by(f64::total_cmp);
-        let q = |p: f64| {
-            let h = p * (v.len() - 1) as f64;
-            let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-            v[lo] + (h - lo as f64) * (v[hi] - v[lo])
-        };
+        let q = |p: f64| api::math::quantile_sorted(&v, p).unwrap_or(0.0);
         Quantiles {
             n: v.len(),
             mean: v.iter().sum::<f64>() / v.len() as f64,
