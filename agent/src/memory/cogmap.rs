@@ -73,9 +73,8 @@ impl ObjectNode {
     /// The share of the category votes that went to `category` (0 when never detected as it).
     pub fn vote_share(&self, category: &str) -> f32 {
         let total: f32 = self.votes.values().sum();
-        let c = norm_name(category);
         if total > 0.0 {
-            self.votes.iter().filter(|(k, _)| **k == c).map(|(_, v)| *v).sum::<f32>() / total
+            self.votes.get(&norm_name(category)).copied().unwrap_or(0.0) / total
         } else {
             0.0
         }
