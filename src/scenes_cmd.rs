@@ -67,13 +67,25 @@ pub fn validate_dir(dir: &Path, backend: Backend, cache: Option<PathBuf>) -> Res
         for (cat, names) in &r.objectnav {
             println!("  objectnav {cat} ({}): {}", names.len(), names.join(" "));
         }
-        if !r.rooms.is_empty() {
-            let reach = r.rooms.iter().filter(|x| x.on_main_island).count();
-            let off: Vec<String> = r.rooms.iter().filter(|x| !x.on_main_island).map(|x| format!("'{}'", x.name)).collect();
+        // Per level in a multi-level home (levels in the order their rooms come).
+        let mut levels: Vec<Option<String>> = Vec::new();
+        for x in &r.rooms {
+            if !levels.contains(&x.level) {
+                levels.push(x.level.clone());
+            }
+        }
+        for level in &levels {
+            let rooms: Vec<_> = r.rooms.iter().filter(|x| &x.level == level).collect();
+            let reach = rooms.iter().filter(|x| x.on_main_island).count();
+            let off: Vec<String> = rooms.iter().filter(|x| !x.on_main_island).map(|x| format!("'{}'", x.name)).collect();
+            let label = match level {
+                Some(l) => format!("level '{l}' rooms"),
+                None => "rooms".to_string(),
+            };
             if off.is_empty() {
-                println!("  rooms: {reach}/{} on the main island", r.rooms.len());
+                println!("  {label}: {reach}/{} on the main island", rooms.len());
             } else {
-                println!("  rooms: {reach}/{} on the main island; not reachable: {}", r.rooms.len(), off.join(", "));
+                println!("  {label}: {reach}/{} on the main island; not reachable: {}", rooms.len(), off.join(", "));
             }
         }
         for w in &r.warnings {

@@ -104,6 +104,14 @@ fn stored_cameras_show_the_furnished_rooms() {
             if let Some(d) = &dump {
                 save_rgb(&f, &d.join(format!("{name}_{}.png", cam.name.replace([' ', '#'], "_"))));
             }
+            // A camera outside every room (the multi-level houses' 'Exterior' views) sees the house and the sky.
+            let outside = !rec.rooms.iter().any(|r| r.contains(cam.position[0], cam.position[2]));
+            if outside {
+                if hit <= 0.2 || ids.len() < 3 {
+                    bad.push(format!("{name} '{}' (outside): {:.0} % of pixels hit geometry, {} instances", cam.name, hit * 100.0, ids.len()));
+                }
+                continue;
+            }
             if hit <= 0.9 {
                 bad.push(format!("{name} '{}': only {:.0} % of pixels hit geometry (camera outside?)", cam.name, hit * 100.0));
             }
@@ -186,9 +194,12 @@ fn check_centre_pixels(name: &str, checked: &mut usize, wrong: &mut Vec<String>)
     }
 }
 
-/// Rooms whose floor centre may be off the main island (none today: doors are imported open and thresholds join
-/// the floors).
-const UNREACHABLE_ROOMS: &[(&str, &str)] = &[];
+/// Rooms whose floor centre may be off the main island. Doors are imported open and thresholds join the floors;
+/// these three rooms of 3BedroomHouseWithMezzanine's 2nd floor lie behind French windows whose frame stands 25 cm
+/// above the floor (more than the 20 cm climb), and the flat 'Roof' has no door at all. The importer records them
+/// (`unreachable_rooms`), and `scenes validate` reports them.
+const UNREACHABLE_ROOMS: &[(&str, &str)] =
+    &[("3BedroomHouseWithMezzanine", "Terrace"), ("3BedroomHouseWithMezzanine", "Roof"), ("3BedroomHouseWithMezzanine", "Balcony")];
 
 #[test]
 fn every_room_floor_is_on_the_main_island() {
@@ -252,9 +263,9 @@ fn malformed_homes_fail_with_a_clear_error_and_write_nothing() {
         ),
         ("zero_size", home(&chair.replace("depth='40'", "depth='0'")), vec!["zero_size.xml", "<pieceOfFurniture> 'Chair' (line 3)", "zero-size piece"]),
         (
-            "levels",
-            home("<level id='l0' name='Ground' elevation='0' height='250'/>\n<level id='l1' name='Attic' elevation='250' height='250'/>\n"),
-            vec!["levels.xml", "multi-level homes are not supported", "Ground, Attic"],
+            "bad_stairs",
+            home(&chair.replace("height='90'", "height='90' staircaseCutOutShape='M0,0 C 1 1 2 2 3 3 z'")),
+            vec!["bad_stairs.xml", "<pieceOfFurniture> 'Chair' (line 3)", "staircaseCutOutShape", "'C' is not supported"],
         ),
         ("not_a_home", "<?xml version='1.0'?>\n<furnitureCatalog/>\n".to_string(), vec!["not_a_home.xml", "expected <home>"]),
         ("bad_number", home(&chair.replace("x='100'", "x='left'")), vec!["<pieceOfFurniture> 'Chair' (line 3)", "x='left' is not a number"]),
@@ -577,6 +588,7 @@ fn room_polygons_contain_their_centroid_probe() {
         floor_y: 0.0,
         area_m2: 7.0,
         floor_visible: true,
+        level: None,
     };
     let c = r.centroid();
     assert!((c - Vec2::new(1.35714, 1.35714)).length() < 1e-3, "{c}");

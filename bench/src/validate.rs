@@ -115,7 +115,8 @@ pub fn validate_scene(path: &Path, ctx: &RenderContext, settings: &NavMeshSettin
         if let Some(r) = &record {
             rep.rooms = room_reachability(&r.rooms, nm);
             // A goal object in a room the agent cannot enter makes episodes that no agent can finish.
-            for room in rep.rooms.iter().filter(|r| !r.on_main_island) {
+            // Rooms the importer recorded as unreachable are reported, not failed: it found no way in.
+            for room in rep.rooms.iter().filter(|x| !x.on_main_island && !r.unreachable_rooms.contains(&x.region)) {
                 let goals: Vec<&str> = scene
                     .semantics
                     .instances

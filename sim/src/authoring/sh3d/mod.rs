@@ -20,12 +20,13 @@
 //! `size_m`, and `material` when the name says it. Rooms become [`Region`]s.
 //!
 //! Conventions (verified against renders of the example homes): cm → m; world X = plan x, Y = elevation, Z = plan
-//! y. Homes with more than one level are refused unless one level is chosen ([`ImportOptions::level`]): then that
-//! level's walls, rooms and furniture are imported at its elevation.
+//! y. Every level of a multi-level home is imported at its elevation, with holes cut for its staircases
+//! ([`levels`]); [`ImportOptions::level`] imports one level alone.
 
 pub mod archive;
 pub mod furniture;
 pub mod geometry;
+pub mod levels;
 pub mod materials;
 pub mod reach;
 pub mod xml;
@@ -38,6 +39,7 @@ use archive::Archive;
 use furniture::{Model, Placement, Sash};
 use geometry::{MeshSink, Opening, WallLook, WallSpec};
 use glam::{Vec2, Vec3};
+use levels::{Level, Staircase};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -49,8 +51,18 @@ const MAX_ABS_CM: f32 = 1.0e7;
 /// Bumped whenever the importer's output for the same home changes.
 pub const IMPORTER_VERSION: &str = "mcnav-sh3d-2";
 
-/// The five single-level example homes of Debian's `sweethome3d` package: the bundled default scene set.
-pub const EXAMPLE_HOMES: [&str; 5] = ["Studio", "1BedroomApartmentWithRoundWall", "2BedroomApartment", "2BedroomApartmentWithBowWindow", "3BedroomApartment"];
+/// The example homes of Debian's `sweethome3d` package that make the bundled default scene set: the five of one
+/// level and two of two levels with a staircase (issue 15). 3BedroomHouseWithAttic and 4BedroomHouse, the other two
+/// multi-level examples, stay out, so there are homes the benchmark was not built on.
+pub const EXAMPLE_HOMES: [&str; 7] = [
+    "Studio",
+    "1BedroomApartmentWithRoundWall",
+    "2BedroomApartment",
+    "2BedroomApartmentWithBowWindow",
+    "3BedroomApartment",
+    "2BedroomHouseWithBasement",
+    "3BedroomHouseWithMezzanine",
+];
 
 #[derive(Clone, Debug)]
 pub struct ImportOptions {
@@ -58,7 +70,7 @@ pub struct ImportOptions {
     pub sh3d_jar: PathBuf,
     /// Open doors and floor-level windows (see the module docs).
     pub open_doors: bool,
-    /// The level to import (its name or id) from a multi-level home; `None`: the home must have one level.
+    /// The one level to import (its name or id) from a multi-level home; `None`: every level.
     pub level: Option<String>,
     /// Pieces (by index in document order) whose door leaves are left out. Filled by [`import_source`] for doors
     /// whose open leaf cuts rooms off the main navigable island; give it to force the same.
@@ -111,6 +123,9 @@ pub struct RoomRecord {
     pub floor_y: f32,
     pub area_m2: f32,
     pub floor_visible: bool,
+    /// The room's level, in a multi-level home.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level: Option<String>,
 }
 
 impl RoomRecord {
@@ -148,8 +163,26 @@ pub struct ImportRecord {
     pub triangles: usize,
     pub instances: usize,
     pub geometry_hash: String,
+    /// Rooms (regions) that the importer could not connect to the main navigable area (with habitat's default
+    /// agent, every door open): an agent cannot enter them, so their objects get no view points. `scenes validate`
+    /// reports them without failing the home.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unreachable_rooms: Vec<u32>,
+    /// The levels of a multi-level home (empty for one level).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub levels: Vec<LevelRecord>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+}
+
+/// A level of a multi-level home: elevation and height (metres), and the staircases that cut its floor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LevelRecord {
+    pub name: String,
+    pub elevation_m: f32,
+    pub height_m: f32,
+    /// Staircases whose flight passes through this level's floor (their cut-outs are holes in it).
+    pub stairs_up_to_here: Vec<String>,
 }
 
 pub struct Imported {
@@ -336,6 +369,8 @@ struct Room {
     name: String,
     poly: Vec<Vec2>,
     area: f32,
+    /// Index into the imported levels.
+    level: usize,
 }
 
 /// Import a home. With `open_doors`, a door whose open leaf cuts rooms off the main navigable island (a WC door
@@ -373,6 +408,19 @@ pub fn import_source(src: &HomeSource, opts: &ImportOptions) -> Result<Imported,
             lost = trial_lost;
         }
     }
+    if !lost.is_empty() {
+        let names: Vec<String> = lost.iter().map(|r| format!("'{r}'")).collect();
+        let w = format!(
+            "{} cannot be reached from the main navigable area (body radius {} m, climb {} m), with every door open; their objects get no view points",
+            names.join(", "),
+            settings.agent_radius_m,
+            settings.agent_max_climb_m
+        );
+        best.scene.warnings.push(w.clone());
+        best.record.warnings.push(w);
+        let nm = crate::nav::NavMesh::for_scene(&best.scene, &settings, None).map_err(|e| SceneError::new(&best.scene.source, e))?;
+        best.record.unreachable_rooms = reach::room_reachability(&best.record.rooms, &nm).into_iter().filter(|r| !r.on_main_island).map(|r| r.region).collect();
+    }
     Ok(best)
 }
 
@@ -383,30 +431,15 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
     if root.name != "home" {
         return Err(SceneError::new(&home_path, format!("root element is <{}>, expected <home> (not a Sweet Home 3D Home.xml)", root.name)));
     }
-    let levels: Vec<&Element> = root.children_named("level").collect();
-    let names = || levels.iter().map(|l| l.attr("name").unwrap_or("?").to_string()).collect::<Vec<_>>().join(", ");
-    let level: Option<&Element> = match &opts.level {
-        Some(want) => Some(
-            *levels
-                .iter()
-                .find(|l| l.attr("name") == Some(want.as_str()) || l.attr("id") == Some(want.as_str()))
-                .ok_or_else(|| SceneError::new(&home_path, format!("no level named '{want}' (levels: {})", names())))?,
-        ),
-        None if levels.len() > 1 => {
-            return Err(SceneError::new(
-                &home_path,
-                format!(
-                    "multi-level homes are not supported ({} levels: {}); import one level with --level NAME, or a single-level home",
-                    levels.len(),
-                    names()
-                ),
-            ))
-        }
-        None => levels.first().copied(),
+    let level_els: Vec<&Element> = root.children_named("level").collect();
+    let names = || level_els.iter().map(|l| l.attr("name").unwrap_or("?").to_string()).collect::<Vec<_>>().join(", ");
+    let chosen: Vec<&Element> = match &opts.level {
+        Some(want) => vec![*level_els
+            .iter()
+            .find(|l| l.attr("name") == Some(want.as_str()) || l.attr("id") == Some(want.as_str()))
+            .ok_or_else(|| SceneError::new(&home_path, format!("no level named '{want}' (levels: {})", names())))?],
+        None => level_els.clone(),
     };
-    // With a chosen level, only its walls, rooms and furniture are imported (elements name their level by id).
-    let level_id = opts.level.as_ref().and(level).and_then(|l| l.attr("id"));
-    let on_level = |el: &Element| level_id.is_none() || el.attr("level").is_none() || el.attr("level") == level_id;
     let default_mtl = archive.read_class(materials::OBJ_LOADER_CLASS).and_then(|c| materials::default_mtl_from_class(&c)).unwrap_or_default();
     let mut cx = Ctx {
         archive: &archive,
@@ -426,20 +459,49 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
             materials::OBJ_LOADER_CLASS
         ));
     }
-    let (level_y, level_height) = match level {
-        Some(l) => (cx.num(l, "elevation")?.unwrap_or(0.0) / 100.0, cx.num(l, "height")?.map(|h| h / 100.0)),
-        None => (0.0, None),
-    };
     let wall_height = cx.num(&root, "wallHeight")?.unwrap_or(250.0) / 100.0;
-    let ceiling_y = level_y + level_height.unwrap_or(wall_height);
+    let mut levels = Vec::new();
+    for l in &chosen {
+        levels.push(Level {
+            id: l.attr("id").map(str::to_string),
+            name: l.attr("name").unwrap_or("").to_string(),
+            elevation_m: cx.num(l, "elevation")?.unwrap_or(0.0) / 100.0,
+            height_m: cx.num(l, "height")?.map(|h| h / 100.0).unwrap_or(wall_height),
+        });
+    }
+    if levels.is_empty() {
+        levels.push(Level { id: None, name: String::new(), elevation_m: 0.0, height_m: wall_height });
+    }
+    // Roof levels: the topmost levels of a multi-level home on which no room has a ceiling hold only the outside of
+    // the building (roof pieces, a flat roof); they are left out, since nobody walks there and their surfaces
+    // would otherwise make the largest navigable island.
+    while opts.level.is_none() && levels.len() > 1 {
+        let top = (0..levels.len()).max_by(|&a, &b| levels[a].elevation_m.total_cmp(&levels[b].elevation_m)).unwrap_or(0);
+        let id = levels[top].id.clone();
+        let covered = root.children_named("room").any(|r| r.attr("level") == id.as_deref() && !is_false(r, "ceilingVisible"));
+        if covered {
+            break;
+        }
+        let l = levels.remove(top);
+        cx.warnings.push(format!("level '{}' left out: no room on it has a ceiling (a roof level, the outside of the building)", l.name));
+    }
+    // The level an element belongs to (index into `levels`), `None` when its level is not imported. Elements that
+    // name no level belong to the first (or the chosen) one.
+    let level_of = |el: &Element| -> Option<usize> {
+        match el.attr("level") {
+            None => Some(0),
+            Some(id) => levels.iter().position(|l| l.id.as_deref() == Some(id)),
+        }
+    };
+    let multi_level = levels.len() > 1;
     let properties: BTreeMap<String, String> =
         root.children_named("property").filter_map(|p| Some((p.attr("name")?.to_string(), p.attr("value").unwrap_or("").to_string()))).collect();
 
     // Walls.
-    let wall_els: Vec<&Element> = root.children_named("wall").filter(|w| on_level(w)).collect();
-    let ids: HashMap<&str, usize> = wall_els.iter().enumerate().filter_map(|(i, w)| Some((w.attr("id")?, i))).collect();
+    let wall_els: Vec<(&Element, usize)> = root.children_named("wall").filter_map(|w| Some((w, level_of(w)?))).collect();
+    let ids: HashMap<&str, usize> = wall_els.iter().enumerate().filter_map(|(i, (w, _))| Some((w.attr("id")?, i))).collect();
     let mut specs = Vec::new();
-    for w in &wall_els {
+    for (w, _) in &wall_els {
         let p = |k: &str| cx.req(w, k).map(|v| v / 100.0);
         let height = cx.num(w, "height")?.map(|h| h / 100.0).unwrap_or(wall_height);
         let thickness = p("thickness")?;
@@ -461,9 +523,10 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
 
     // Rooms.
     let mut rooms = Vec::new();
-    let mut floors = MeshSink::new(0);
-    let mut ceilings = MeshSink::new(0);
-    for r in root.children_named("room").filter(|r| on_level(r)) {
+    // Floors and ceilings are built once the staircases are known (they cut them); materials are made here, in
+    // document order.
+    let mut surfaces = Vec::new();
+    for (r, li) in root.children_named("room").filter_map(|r| Some((r, level_of(r)?))) {
         let mut poly = Vec::new();
         for pt in r.children_named("point") {
             poly.push(Vec2::new(cx.req(pt, "x")? / 100.0, cx.req(pt, "y")? / 100.0));
@@ -475,25 +538,20 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
             return Err(cx.err(r, format!("a room may have at most {} points, has {}", geometry::MAX_POLYGON_POINTS, poly.len())));
         }
         let floor_visible = !is_false(r, "floorVisible");
-        if floor_visible {
-            let (mat, sc) = cx.surface(r, "floorColor", "floorTexture", DEFAULT_FLOOR)?;
-            geometry::horizontal_polygon(&mut floors, mat, &poly, level_y, true, sc);
-        }
-        if !is_false(r, "ceilingVisible") {
-            let (mat, sc) = cx.surface(r, "ceilingColor", "ceilingTexture", DEFAULT_CEILING)?;
-            geometry::horizontal_polygon(&mut ceilings, mat, &poly, ceiling_y, false, sc);
-        }
+        let floor = if floor_visible { Some(cx.surface(r, "floorColor", "floorTexture", DEFAULT_FLOOR)?) } else { None };
+        let ceiling = if !is_false(r, "ceilingVisible") { Some(cx.surface(r, "ceilingColor", "ceilingTexture", DEFAULT_CEILING)?) } else { None };
+        surfaces.push((floor, ceiling));
         let area = geometry::signed_area(&poly).abs();
-        rooms.push((Room { name: r.attr("name").unwrap_or("").to_string(), poly, area }, floor_visible));
+        rooms.push((Room { name: r.attr("name").unwrap_or("").to_string(), poly, area, level: li }, floor_visible));
     }
 
     // Pieces: validate and load every model before building anything.
     let mut piece_els = Vec::new();
     collect_pieces(&root, &mut piece_els);
-    piece_els.retain(|el| on_level(el));
+    let piece_els: Vec<(&Element, usize)> = piece_els.into_iter().filter_map(|el| Some((el, level_of(el)?))).collect();
     let mut placements = Vec::new();
     let mut models: HashMap<String, Model> = HashMap::new();
-    for (piece_index, el) in piece_els.iter().enumerate() {
+    for (piece_index, &(el, li)) in piece_els.iter().enumerate() {
         let model = el.attr("model").ok_or_else(|| cx.err(el, "has no model attribute"))?.to_string();
         let m = |k: &str| cx.req(el, k).map(|v| v / 100.0);
         let (width, depth, height) = (m("width")?, m("depth")?, m("height")?);
@@ -530,7 +588,7 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         let placement = Placement {
             x: m("x")?,
             y: m("y")?,
-            elevation: level_y + elevation,
+            elevation: levels[li].elevation_m + elevation,
             angle: cx.num(el, "angle")?.unwrap_or(0.0),
             pitch: cx.num(el, "pitch")?.unwrap_or(0.0),
             roll: cx.num(el, "roll")?.unwrap_or(0.0),
@@ -553,13 +611,16 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
 
     // Openings in walls.
     let mut openings: Vec<Vec<Opening>> = vec![Vec::new(); shapes.len()];
-    for (el, (_, p)) in piece_els.iter().zip(&placements) {
+    for (&(el, li), (_, p)) in piece_els.iter().zip(&placements) {
         if el.name != "doorOrWindow" {
             continue;
         }
         let c = Vec2::new(p.x, p.y);
-        let h0 = p.elevation - level_y;
+        let h0 = p.elevation - levels[li].elevation_m;
         for (wi, shape) in shapes.iter().enumerate() {
+            if wall_els[wi].1 != li {
+                continue;
+            }
             let (s, off) = shape.project(c);
             if off.abs() > 0.5 * (shape.thickness + p.depth) + 1e-3 || s < -0.5 * p.width || s > shape.length + 0.5 * p.width {
                 continue;
@@ -583,9 +644,20 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         }
     }
 
+    // Staircases cut the floors and ceilings their flight passes through.
+    let mut staircases = Vec::new();
+    let mut staircase_of = HashMap::new();
+    for (k, (&(el, _), (_, p))) in piece_els.iter().zip(&placements).enumerate() {
+        let Some(path) = el.attr("staircaseCutOutShape") else { continue };
+        let unit = levels::parse_cut_out(path).map_err(|e| cx.err(el, format!("staircaseCutOutShape: {e}")))?;
+        let name = el.attr("name").unwrap_or("staircase").to_string();
+        staircase_of.insert(k, staircases.len());
+        staircases.push(Staircase { name, outline: levels::footprint(p, &unit), bottom_m: p.elevation, top_m: p.elevation + p.height });
+    }
+
     // Structure: walls, floors, ceilings.
-    let mut walls = MeshSink::new(0);
-    for (i, w) in wall_els.iter().enumerate() {
+    let mut wall_sinks: Vec<MeshSink> = levels.iter().map(|_| MeshSink::new(0)).collect();
+    for (i, (w, li)) in wall_els.iter().enumerate() {
         let left = cx.surface(w, "leftSideColor", "leftSideTexture", DEFAULT_WALL)?;
         let right = cx.surface(w, "rightSideColor", "rightSideTexture", DEFAULT_WALL)?;
         let top = match cx.color(w, "topColor")? {
@@ -593,18 +665,30 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
             None => left,
         };
         // Walls are built from y = 0; the finished meshes are lifted to the level below.
-        geometry::build_wall(&shapes[i], &openings[i], &WallLook { left, right, top }, &mut walls);
+        geometry::build_wall(&shapes[i], &openings[i], &WallLook { left, right, top }, &mut wall_sinks[*li]);
     }
     let mut meshes: Vec<Mesh> = Vec::new();
-    let mut wall_meshes = walls.finish();
-    if level_y != 0.0 {
-        for m in &mut wall_meshes {
-            for p in &mut m.positions {
-                p[1] += level_y;
+    for (sink, level) in wall_sinks.into_iter().zip(&levels) {
+        let mut wall_meshes = sink.finish();
+        if level.elevation_m != 0.0 {
+            for m in &mut wall_meshes {
+                for p in &mut m.positions {
+                    p[1] += level.elevation_m;
+                }
             }
         }
+        meshes.extend(wall_meshes);
     }
-    meshes.extend(wall_meshes);
+    let mut floors = MeshSink::new(0);
+    let mut ceilings = MeshSink::new(0);
+    for ((r, _), (floor, ceiling)) in rooms.iter().zip(&surfaces) {
+        let level = &levels[r.level];
+        for (surface, sink, y, up) in [(floor, &mut floors, level.elevation_m, true), (ceiling, &mut ceilings, level.ceiling_m(), false)] {
+            let Some((mat, sc)) = *surface else { continue };
+            let holes: Vec<&[Vec2]> = staircases.iter().filter(|s| s.cuts(y)).map(|s| s.outline.as_slice()).collect();
+            levels::horizontal_polygon_cut(sink, mat, &r.poly, y, up, sc, &holes);
+        }
+    }
     meshes.extend(floors.finish());
     meshes.extend(ceilings.finish());
 
@@ -615,8 +699,8 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         .map(|(i, (r, _))| {
             let mut aabb = Aabb::EMPTY;
             for p in &r.poly {
-                aabb.extend(Vec3::new(p.x, level_y, p.y));
-                aabb.extend(Vec3::new(p.x, ceiling_y, p.y));
+                aabb.extend(Vec3::new(p.x, levels[r.level].elevation_m, p.y));
+                aabb.extend(Vec3::new(p.x, levels[r.level].ceiling_m(), p.y));
             }
             Region { id: i as u32, name: r.name.clone(), aabb: Some(aabb) }
         })
@@ -624,7 +708,7 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
 
     // Pieces → instances.
     let mut instances = Vec::new();
-    for (k, (el, (model_name, p))) in piece_els.iter().zip(&placements).enumerate() {
+    for (k, (&(el, li), (model_name, p))) in piece_els.iter().zip(&placements).enumerate() {
         let id = k as u32 + 1;
         let model = &models[model_name];
         let parts = furniture::place(model, p);
@@ -633,6 +717,7 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         let mut sink = MeshSink::new(id);
         let mut aabb = Aabb::EMPTY;
         let mut color_area: Vec<(String, f32)> = Vec::new();
+        let mut flight: Option<(Vec<[Vec3; 3]>, usize, f32)> = staircase_of.get(&k).map(|_| (Vec::new(), 0, 0.0));
         for part in parts {
             let obj = part.material.as_ref().and_then(|n| model.materials.get(n)).cloned();
             let alpha = obj.as_ref().map(|o| o.alpha).unwrap_or(1.0);
@@ -662,6 +747,14 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
             for t in part.indices.chunks_exact(3) {
                 let [a, b, c] = [0, 1, 2].map(|i| part.positions[t[i] as usize]);
                 area += 0.5 * (b - a).cross(c - a).length();
+                if let Some((tris, _, _)) = &mut flight {
+                    tris.push([a, b, c]);
+                }
+            }
+            if let Some((_, best_mat, best_area)) = &mut flight {
+                if area > *best_area {
+                    (*best_mat, *best_area) = (mat, area);
+                }
             }
             for (i, v) in part.positions.iter().enumerate() {
                 mesh.positions.push((*v).into());
@@ -680,6 +773,23 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
             match color_area.iter_mut().find(|(c, _)| *c == name) {
                 Some((_, a)) => *a += area,
                 None => color_area.push((name, area)),
+            }
+        }
+        // A staircase's flight surface (see `levels`), in the material of its largest part.
+        if let (Some((tris, mat, _)), Some(&si)) = (flight, staircase_of.get(&k)) {
+            let st = &staircases[si];
+            let surface = levels::flight_surface(&tris, &st.outline, st.bottom_m);
+            let mesh = sink.mesh(mat);
+            for t in surface {
+                let base = mesh.positions.len() as u32;
+                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or(Vec3::Y);
+                for v in t {
+                    mesh.positions.push(v.into());
+                    mesh.normals.push(n.into());
+                    mesh.uvs.push([0.0, 0.0]);
+                    aabb.extend(v);
+                }
+                mesh.indices.extend([base, base + 1, base + 2]);
             }
         }
         meshes.extend(sink.finish());
@@ -702,7 +812,7 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         let region = rooms
             .iter()
             .enumerate()
-            .filter(|(_, (r, _))| geometry::point_in_polygon(Vec2::new(p.x, p.y), &r.poly))
+            .filter(|(_, (r, _))| r.level == li && geometry::point_in_polygon(Vec2::new(p.x, p.y), &r.poly))
             .min_by(|a, b| a.1 .0.area.total_cmp(&b.1 .0.area))
             .map(|(i, _)| i as u32);
         instances.push(Instance {
@@ -724,9 +834,9 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
             continue;
         }
         // Cameras name no level: with a chosen level, keep those whose eye is between its floor and ceiling.
-        if level_id.is_some() {
+        if opts.level.is_some() {
             let z = cx.req(c, "z")? / 100.0;
-            if z < level_y || z > level_y + level_height.unwrap_or(2.5) {
+            if z < levels[0].elevation_m || z > levels[0].ceiling_m() {
                 continue;
             }
         }
@@ -750,8 +860,10 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
     }
     let any_stored = cameras.iter().any(|(s, _)| *s);
     let mut cameras: Vec<StoredCamera> = cameras.into_iter().filter(|(s, _)| *s || !any_stored).map(|(_, c)| c).collect();
-    let in_room = |q: Vec2| rooms.iter().position(|(r, _)| geometry::point_in_polygon(q, &r.poly));
     for c in &mut cameras {
+        // In a multi-level home, the rooms of the level whose storey holds the eye.
+        let eye_level = levels.iter().position(|l| c.position[1] >= l.elevation_m && c.position[1] < l.ceiling_m() + 0.12);
+        let in_room = |q: Vec2| rooms.iter().position(|(r, _)| (!multi_level || Some(r.level) == eye_level) && geometry::point_in_polygon(q, &r.poly));
         let p = Vec2::new(c.position[0], c.position[2]);
         if rooms.is_empty() || in_room(p).is_some() {
             continue;
@@ -802,7 +914,8 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
                 region: i as u32,
                 name: r.name.clone(),
                 polygon: r.poly.iter().map(|p| [p.x, p.y]).collect(),
-                floor_y: level_y,
+                floor_y: levels[r.level].elevation_m,
+                level: multi_level.then(|| levels[r.level].name.clone()),
                 area_m2: r.area,
                 floor_visible: *fv,
             })
@@ -810,6 +923,20 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         triangles: scene.triangle_count(),
         instances: scene.semantics.instances.len(),
         geometry_hash: scene.geometry_hash(),
+        unreachable_rooms: Vec::new(),
+        levels: if multi_level {
+            levels
+                .iter()
+                .map(|l| LevelRecord {
+                    name: l.name.clone(),
+                    elevation_m: l.elevation_m,
+                    height_m: l.height_m,
+                    stairs_up_to_here: staircases.iter().filter(|s| s.cuts(l.elevation_m)).map(|s| s.name.clone()).collect(),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        },
         warnings: cx.warnings,
     };
     let opened_doors = piece_els
@@ -817,7 +944,7 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         .zip(&placements)
         .enumerate()
         .filter(|(_, (_, (_, p)))| !p.open_sashes.is_empty() && p.open_sashes.iter().any(|s| s.start_angle != s.end_angle))
-        .map(|(k, (el, _))| (k, el.attr("name").unwrap_or("door").to_string(), el.line))
+        .map(|(k, ((el, _), _))| (k, el.attr("name").unwrap_or("door").to_string(), el.line))
         .collect();
     Ok(Imported { scene, record, opened_doors })
 }

@@ -11,6 +11,9 @@ use serde::Serialize;
 pub struct RoomReach {
     pub region: u32,
     pub name: String,
+    /// The room's level, in a multi-level home.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub level: Option<String>,
     pub probe: Option<[f32; 3]>,
     pub on_main_island: bool,
 }
@@ -48,7 +51,7 @@ pub fn room_reachability(rooms: &[RoomRecord], nm: &NavMesh) -> Vec<RoomReach> {
                 (Vec2::new(s.x - q.x, s.z - q.z).length() <= 0.05 && (s.y - q.y).abs() <= 0.25 && r.contains(s.x, s.z)).then_some(s)
             });
             let on_main_island = probe.is_some_and(|p| main.is_some() && nm.island_of(p) == main);
-            RoomReach { region: r.region, name: r.name.clone(), probe: probe.map(|p| p.to_array()), on_main_island }
+            RoomReach { region: r.region, name: r.name.clone(), level: r.level.clone(), probe: probe.map(|p| p.to_array()), on_main_island }
         })
         .collect()
 }
