@@ -378,7 +378,7 @@ mod tests {
 
     #[test]
     fn slurm_scripts_run_every_shard_then_merge_them() {
-        let a = args(&["--profile", "mcnav-on", "--episodes", "episodes/on/val", "--agent", "mcnav", "-j", "4", "--set", "oracle.vlm=true"]);
+        let a = args(&["--profile", "mcnav-on", "--episodes", "episodes/on/val_mini", "--agent", "mcnav", "-j", "4", "--set", "oracle.vlm=true"]);
         let s = slurm_scripts(&a, Path::new("/opt/mcnav/bin/mcnav"), Path::new("/home/u/work")).unwrap();
         for l in [
             "#SBATCH --array=0-2%2",
@@ -392,7 +392,7 @@ mod tests {
         ] {
             assert!(s.array.contains(&format!("{l}\n")), "{l} in:\n{}", s.array);
         }
-        assert!(s.array.contains("/opt/mcnav/bin/mcnav eval --profile mcnav-on --episodes episodes/on/val --agent mcnav -j 4 --set oracle.vlm=true --shard auto --quiet --out '/r/nightly on'/shards/\"${SLURM_ARRAY_TASK_ID}\""), "{}", s.array);
+        assert!(s.array.contains("/opt/mcnav/bin/mcnav eval --profile mcnav-on --episodes episodes/on/val_mini --agent mcnav -j 4 --set oracle.vlm=true --shard auto --quiet --out '/r/nightly on'/shards/\"${SLURM_ARRAY_TASK_ID}\""), "{}", s.array);
         assert!(s.merge.contains("merge '/r/nightly on'/shards/0 '/r/nightly on'/shards/1 '/r/nightly on'/shards/2 --out '/r/nightly on'"), "{}", s.merge);
         assert!(s.submit.contains("--dependency=afterok:${array%%;*} --kill-on-invalid-dep=yes merge.sbatch"));
         assert_eq!(s.dir, PathBuf::from("/r/nightly on/slurm"));

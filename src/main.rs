@@ -240,7 +240,7 @@ enum ScenesCmd {
 enum SubmitCmd {
     /// A Slurm array job of `mcnav eval --shard auto` tasks (OUT/shards/<i>, resumed on requeue) and a merge job
     /// after them (`--dependency=afterok`): scripts in OUT/slurm/, submitted with --submit.
-    /// Example: `mcnav submit slurm --tasks 8 --out results/nightly-on --submit -- --profile mcnav-on --episodes episodes/on/val --agent mcnav -j 2`.
+    /// Example: `mcnav submit slurm --tasks 8 --out results/nightly-on --submit -- --profile mcnav-on --episodes episodes/on/val_mini --agent mcnav -j 2`.
     Slurm(cluster::SlurmArgs),
 }
 
@@ -251,7 +251,7 @@ enum EpisodesCmd {
     /// What episode splits hold, side by side: episodes per scene and category, start–goal geodesic distance
     /// quantiles and 1 m histogram, the geodesic/euclidean ratio, cross-floor episodes (Markdown on stdout).
     Stats {
-        /// Split folders or files (`…/val/`, `…/val_mini/val_mini.json.gz`), e.g. `episodes/on/val` and
+        /// Split folders or files (`…/val/`, `…/val_mini/val_mini.json.gz`), e.g. `episodes/on/val_mini` and
         /// `../shared/data/habitat-episodes/objectnav_hm3d_v1/val_mini`.
         #[arg(required = true)]
         splits: Vec<PathBuf>,
@@ -270,7 +270,7 @@ enum CalibrateCmd {
         /// The matcher to calibrate (default: the profile's `agent.goal.matcher.kind`).
         #[arg(long)]
         matcher: Option<agent::config::MatcherKind>,
-        #[arg(long, default_value = "episodes/iin/val")]
+        #[arg(long, default_value = "episodes/iin/val_mini")]
         episodes: PathBuf,
         #[arg(long, default_value = "scenes")]
         scenes: PathBuf,
@@ -402,7 +402,7 @@ enum BenchCmd {
     /// Per-step time of mcnav-base's map update + frontier update + plan while the episode runner runs it on a
     /// dataset's episodes (rendering and detection timed apart); last line `step_ms_median=<n>`.
     Agent {
-        #[arg(long, default_value = "episodes/on/val")]
+        #[arg(long, default_value = "episodes/on/val_mini")]
         episodes: PathBuf,
         #[arg(long, default_value = "scenes")]
         scenes: PathBuf,

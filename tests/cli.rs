@@ -138,7 +138,7 @@ fn referenced_devices_and_unbounded_files_are_refused_naming_them() {
         assert!(!o.status.success() && err.contains(&format!("{name}.gltf")) && err.contains("not a regular file"), "{name}: {err}");
     }
     // A profile or a dataset that is a device.
-    let o = mcnav(&["eval", "--profile", "/dev/zero", "--episodes", "episodes/on/val", "--agent", "random", "--out", d.join("r").to_str().unwrap()]);
+    let o = mcnav(&["eval", "--profile", "/dev/zero", "--episodes", "episodes/on/val_mini", "--agent", "random", "--out", d.join("r").to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("'/dev/zero'") && err.contains("nor a file"), "{err}");
     let o = mcnav(&["eval", "--profile", "mcnav-on", "--episodes", "/dev/zero", "--agent", "random", "--out", d.join("r").to_str().unwrap()]);
@@ -151,7 +151,7 @@ fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r");
     for flag in ["--limit", "-j"] {
-        let o = mcnav(&["eval", "--profile", "mcnav-on", "--episodes", "episodes/on/val", "--agent", "random", flag, "0", "--out", out.to_str().unwrap()]);
+        let o = mcnav(&["eval", "--profile", "mcnav-on", "--episodes", "episodes/on/val_mini", "--agent", "random", flag, "0", "--out", out.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success() && err.contains(flag) && err.contains("0 is not in 1.."), "{flag}: {err}");
     }
@@ -179,7 +179,7 @@ fn zero_counts_decoder_panics_and_overwrites_get_clear_errors() {
             "--profile",
             "mcnav-on",
             "--episodes",
-            "episodes/on/val",
+            "episodes/on/val_mini",
             "--agent",
             "forward",
             "--limit",
@@ -278,7 +278,7 @@ fn an_unwritable_out_folder_is_named() {
     let out = file.join("run");
     let out_s = out.to_str().unwrap();
     let runs: [&[&str]; 2] = [
-        &["eval", "--profile", "mcnav-on", "--episodes", "episodes/on/val", "--agent", "random", "--limit", "1", "--quiet", "--out", out_s],
+        &["eval", "--profile", "mcnav-on", "--episodes", "episodes/on/val_mini", "--agent", "random", "--limit", "1", "--quiet", "--out", out_s],
         &["render", "--scene", FLAT, "--position", "2.5,0,3.5", "--width", "64", "--height", "48", "--out", out_s],
     ];
     for args in runs {

@@ -49,7 +49,7 @@ const EVAL: &[&str] = &[
     "--profile",
     "mcnav-on",
     "--episodes",
-    "episodes/on/val",
+    "episodes/on/val_mini",
     "--limit",
     "6",
     "--agent",
@@ -189,7 +189,7 @@ fn a_copied_binary_runs_from_any_folder_with_its_embedded_detector() {
         .args(["eval", "--profile", "mcnav-on", "--agent", "mcnav-base", "--limit", "1", "--quiet"])
         .args(["--set", "agent.perception.kind=nanodet", "--set", "max_episode_steps=3"])
         .arg("--episodes")
-        .arg(Path::new(ROOT).join("episodes/on/val"))
+        .arg(Path::new(ROOT).join("episodes/on/val_mini"))
         .arg("--scenes")
         .arg(Path::new(ROOT).join("scenes"))
         .arg("--out")

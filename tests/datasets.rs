@@ -164,9 +164,9 @@ fn loading_for_a_run_keeps_exactly_the_episodes_the_run_takes() {
         shared("objectnav_hm3d_v1/val_mini"),
         shared("objectnav_hm3d_v2/val_mini"),
         shared("instance_imagenav_hm3d_v3/val_mini"),
-        bundled.join("on/val"),
-        bundled.join("iin/val"),
-        bundled.join("tn/val"),
+        bundled.join("on/val_mini"),
+        bundled.join("iin/val_mini"),
+        bundled.join("tn/val_mini"),
     ];
     for split in &splits {
         let full = Dataset::load(split).unwrap();
@@ -230,7 +230,7 @@ fn episode_stats_put_the_bundled_split_beside_hm3d() {
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("stats.json");
     let (v1, v2) = (shared("objectnav_hm3d_v1/val_mini"), shared("objectnav_hm3d_v2/val_mini/val_mini.json.gz"));
-    let o = common::mcnav(&["episodes", "stats", "episodes/on/val", v1.to_str().unwrap(), v2.to_str().unwrap(), "--json", json.to_str().unwrap()]);
+    let o = common::mcnav(&["episodes", "stats", "episodes/on/val_mini", v1.to_str().unwrap(), v2.to_str().unwrap(), "--json", json.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = String::from_utf8_lossy(&o.stdout);
     for needle in ["| on/val | objectnav_hm3d_v1/val_mini | objectnav_hm3d_v2/val_mini |", "| geodesic m: median | 3.04 | 6.53 | 4.15 |", "| ≥ 15 |"] {

@@ -164,7 +164,7 @@ fn compare_pairs_two_runs_episode_by_episode() {
 fn batched_rendering_across_workers_changes_no_record() {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("alone"), tmp.path().join("batched"));
-    let ds = Path::new(ROOT).join("episodes/on/val");
+    let ds = Path::new(ROOT).join("episodes/on/val_mini");
     let ds = ds.to_str().unwrap();
     for (o, extra) in [(&a, ["-j", "1", "--batch-render", "off"]), (&b, ["-j", "2", "--batch-render", "on"])] {
         let mut args = eval_args(ds, o.to_str().unwrap(), "forward", &["--set", "max_episode_steps=25"]);

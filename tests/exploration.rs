@@ -14,7 +14,7 @@ use common::mcnav;
 /// The one episode, as its own split (its key and seed are those of the bundled set: ObjectNav episode ids are
 /// indices within their scene's file, and it is the first).
 fn split(dir: &Path) -> String {
-    let mut ds = Dataset::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val")).unwrap();
+    let mut ds = Dataset::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val_mini")).unwrap();
     ds.episodes.retain(|e| e.key() == "3BedroomApartment:0");
     assert_eq!(ds.episodes.len(), 1);
     let out = dir.join("on/val");
@@ -102,7 +102,7 @@ fn no_agent_ends_an_objectnav_episode_while_reachable_frontiers_remain() {
 fn the_objectnav_double_check_looks_at_a_candidate_before_it_rejects_it() {
     let keys = ["2BedroomApartmentWithBowWindow:1", "Studio:0", "1BedroomApartmentWithRoundWall:1"];
     let tmp = tempfile::tempdir().unwrap();
-    let mut ds = Dataset::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val")).unwrap();
+    let mut ds = Dataset::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val_mini")).unwrap();
     ds.episodes.retain(|e| keys.contains(&e.key().as_str()));
     assert_eq!(ds.episodes.len(), keys.len());
     let eps = tmp.path().join("on/val");

@@ -9,7 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 bin=$(realpath "${1:-target/release/mcnav}"); tasks=${2:-3}; shift $(( $# > 2 ? 2 : $# )) || true
 eval_args=("$@")
-[ ${#eval_args[@]} -gt 0 ] || eval_args=(--profile mcnav-on --episodes episodes/on/val --agent mcnav-base --set oracle.perception=true -j 1)
+[ ${#eval_args[@]} -gt 0 ] || eval_args=(--profile mcnav-on --episodes episodes/on/val_mini --agent mcnav-base --set oracle.perception=true -j 1)
 work=$(mktemp -d); trap 'tests/slurm/local-cluster.sh stop "$work/slurm" >/dev/null; rm -rf "$work"' EXIT
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp} MCNAV_CACHE="$work/cache"
 port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }

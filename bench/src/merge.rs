@@ -128,7 +128,7 @@ mod tests {
 
     /// A two-episode ON split written into `dir`, and a run config over it.
     fn split(dir: &Path) -> (RunConfig, Vec<EpisodeRecord>) {
-        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../episodes/on/val");
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../episodes/on/val_mini");
         let ds = Dataset::load(&src).unwrap();
         let recs: Vec<EpisodeRecord> =
             crate::eval::select_episodes(&ds, Some(4), None).iter().map(|e| EpisodeRecord::unstarted(e, api::TaskKind::On, "a", 0)).collect();

@@ -22,7 +22,7 @@ spec:
           image: registry.example.org/mcnav:latest
           command: ["mcnav"]
           # The JSON-style list keeps the arguments on one line (tests/cluster.rs parses them with mcnav itself).
-          args: ["eval", "--profile", "mcnav-on", "--episodes", "/data/episodes/on/val", "--scenes", "/data/scenes", "--agent", "mcnav", "-j", "2", "--shard", "auto/4", "--quiet", "--out", "/results/nightly-on/shards/$(JOB_COMPLETION_INDEX)"]
+          args: ["eval", "--profile", "mcnav-on", "--episodes", "/data/episodes/on/val_mini", "--scenes", "/data/scenes", "--agent", "mcnav", "-j", "2", "--shard", "auto/4", "--quiet", "--out", "/results/nightly-on/shards/$(JOB_COMPLETION_INDEX)"]
           env:
             - name: MCNAV_CACHE
               value: /results/cache

@@ -557,17 +557,17 @@ impl Target for EpisodesText {
     }
     fn setup(&mut self, env: &Env, dir: &Path) -> Result<Vec<(String, Vec<u8>)>, String> {
         // The bundled TN split cut to its first content file's first 3 episodes (and their text goals).
-        let src = env.repo.join("episodes/tn/val");
+        let src = env.repo.join("episodes/tn/val_mini");
         let to = dir.join("val");
         std::fs::create_dir_all(to.join("content")).map_err(|e| e.to_string())?;
-        std::fs::copy(src.join("val.json.gz"), to.join("val.json.gz")).map_err(|e| e.to_string())?;
-        let content = files(&src.join("content"), &[".json.gz"], 1 << 30)?.into_iter().next().ok_or("episodes/tn/val/content is empty")?;
+        std::fs::copy(src.join("val_mini.json.gz"), to.join("val.json.gz")).map_err(|e| e.to_string())?;
+        let content = files(&src.join("content"), &[".json.gz"], 1 << 30)?.into_iter().next().ok_or("episodes/tn/val_mini/content is empty")?;
         let v: serde_json::Value = serde_json::from_slice(&gunzip(&content)?).map_err(|e| format!("{}: {e}", content.display()))?;
         bench::task::dataset::write_json_gz(&to.join("content").join(content.file_name().unwrap_or_default()), &first_episodes(&v, 3))
             .map_err(|e| e.to_string())?;
         let keys: Vec<String> =
             bench::task::Dataset::load(&to.join("val.json.gz")).map_err(|e| e.to_string())?.episodes.iter().filter_map(|e| e.goal_key()).collect();
-        let p = src.join("val_text.json.gz");
+        let p = src.join("val_mini_text.json.gz");
         let mut v: serde_json::Value = serde_json::from_slice(&gunzip(&p)?).map_err(|e| format!("{}: {e}", p.display()))?;
         if let Some(m) = v.get_mut("attribute_data").and_then(|a| a.as_object_mut()) {
             m.retain(|k, _| keys.contains(k));

@@ -886,7 +886,7 @@ fn vlm_errors_serialize_for_episode_records() {
 #[test]
 fn oracle_double_check_accepts_the_described_instance_and_rejects_look_alikes() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let ds = bench::task::Dataset::load(&root.join("episodes/tn/val")).unwrap();
+    let ds = bench::task::Dataset::load(&root.join("episodes/tn/val_mini")).unwrap();
     // The bundled priors, as runs use them (they know the homes' room types).
     let perfect = OracleVlm::new(OracleConfig {
         score_noise: 0.0,
