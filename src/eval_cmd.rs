@@ -5,7 +5,7 @@ use anyhow::{anyhow, bail, Result};
 use api::TaskKind;
 use bench::agents::EvalAgent;
 use bench::eval::{evaluate, merge, EvalOptions, Progress, RunConfig};
-use bench::task::generate::{find_scenes, generate, GenerateOptions};
+use bench::task::generate::{find_scenes, generate, DistanceTarget, EasyKeep, GenerateOptions};
 use bench::task::{profile, Profile};
 use sim::render::Backend;
 use std::path::PathBuf;
@@ -231,6 +231,36 @@ pub struct GenerateArgs {
     pub out: PathBuf,
     #[arg(long, default_value = "auto")]
     pub backend: Backend,
+    /// How often near-straight-line episodes (geodesic/euclidean ratio ≤ 1.1) are kept: `habitat` (habitat-lab's
+    /// `20 (r − 0.98)²`) or a fixed probability.
+    #[arg(long, default_value = "habitat", value_parser = parse_easy_keep)]
+    pub easy_keep: EasyKeep,
+    /// A Habitat split whose start distances (`info.geodesic_distance`) the new split follows, e.g.
+    /// `../shared/data/habitat-episodes/objectnav_hm3d_v1/val_mini` (see `bench/src/task/sampling.rs`).
+    #[arg(long)]
+    pub target_distances: Option<PathBuf>,
+    /// Shortest and longest geodesic start distance (habitat's generator: 1 and 30 m).
+    #[arg(long, default_value_t = 1.0)]
+    pub min_geodesic_m: f32,
+    #[arg(long, default_value_t = 30.0)]
+    pub max_geodesic_m: f32,
+}
+
+fn parse_easy_keep(s: &str) -> Result<EasyKeep, String> {
+    EasyKeep::parse(s)
+}
+
+/// What `episodes generate` writes beside a split as `generation.json`: the options (target included) and the
+/// start distances it reached, so a split says how it was made.
+#[derive(serde::Serialize)]
+struct GenerationRecord<'a> {
+    command: String,
+    options: &'a GenerateOptions,
+    scenes: Vec<String>,
+    episodes: usize,
+    /// Per target bin: its lower edge (m), the share of the split's episodes in it, the target's weight.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reached: Option<Vec<(f32, f64, f64)>>,
 }
 
 pub fn generate_cmd(a: GenerateArgs) -> Result<()> {
@@ -238,9 +268,44 @@ pub fn generate_cmd(a: GenerateArgs) -> Result<()> {
     if scenes.is_empty() {
         bail!("{}: no scenes (expected NAME/NAME.glb or NAME/NAME.obj folders)", a.scenes.display());
     }
-    let opts = GenerateOptions { task: a.task, per_scene: a.per_scene, seed: a.seed, ..Default::default() };
+    if !(a.min_geodesic_m > 0.0 && a.max_geodesic_m > a.min_geodesic_m) {
+        bail!("--min-geodesic-m {} and --max-geodesic-m {}: expected 0 < min < max", a.min_geodesic_m, a.max_geodesic_m);
+    }
+    let target = match &a.target_distances {
+        Some(p) => Some(DistanceTarget::from_split(p, a.max_geodesic_m).map_err(|e| anyhow!("--target-distances: {e}"))?),
+        None => None,
+    };
+    let opts = GenerateOptions {
+        task: a.task,
+        per_scene: a.per_scene,
+        seed: a.seed,
+        easy_keep: a.easy_keep.clone(),
+        target,
+        min_geodesic_m: a.min_geodesic_m,
+        max_geodesic_m: a.max_geodesic_m,
+        ..Default::default()
+    };
     let ds = generate(&scenes, &opts, a.backend, crate::cli_util::navmesh_cache_dir().as_deref(), &|m| eprintln!("{m}")).map_err(|e| anyhow!(e))?;
     ds.save(&a.out).map_err(|e| anyhow!(e.to_string()))?;
+    let reached = opts.target.as_ref().map(|t| {
+        let n = ds.episodes.len().max(1) as f64;
+        (0..t.weights.len())
+            .map(|i| {
+                let (lo, hi) = t.bin_range(i);
+                let k = ds.episodes.iter().filter(|e| e.info.geodesic_distance.is_some_and(|d| d as f32 >= lo && (d as f32) < hi)).count();
+                (lo, k as f64 / n, t.weights[i])
+            })
+            .collect()
+    });
+    let rec = GenerationRecord {
+        command: std::iter::once("mcnav".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" "),
+        options: &opts,
+        scenes: scenes.iter().map(|s| s.scene_id.clone()).collect(),
+        episodes: ds.episodes.len(),
+        reached,
+    };
+    let path = a.out.join("generation.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&rec)?).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     println!("wrote {} {} episodes to {}", ds.episodes.len(), a.task.as_str(), a.out.display());
     Ok(())
 }

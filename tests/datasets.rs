@@ -249,3 +249,95 @@ fn episode_stats_put_the_bundled_split_beside_hm3d() {
     let o = common::mcnav(&["episodes", "stats", "episodes/on/nope"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("episodes/on/nope"));
 }
+
+/// `episodes generate --target-distances`: the split's start distances follow a target split's (issue 15), and
+/// `generation.json` says how the split was made and what it reached. The target here is the bundled ON split with
+/// every start distance set to 2 m, so the effect is plain in one home.
+#[test]
+fn generated_start_distances_follow_a_target_split() {
+    use std::io::{Read, Write};
+    let tmp = tempfile::tempdir().unwrap();
+    let scenes = tmp.path().join("scenes");
+    let home = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/3BedroomApartment");
+    std::fs::create_dir_all(scenes.join("3BedroomApartment")).unwrap();
+    for f in std::fs::read_dir(&home).unwrap().flatten() {
+        std::fs::copy(f.path(), scenes.join("3BedroomApartment").join(f.file_name())).unwrap();
+    }
+    // The target: episodes/on/val_mini with every info.geodesic_distance = 2 m.
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val_mini");
+    let target = tmp.path().join("target/val_mini");
+    std::fs::create_dir_all(target.join("content")).unwrap();
+    std::fs::copy(src.join("val_mini.json.gz"), target.join("val_mini.json.gz")).unwrap();
+    for f in std::fs::read_dir(src.join("content")).unwrap().flatten() {
+        let mut text = String::new();
+        flate2::read::GzDecoder::new(std::fs::File::open(f.path()).unwrap()).read_to_string(&mut text).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for e in v["episodes"].as_array_mut().unwrap() {
+            e["info"]["geodesic_distance"] = serde_json::json!(2.0);
+        }
+        let mut gz = flate2::write::GzEncoder::new(std::fs::File::create(target.join("content").join(f.file_name())).unwrap(), flate2::Compression::fast());
+        gz.write_all(v.to_string().as_bytes()).unwrap();
+        gz.finish().unwrap();
+    }
+    let distances = |split: &Path| {
+        let ds = Dataset::load(split).unwrap();
+        let mut d: Vec<f64> = ds.episodes.iter().map(|e| e.info.geodesic_distance.unwrap()).collect();
+        d.sort_by(f64::total_cmp);
+        d
+    };
+    let mut runs = Vec::new();
+    for (name, extra) in [("plain", vec![]), ("target", vec!["--target-distances", target.to_str().unwrap()])] {
+        let out = tmp.path().join(name).join("val");
+        let mut args = vec![
+            "episodes",
+            "generate",
+            "--task",
+            "on",
+            "--scenes",
+            scenes.to_str().unwrap(),
+            "--per-scene",
+            "16",
+            "--seed",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let o = common::mcnav(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("generation.json")).unwrap()).unwrap();
+        assert_eq!(rec["episodes"], 16, "{rec}");
+        assert_eq!(rec["options"]["easy_keep"], "habitat", "{rec}");
+        if name == "target" {
+            assert_eq!(rec["options"]["target"]["episodes"], 20, "{rec}");
+            let reached = rec["reached"].as_array().unwrap();
+            let share: f64 = reached.iter().map(|b| b[1].as_f64().unwrap()).sum();
+            assert!((share - 1.0).abs() < 1e-9, "{rec}");
+        } else {
+            assert!(rec.get("reached").is_none(), "{rec}");
+        }
+        runs.push(distances(&out));
+    }
+    let (plain, targeted) = (&runs[0], &runs[1]);
+    let near = targeted.iter().filter(|&&d| (1.0..3.5).contains(&d)).count();
+    assert!(near >= 12, "{near} of 16 targeted episodes within 1–3.5 m: {targeted:?}");
+    assert!(targeted[8] < plain[8], "median start distance without / with the target: {} / {}", plain[8], targeted[8]);
+
+    let bad = common::mcnav(&[
+        "episodes",
+        "generate",
+        "--task",
+        "on",
+        "--scenes",
+        scenes.to_str().unwrap(),
+        "--easy-keep",
+        "2",
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(
+        !bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("expected 'habitat' or a probability"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}

@@ -7,8 +7,10 @@
 //!   habitat's do.
 //! - Starts: navigable points on the main island, clear of obstacles by the body radius, yaw-only rotations.
 //! - Geodesic start → goal distance (Detour, as measured at reset) in `[min_geodesic_m, max_geodesic_m]`; episodes whose geodesic/euclidean
-//!   ratio is ≤ `min_ratio` are kept only with probability `easy_keep_probability` (habitat's pointnav generator
-//!   samples such "straight-line" episodes down the same way).
+//!   ratio is ≤ `min_ratio` are kept only at the rate [`EasyKeep`] gives (by default habitat's pointnav generator's
+//!   `20 (r − 0.98)²`). Starts and goals may be on different floors, as in HM3D's ObjectNav splits.
+//! - With a [`DistanceTarget`] (a reference split's start distances), each episode's start distance is drawn from
+//!   it first (see [`super::sampling`]).
 //! - View points: navmesh points within `view_point_radius_m` of the object's bounding box, on the main island,
 //!   from which the object covers at least `min_view_pixels` of a low-resolution render looking at it.
 //! - IIN image goals: cameras at view points (height 0.8–1.5 m, hfov 60–90°) aimed at the object, kept when the
@@ -18,6 +20,8 @@
 //!   the nearest other objects, in the style of the paper's examples.
 
 use super::episode::{yaw_quat, AgentState, Episode, EpisodeInfo, ImageGoal, ObjectGoal, TextGoal, ViewPoint};
+use super::sampling::TRIES_PER_BIN;
+pub use super::sampling::{DistanceTarget, EasyKeep};
 use super::Dataset;
 use api::TaskKind;
 use glam::Vec3;
@@ -39,7 +43,10 @@ pub struct GenerateOptions {
     pub min_geodesic_m: f32,
     pub max_geodesic_m: f32,
     pub min_ratio: f32,
-    pub easy_keep_probability: f64,
+    /// How often episodes with a ratio ≤ `min_ratio` are kept.
+    pub easy_keep: EasyKeep,
+    /// Start distances to follow (none: whatever the home gives, within the limits).
+    pub target: Option<DistanceTarget>,
     pub view_point_radius_m: f32,
     /// Spacing of candidate view points (metres).
     pub view_point_spacing_m: f32,
@@ -58,7 +65,8 @@ impl Default for GenerateOptions {
             min_geodesic_m: 1.0,
             max_geodesic_m: 30.0,
             min_ratio: 1.1,
-            easy_keep_probability: 0.3,
+            easy_keep: EasyKeep::Habitat,
+            target: None,
             view_point_radius_m: 1.0,
             view_point_spacing_m: 0.1,
             min_view_pixels: 40,
@@ -195,7 +203,8 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
         let renderer = SceneRenderer::new(&ctx, &scene).map_err(|e| e.to_string())?;
         let small = SensorTarget::new(&ctx, &SensorSpec { width: 128, height: 96, hfov_deg: 79.0, ..SensorSpec::default() }).map_err(|e| e.to_string())?;
         let mut c = Ctx { scene: &scene, nav: &nav, pf: &pf, ctx: &ctx, renderer: &renderer, small, island, camera_height: cfg.sensor.position[1] };
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ ((si as u64 + 1) * 0x9E37_79B9_7F4A_7C15));
+        // Wrapping, as release builds always did (a debug build panicked on the overflow from the second scene on).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ (si as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         // Goal objects with view points.
         let mut goals: Vec<(Instance, ObjectGoal)> = Vec::new();
         for inst in &scene.semantics.instances {
@@ -242,21 +251,62 @@ pub fn generate(scenes: &[SceneEntry], opts: &GenerateOptions, backend: Backend,
             e.0.extend(g.view_points.iter().map(|v| super::episode::v3(v.agent_state.position)));
             e.1.push(inst.id);
         }
-        let keys: Vec<String> = fields.keys().cloned().collect();
-        while made < opts.per_scene && tries < opts.per_scene * 200 {
-            tries += 1;
-            let key = &keys[made % keys.len()];
-            let Some(start) = nav.random_point(&mut rng, Some(island)) else { break };
-            let Some(start) = on_detour(&pf, start) else { continue };
-            let d = pf.geodesic_distance(start, &fields[key].0);
-            if !(d >= opts.min_geodesic_m && d <= opts.max_geodesic_m) {
-                continue;
+        let mut keys: Vec<String> = fields.keys().cloned().collect();
+        // With a target: the distance bins each goal turned out not to have.
+        let mut missing: BTreeMap<String, std::collections::BTreeSet<usize>> = BTreeMap::new();
+        let budget = if opts.target.is_some() { opts.per_scene * 4000 } else { opts.per_scene * 200 };
+        while made < opts.per_scene && tries < budget && !keys.is_empty() {
+            let key = keys[made % keys.len()].clone();
+            let bin = match &opts.target {
+                None => None,
+                Some(t) => match t.draw(&mut rng, missing.entry(key.clone()).or_default()) {
+                    Some(b) => Some(b),
+                    None => {
+                        // No distance of the target is left for this goal: the others go on.
+                        keys.retain(|k| *k != key);
+                        continue;
+                    }
+                },
+            };
+            let attempts = if bin.is_some() { TRIES_PER_BIN } else { 1 };
+            let mut found = None;
+            let mut no_points = false;
+            for _ in 0..attempts {
+                tries += 1;
+                let Some(start) = nav.random_point(&mut rng, Some(island)) else {
+                    no_points = true;
+                    break;
+                };
+                let Some(start) = on_detour(&pf, start) else { continue };
+                let d = pf.geodesic_distance(start, &fields[&key].0);
+                if !(d >= opts.min_geodesic_m && d <= opts.max_geodesic_m) {
+                    continue;
+                }
+                if let (Some(b), Some(t)) = (bin, &opts.target) {
+                    let (lo, hi) = t.bin_range(b);
+                    if !(d >= lo && d < hi) {
+                        continue;
+                    }
+                }
+                let targets = &fields[&key].0;
+                let euclid = targets.iter().map(|t| t.distance(start)).fold(f32::INFINITY, f32::min);
+                let ratio = d / euclid.max(1e-3);
+                if ratio <= opts.min_ratio && !rng.random_bool(opts.easy_keep.rate(ratio)) {
+                    continue;
+                }
+                found = Some((start, d, euclid));
+                break;
             }
-            let targets = &fields[key].0;
-            let euclid = targets.iter().map(|t| t.distance(start)).fold(f32::INFINITY, f32::min);
-            if d / euclid.max(1e-3) <= opts.min_ratio && !rng.random_bool(opts.easy_keep_probability) {
-                continue;
+            if no_points {
+                break;
             }
+            let Some((start, d, euclid)) = found else {
+                if let Some(b) = bin {
+                    missing.entry(key.clone()).or_default().insert(b);
+                }
+                continue;
+            };
+            let key = &key;
             let yaw = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
             let scene_id = entry.scene_id.clone();
             let mut ep = Episode {

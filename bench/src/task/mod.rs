@@ -6,6 +6,7 @@ pub mod generate;
 mod json_stream;
 pub mod measures;
 pub mod profile;
+pub mod sampling;
 pub mod stats;
 
 pub use dataset::{resolve_scene, Dataset, DatasetError};
