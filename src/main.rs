@@ -228,6 +228,31 @@ enum ScenesCmd {
         #[arg(long)]
         force: bool,
     },
+    /// Furnished variants of an example home: its goal furniture (chair, sofa, bed, toilet, tv_monitor, plant)
+    /// replaced by seeded picks from Debian's sweethome3d-furniture catalogs, written to OUT/HOME_vK/ with
+    /// HOME_vK.variant.json (every model's catalog, creator and licence).
+    Variants {
+        /// An example home of the Sweet Home 3D jar (e.g. Studio).
+        home: String,
+        /// Variants K = FIRST … FIRST + COUNT − 1.
+        #[arg(long, default_value_t = 1)]
+        count: u32,
+        #[arg(long, default_value_t = 1)]
+        first: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Folder the variants go in (`scenes`).
+        #[arg(long)]
+        out: PathBuf,
+        /// Catalogs to draw from (default: Debian's five).
+        #[arg(long)]
+        catalog: Vec<PathBuf>,
+        #[arg(long, default_value = sim::authoring::sh3d::DEFAULT_SH3D_JAR)]
+        sh3d_jar: PathBuf,
+        /// Replace variants already in OUT.
+        #[arg(long)]
+        force: bool,
+    },
     /// Check every scene under DIR: loads, renders, has a navmesh with one main island, lists ObjectNav instances.
     Validate {
         dir: PathBuf,
@@ -491,6 +516,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Scenes { cmd: ScenesCmd::ImportSh3d { input, out, name, sh3d_jar, closed_doors, level, force } } => {
             scenes_cmd::import_sh3d(&input, &out, name.as_deref(), &sh3d_jar, closed_doors, level, force)?
+        }
+        Cmd::Scenes { cmd: ScenesCmd::Variants { home, count, first, seed, out, catalog, sh3d_jar, force } } => {
+            scenes_cmd::variants(&home, first, count, seed, &out, &catalog, &sh3d_jar, force)?
         }
         Cmd::Scenes { cmd: ScenesCmd::Validate { dir, backend } } => scenes_cmd::validate_dir(&dir, backend, cli_util::navmesh_cache_dir())?,
         Cmd::Geodesic { scene, from, to, radius_m, height_m, path, navmesh, save_navmesh } => {

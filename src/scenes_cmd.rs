@@ -43,6 +43,51 @@ pub fn import_sh3d(input: &str, out: &Path, name: Option<&str>, sh3d_jar: &Path,
     Ok(())
 }
 
+/// Longest side of a variant's textures (pixels).
+pub const VARIANT_TEXTURE_PX: u32 = 256;
+
+/// Variants FIRST … FIRST + COUNT − 1 of an example home into `out/HOME_vK/` (see `sh3d::variants`).
+#[allow(clippy::too_many_arguments)]
+pub fn variants(home: &str, first: u32, count: u32, seed: u64, out: &Path, catalogs: &[PathBuf], sh3d_jar: &Path, force: bool) -> Result<()> {
+    let catalogs: Vec<PathBuf> = if catalogs.is_empty() { sh3d::variants::DEBIAN_CATALOGS.iter().map(PathBuf::from).collect() } else { catalogs.to_vec() };
+    for c in &catalogs {
+        if !c.is_file() {
+            bail!("catalog {} not found (install Debian's sweethome3d-furniture, or name catalogs with --catalog)", c.display());
+        }
+    }
+    let src = sh3d::HomeSource::parse(&format!("example:{home}"), sh3d_jar).map_err(|e| anyhow::anyhow!(e))?;
+    let xml = sh3d::archive::Archive::open(&src, sh3d_jar).map_err(|e| anyhow::anyhow!("example:{home}: {e}"))?.home_xml;
+    for k in first..first + count {
+        let name = format!("{home}_v{k}");
+        let dir = out.join(&name);
+        if dir.join(format!("{name}.glb")).exists() && !force {
+            bail!("{} already exists: pass --force to replace it", dir.join(format!("{name}.glb")).display());
+        }
+        let work = tempfile::tempdir().context("a temporary folder for the variant's Home.xml and models")?;
+        let rec = sh3d::variants::make_variant(home, &xml, &catalogs, k, seed, work.path()).map_err(|e| anyhow::anyhow!(e))?;
+        // Catalog textures are photos up to 2048 px; 256 px keeps a variant small and looks the same at 640×480.
+        let opts = sh3d::ImportOptions { sh3d_jar: sh3d_jar.to_path_buf(), max_texture_px: Some(VARIANT_TEXTURE_PX), ..Default::default() };
+        let mut imported = sh3d::import(work.path().join("Home.xml").to_str().unwrap_or_default(), &opts)?;
+        // The record names the recipe, not the temporary folder.
+        imported.record.source = format!("variant {k} of example:{home}, seed {seed} (mcnav scenes variants {home} --first {k} --seed {seed})");
+        for w in &imported.record.warnings {
+            eprintln!("warning: {name}: {w}");
+        }
+        let glb = sh3d::write(&imported, &dir, &name)?;
+        let path = dir.join(format!("{name}.variant.json"));
+        std::fs::write(&path, serde_json::to_string_pretty(&rec)?).with_context(|| path.display().to_string())?;
+        println!(
+            "wrote {} ({} triangles, {} instances; {} pieces refurnished: {})",
+            glb.display(),
+            imported.scene.triangle_count(),
+            imported.scene.semantics.instances.len(),
+            rec.replaced.len(),
+            rec.models.iter().map(|(c, m)| format!("{c} = {m}")).collect::<Vec<_>>().join(", ")
+        );
+    }
+    Ok(())
+}
+
 /// Validate every scene under `dir`; errors (non-zero exit) when any fails, after reporting each.
 pub fn validate_dir(dir: &Path, backend: Backend, cache: Option<PathBuf>) -> Result<()> {
     let scenes = validate::find_scenes(dir);

@@ -29,6 +29,7 @@ pub mod geometry;
 pub mod levels;
 pub mod materials;
 pub mod reach;
+pub mod variants;
 pub mod xml;
 
 pub use archive::{HomeSource, DEFAULT_SH3D_JAR, EXAMPLES_DIR};
@@ -75,11 +76,13 @@ pub struct ImportOptions {
     /// Pieces (by index in document order) whose door leaves are left out. Filled by [`import_source`] for doors
     /// whose open leaf cuts rooms off the main navigable island; give it to force the same.
     pub leafless_doors: Vec<usize>,
+    /// Textures larger than this (pixels, longer side) are scaled down on import (`None`: kept as they are).
+    pub max_texture_px: Option<u32>,
 }
 
 impl Default for ImportOptions {
     fn default() -> Self {
-        ImportOptions { sh3d_jar: PathBuf::from(DEFAULT_SH3D_JAR), open_doors: true, level: None, leafless_doors: Vec::new() }
+        ImportOptions { sh3d_jar: PathBuf::from(DEFAULT_SH3D_JAR), open_doors: true, level: None, leafless_doors: Vec::new(), max_texture_px: None }
     }
 }
 
@@ -241,6 +244,7 @@ struct Ctx<'a> {
     missing_textures: std::collections::BTreeSet<String>,
     default_mtl: String,
     warnings: Vec<String>,
+    max_texture_px: Option<u32>,
 }
 
 impl Ctx<'_> {
@@ -290,7 +294,12 @@ impl Ctx<'_> {
             return Ok(i);
         }
         let (bytes, from) = self.archive.read(image).map_err(|e| self.err(el, format!("texture image {e}")))?;
-        let img = image::load_from_memory(&bytes).map_err(|e| self.err(el, format!("texture image {from}: cannot decode: {e}")))?.to_rgba8();
+        let mut img = image::load_from_memory(&bytes).map_err(|e| self.err(el, format!("texture image {from}: cannot decode: {e}")))?.to_rgba8();
+        if let Some(max) = self.max_texture_px.filter(|&m| m > 0 && img.width().max(img.height()) > m) {
+            let s = max as f32 / img.width().max(img.height()) as f32;
+            let (w, h) = (((img.width() as f32 * s).round() as u32).max(1), ((img.height() as f32 * s).round() as u32).max(1));
+            img = image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle);
+        }
         self.textures.push(Texture { width: img.width(), height: img.height(), rgba: img.into_raw() });
         self.texture_index.insert(image.to_string(), self.textures.len() - 1);
         Ok(self.textures.len() - 1)
@@ -451,6 +460,7 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
         missing_textures: Default::default(),
         default_mtl,
         warnings: Vec::new(),
+        max_texture_px: opts.max_texture_px,
     };
     if cx.default_mtl.is_empty() {
         cx.warnings.push(format!(
