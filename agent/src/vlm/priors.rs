@@ -44,7 +44,7 @@ impl Priors {
         let mut p = Priors::default();
         let mut scenes = BTreeSet::new();
         for r in rooms {
-            if Some(r.scene.as_str()) == exclude {
+            if exclude.is_some_and(|x| family(&r.scene) == family(x)) {
                 continue;
             }
             scenes.insert(r.scene.clone());
@@ -109,6 +109,15 @@ impl Priors {
     }
 }
 
+/// The home a scene is a furnished variant of (`Studio_v3` → `Studio`; `mcnav scenes variants`), else the scene:
+/// variants share their home's walls, rooms and furniture places, so leaving one scene out leaves its family out.
+pub fn family(scene: &str) -> &str {
+    match scene.rsplit_once("_v") {
+        Some((home, k)) if !home.is_empty() && !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()) => home,
+        _ => scene,
+    }
+}
+
 /// A priors file: the statistics of all scenes, and of all scenes but one for each scene.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PriorSet {
@@ -124,10 +133,11 @@ impl PriorSet {
         PriorSet { all: Priors::count(rooms, None), leave_one_out: scenes.into_iter().map(|s| (s.to_string(), Priors::count(rooms, Some(s)))).collect() }
     }
 
-    /// The priors to use in `scene`: those counted without it when the file has them, else all (a scene the
-    /// file never counted learns nothing about itself from them).
+    /// The priors to use in `scene`: those counted without it (and its family, see [`family`]) when the file has
+    /// them; for a furnished variant the file never counted, those counted without the home it varies (its
+    /// siblings share its layout); else all (a scene the file never counted learns nothing about itself).
     pub fn for_scene(&self, scene: &str) -> &Priors {
-        self.leave_one_out.get(scene).unwrap_or(&self.all)
+        self.leave_one_out.get(scene).or_else(|| self.leave_one_out.get(family(scene))).unwrap_or(&self.all)
     }
 
     pub fn load(path: &Path) -> Result<PriorSet, String> {
@@ -139,6 +149,22 @@ impl PriorSet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_variant_is_left_out_with_its_family() {
+        assert_eq!(family("Studio_v3"), "Studio");
+        assert_eq!(family("Studio"), "Studio");
+        assert_eq!(family("a_vb"), "a_vb");
+        let rooms = vec![room("Studio", "Kitchen", &["stove"]), room("Studio_v1", "Kitchen", &["stove"]), room("Flat", "Bedroom", &["bed"])];
+        let set = PriorSet::from_rooms(&rooms);
+        // Without Studio, its variant (same layout) is left out too, and the other way round.
+        assert_eq!(set.for_scene("Studio").scenes, vec!["Flat".to_string()]);
+        assert_eq!(set.for_scene("Studio_v1").scenes, vec!["Flat".to_string()]);
+        // A variant the file never counted gets the priors without its home.
+        let bundled = PriorSet::from_rooms(&[room("Studio", "Kitchen", &["stove"]), room("Flat", "Bedroom", &["bed"])]);
+        assert_eq!(bundled.for_scene("Studio_v9").scenes, vec!["Flat".to_string()]);
+        assert_eq!(bundled.for_scene("Elsewhere").scenes, vec!["Flat".to_string(), "Studio".to_string()]);
+    }
 
     fn room(scene: &str, room: &str, cats: &[&str]) -> RoomContents {
         RoomContents { scene: scene.into(), room: room.into(), categories: cats.iter().map(|c| c.to_string()).collect() }
