@@ -223,25 +223,38 @@ fn streamed_files_report_bad_episodes_and_bad_json_with_the_file() {
     assert!(e.contains("cut.json.gz") && e.contains("not a valid gzip'd JSON file"), "{e}");
 }
 
-/// `mcnav episodes stats` on the bundled ObjectNav split and HM3D's ObjectNav v1 / v2 val_mini: the medians the
-/// issue quotes (3.0 m here against 6.5 and 4.2 m), and the cross-floor episodes of v1, which v2 dropped.
+/// `mcnav episodes stats` on the bundled ObjectNav splits and HM3D's ObjectNav v1 / v2 val_mini: the medians the
+/// issue quotes (3.0 m on val_mini against 6.5 and 4.2 m), the cross-floor episodes of v1, which v2 dropped, and
+/// those of the 300-episode val (its two houses have two floors).
 #[test]
 fn episode_stats_put_the_bundled_split_beside_hm3d() {
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("stats.json");
     let (v1, v2) = (shared("objectnav_hm3d_v1/val_mini"), shared("objectnav_hm3d_v2/val_mini/val_mini.json.gz"));
-    let o = common::mcnav(&["episodes", "stats", "episodes/on/val_mini", v1.to_str().unwrap(), v2.to_str().unwrap(), "--json", json.to_str().unwrap()]);
+    let o = common::mcnav(&[
+        "episodes",
+        "stats",
+        "episodes/on/val_mini",
+        v1.to_str().unwrap(),
+        v2.to_str().unwrap(),
+        "episodes/on/val",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = String::from_utf8_lossy(&o.stdout);
-    for needle in ["| on/val | objectnav_hm3d_v1/val_mini | objectnav_hm3d_v2/val_mini |", "| geodesic m: median | 3.04 | 6.53 | 4.15 |", "| ≥ 15 |"] {
+    for needle in
+        ["| on/val_mini | objectnav_hm3d_v1/val_mini | objectnav_hm3d_v2/val_mini | on/val |", "| geodesic m: median | 3.04 | 6.53 | 4.15 | 3.78 |", "| ≥ 15 |"]
+    {
         assert!(md.contains(needle), "{needle} missing:\n{md}");
     }
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let n = |i: usize, k: &str| s[i][k].as_u64().unwrap();
-    assert_eq!((n(0, "episodes"), n(1, "episodes"), n(2, "episodes")), (20, 30, 30));
+    assert_eq!((n(0, "episodes"), n(1, "episodes"), n(2, "episodes"), n(3, "episodes")), (20, 30, 30, 300));
+    assert!(n(3, "cross_floor") > 0, "val has episodes across the houses' floors");
     assert_eq!((n(0, "cross_floor"), n(2, "cross_floor")), (0, 0), "single-level homes; v2 has no multi-floor episodes");
     assert!(n(1, "cross_floor") > 0, "v1 val_mini has episodes whose goals are all on another floor");
-    for i in 0..3 {
+    for i in 0..4 {
         let h: u64 = s[i]["histogram"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).sum();
         assert_eq!(h, n(i, "episodes"), "every episode records its geodesic distance");
     }

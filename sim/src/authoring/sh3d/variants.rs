@@ -276,7 +276,7 @@ pub fn make_variant(home: &str, home_xml: &str, catalogs: &[PathBuf], variant: u
         return Err(format!("{home}: {} <pieceOfFurniture> tags in the text but {} elements parsed", spans.len(), elements.len()));
     }
     // One model per category, seeded by the seed, the home and the variant.
-    let mut h: u64 = seed ^ 0x5EED_0F_C0FFEE;
+    let mut h: u64 = seed ^ 0x5EED_0FC0_FFEE;
     for b in home.bytes() {
         h = h.wrapping_mul(0x100_0000_01B3).wrapping_add(b as u64);
     }
