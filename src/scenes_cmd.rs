@@ -57,6 +57,7 @@ pub fn variants(home: &str, first: u32, count: u32, seed: u64, out: &Path, catal
     }
     let src = sh3d::HomeSource::parse(&format!("example:{home}"), sh3d_jar).map_err(|e| anyhow::anyhow!(e))?;
     let xml = sh3d::archive::Archive::open(&src, sh3d_jar).map_err(|e| anyhow::anyhow!("example:{home}: {e}"))?.home_xml;
+    let models = sh3d::variants::read_catalogs(&catalogs).map_err(|e| anyhow::anyhow!(e))?;
     for k in first..first + count {
         let name = format!("{home}_v{k}");
         let dir = out.join(&name);
@@ -64,7 +65,7 @@ pub fn variants(home: &str, first: u32, count: u32, seed: u64, out: &Path, catal
             bail!("{} already exists: pass --force to replace it", dir.join(format!("{name}.glb")).display());
         }
         let work = tempfile::tempdir().context("a temporary folder for the variant's Home.xml and models")?;
-        let rec = sh3d::variants::make_variant(home, &xml, &catalogs, k, seed, work.path()).map_err(|e| anyhow::anyhow!(e))?;
+        let rec = sh3d::variants::make_variant(home, &xml, &catalogs, &models, k, seed, work.path()).map_err(|e| anyhow::anyhow!(e))?;
         // Catalog textures are photos up to 2048 px; 256 px keeps a variant small and looks the same at 640×480.
         let opts = sh3d::ImportOptions { sh3d_jar: sh3d_jar.to_path_buf(), max_texture_px: Some(VARIANT_TEXTURE_PX), ..Default::default() };
         let mut imported = sh3d::import(work.path().join("Home.xml").to_str().unwrap_or_default(), &opts)?;

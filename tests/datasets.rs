@@ -271,11 +271,7 @@ fn generated_start_distances_follow_a_target_split() {
     use std::io::{Read, Write};
     let tmp = tempfile::tempdir().unwrap();
     let scenes = tmp.path().join("scenes");
-    let home = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/3BedroomApartment");
-    std::fs::create_dir_all(scenes.join("3BedroomApartment")).unwrap();
-    for f in std::fs::read_dir(&home).unwrap().flatten() {
-        std::fs::copy(f.path(), scenes.join("3BedroomApartment").join(f.file_name())).unwrap();
-    }
+    common::copy_bundled_home("3BedroomApartment", &scenes);
     // The target: episodes/on/val_mini with every info.geodesic_distance = 2 m.
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("episodes/on/val_mini");
     let target = tmp.path().join("target/val_mini");

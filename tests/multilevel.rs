@@ -80,11 +80,7 @@ fn both_floors_of_each_house_are_one_island_joined_by_its_stairs() {
     // `scenes validate` gives reachability per level.
     let tmp = tempfile::tempdir().unwrap();
     for (name, _, _) in HOUSES {
-        let dir = tmp.path().join(name);
-        std::fs::create_dir_all(&dir).unwrap();
-        for ext in ["glb", "semantic.json", "sh3d.json"] {
-            std::fs::copy(bundled(name).with_extension("").with_extension(ext), dir.join(format!("{name}.{ext}"))).unwrap();
-        }
+        common::copy_bundled_home(name, tmp.path());
     }
     let v = mcnav(&["scenes", "validate", tmp.path().to_str().unwrap()]);
     let out = String::from_utf8_lossy(&v.stdout);
@@ -129,11 +125,7 @@ fn the_follower_climbs_the_stairs_in_cross_floor_episodes() {
     let tmp = tempfile::tempdir().unwrap();
     let scenes = tmp.path().join("scenes");
     for (name, _, _) in HOUSES {
-        let dir = scenes.join(name);
-        std::fs::create_dir_all(&dir).unwrap();
-        for ext in ["glb", "semantic.json", "sh3d.json"] {
-            std::fs::copy(bundled(name).with_extension("").with_extension(ext), dir.join(format!("{name}.{ext}"))).unwrap();
-        }
+        common::copy_bundled_home(name, &scenes);
     }
     let eps = tmp.path().join("on");
     let g = mcnav(&[

@@ -251,13 +251,27 @@ fn piece_spans(xml: &str) -> Vec<(usize, usize)> {
     out
 }
 
-/// Write variant `variant` of the home `home_xml` (its text, named `home` for the seed) into `dir`: the new
-/// `Home.xml` and the chosen catalog models, unpacked. Pieces of a goal category with no catalog model left are kept.
-pub fn make_variant(home: &str, home_xml: &str, catalogs: &[PathBuf], variant: u32, seed: u64, dir: &Path) -> Result<VariantRecord, String> {
+/// The models of every catalog, in order (read once for any number of variants).
+pub fn read_catalogs(catalogs: &[PathBuf]) -> Result<Vec<CatalogModel>, String> {
     let mut models = Vec::new();
     for c in catalogs {
         models.extend(read_catalog(c)?);
     }
+    Ok(models)
+}
+
+/// Write variant `variant` of the home `home_xml` (its text, named `home` for the seed) into `dir`: the new
+/// `Home.xml` and the chosen catalog models (from `models`, [`read_catalogs`] of `catalogs`), unpacked. Pieces of a
+/// goal category with no catalog model left are kept.
+pub fn make_variant(
+    home: &str,
+    home_xml: &str,
+    catalogs: &[PathBuf],
+    models: &[CatalogModel],
+    variant: u32,
+    seed: u64,
+    dir: &Path,
+) -> Result<VariantRecord, String> {
     let root = super::xml::parse(home_xml)?;
     // Pieces in document order, as the importer numbers them; only plain furniture (not doors, windows, lights).
     let mut elements: Vec<&Element> = Vec::new();
