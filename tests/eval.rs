@@ -106,6 +106,33 @@ fn shortest_path_is_near_perfect_and_threads_do_not_change_results() {
     assert!(s.get("throughput").is_none(), "{s}");
 }
 
+/// Bundled `val` episodes whose path turns through a door too tight for a straight 0.25 m step at the headings
+/// the start yaw allows (no sliding): the lookahead's best gain there is a few millimetres over several turns, and the
+/// follower used to ignore it and turn left and right until the step limit. It must finish them.
+#[test]
+fn the_follower_works_around_a_tight_door_corner() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (task, scene, id) in [("on", "2BedroomApartment_v2", "1"), ("iin", "2BedroomApartment_v4", "2")] {
+        let mut ds = bench::task::Dataset::load(&Path::new(ROOT).join(format!("episodes/{task}/val"))).unwrap();
+        ds.episodes.retain(|e| e.scene_id.starts_with(&format!("{scene}/")) && e.episode_id == id);
+        assert_eq!(ds.episodes.len(), 1, "{task} {scene}:{id} is in the bundled val");
+        let split = tmp.path().join(task).join("val");
+        ds.save(&split).unwrap();
+        let out = tmp.path().join(format!("run-{task}"));
+        let (s, o) = (split.to_str().unwrap(), out.to_str().unwrap());
+        let mut args = eval_args(s, o, "shortest-path", &["--set", "oracle.follower=true"]);
+        let profile = format!("mcnav-{task}");
+        args[2] = &profile;
+        let run = mcnav(&args);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let line = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
+        let r: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+        let actions = r["actions"].as_str().unwrap();
+        assert_eq!(r["outcome"], "success", "{task} {scene}:{id}: {actions}");
+        assert!(!actions.contains("23232323"), "no left-right thrashing: {actions}");
+    }
+}
+
 #[test]
 fn shards_merge_to_the_unsharded_run() {
     let ds = dataset().to_str().unwrap().to_string();

@@ -335,7 +335,9 @@ impl Follower<'_> {
 impl Follower<'_> {
     /// Greedy on the geodesic with lookahead, like habitat-sim's `GreedyGeodesicFollower`: simulate every action
     /// sequence of length 4 (forward / left / right, with collisions) and take the first action of the one that
-    /// ends closest to the goal, preferring forward on ties. Stops within the success distance.
+    /// ends closest to the goal, preferring forward on ties. Any progress counts (habitat's follower also takes
+    /// a primitive that gains a few millimetres): near a corner the next waypoint may need a detour of several
+    /// turns whose gain within the lookahead is small. Stops within the success distance.
     pub fn next_action(&self) -> Action {
         if self.distance_to_goal < self.success_distance {
             return Action::Stop;
@@ -349,20 +351,26 @@ impl Follower<'_> {
         let right = self.search(pos, yaw - turn, DEPTH - 1, Some(Action::TurnRight));
         let now = self.dist(pos);
         let best = fwd.min(left).min(right);
-        if best < now - 0.02 {
+        if best < now - 0.001 {
             // Ties (within 1 cm) go to forward, then to the turn toward the path.
             if fwd <= best + 0.01 {
                 return Action::MoveForward;
             }
             return if left <= right { Action::TurnLeft } else { Action::TurnRight };
         }
-        // No progress within the lookahead: turn toward the path's next waypoint.
+        // No progress within the lookahead (the path leaves the margin navmesh, whose distance the lookahead
+        // prefers): follow the path's next waypoint, forward when the heading is within half a turn of it (the
+        // nearest heading the turns can reach; turning toward it from there would flip left and right forever),
+        // otherwise turning toward it.
         let path = self.field.path(pos).or_else(|| self.fallback.path(pos));
         let flat = |a: Vec3, b: Vec3| glam::Vec2::new(b.x - a.x, b.z - a.z);
         match path.as_ref().and_then(|p| p.iter().find(|w| flat(pos, **w).length() > 0.1)) {
             Some(t) => {
                 let d = flat(pos, *t);
-                if api::math::wrap_angle((-d.x).atan2(-d.y) - yaw) >= 0.0 {
+                let off = api::math::wrap_angle((-d.x).atan2(-d.y) - yaw);
+                if off.abs() <= 0.5 * turn + 1e-4 && end.distance(pos) > 0.02 {
+                    Action::MoveForward
+                } else if off >= 0.0 {
                     Action::TurnLeft
                 } else {
                     Action::TurnRight

@@ -304,7 +304,9 @@ impl Target for SemanticTxt {
 }
 
 /// Keep at most `keep` furniture pieces, lights and doors or windows of a Home.xml (each loads a catalog
-/// model, which makes an import slow); walls, rooms, levels and the rest stay as they are.
+/// model, which makes an import slow); walls, rooms, levels, staircases (a piece with a
+/// `staircaseCutOutShape`: the multi-level import cuts floors with it and lays a flight surface over it) and
+/// the rest stay as they are.
 pub fn trim_furniture(xml: &str, keep: usize) -> String {
     let mut out = String::with_capacity(xml.len());
     let mut counts = std::collections::BTreeMap::new();
@@ -317,7 +319,8 @@ pub fn trim_furniture(xml: &str, keep: usize) -> String {
             }
             continue;
         }
-        if let Some(tag) = ["pieceOfFurniture", "light", "doorOrWindow"].into_iter().find(|tag| t.starts_with(&format!("<{tag} "))) {
+        let staircase = t.contains("staircaseCutOutShape=");
+        if let Some(tag) = ["pieceOfFurniture", "light", "doorOrWindow"].into_iter().find(|tag| !staircase && t.starts_with(&format!("<{tag} "))) {
             let n = counts.entry(tag).or_insert(0usize);
             *n += 1;
             if *n > keep {
@@ -331,25 +334,6 @@ pub fn trim_furniture(xml: &str, keep: usize) -> String {
         out.push('\n');
     }
     out
-}
-
-/// The `Home.xml` entry of a (possibly damaged) `.sh3d` archive, at most 64 MiB of it; empty when it does not read.
-fn archived_home_xml(bytes: &[u8]) -> Vec<u8> {
-    let Ok(mut z) = zip::ZipArchive::new(std::io::Cursor::new(bytes)) else { return Vec::new() };
-    let Ok(f) = z.by_name("Home.xml") else { return Vec::new() };
-    let mut v = Vec::new();
-    let _ = f.take(64 << 20).read_to_end(&mut v);
-    v
-}
-
-/// The name of the first of several `<level …>` elements, when there are several.
-fn multi_level_first(xml: &str) -> Option<String> {
-    let mut names = xml.split("<level ").skip(1).filter_map(|s| {
-        let a = s.find("name='").map(|i| (i + 6, '\'')).or_else(|| s.find("name=\"").map(|i| (i + 6, '"')))?;
-        s[a.0..].split(a.1).next().map(str::to_string)
-    });
-    let first = names.next()?;
-    names.next().map(|_| first)
 }
 
 struct HomeXml {
@@ -407,12 +391,9 @@ impl Target for HomeXml {
         out
     }
     fn exec(&mut self, path: &Path) -> Result<(), String> {
-        // A multi-level home is imported at its first level (as `--level` would); one level needs none. An
-        // archive's levels are read from its Home.xml entry (when the archive still reads).
-        let bytes = std::fs::read(path).unwrap_or_default();
-        let text = if self.zipped { archived_home_xml(&bytes) } else { bytes };
-        let level = multi_level_first(&String::from_utf8_lossy(&text));
-        let opts = sim::authoring::sh3d::ImportOptions { open_doors: false, level, ..Default::default() };
+        // Every level at once, as `mcnav scenes import` does: staircase cut-outs, flight surfaces and the
+        // per-level rooms are fuzzed with the rest.
+        let opts = sim::authoring::sh3d::ImportOptions { open_doors: false, ..Default::default() };
         let imported = sim::authoring::sh3d::import(&path.to_string_lossy(), &opts).map_err(|e| e.to_string())?;
         let _ = imported.scene.triangle_count();
         sim::scene::check_finite(&imported.scene)
@@ -716,10 +697,10 @@ mod tests {
     }
 
     #[test]
-    fn the_first_level_is_named_only_for_multi_level_homes() {
-        assert_eq!(multi_level_first("<home><level id='a' name='Ground'/><level name=\"Roof\"/>"), Some("Ground".into()));
-        assert_eq!(multi_level_first("<home><level id='a' name='Only'/>"), None);
-        assert_eq!(multi_level_first("<home><wall/>"), None);
+    fn staircases_survive_the_trim() {
+        let xml = "<home>\n  <pieceOfFurniture name='a'/>\n  <pieceOfFurniture name='b'/>\n  <pieceOfFurniture name='s' staircaseCutOutShape='M0,0 L1,0 L1,1 z'/>\n</home>\n";
+        let t = trim_furniture(xml, 1);
+        assert!(t.contains("name='a'") && !t.contains("name='b'") && t.contains("staircaseCutOutShape"), "{t}");
     }
 
     #[test]
