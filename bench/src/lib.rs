@@ -10,7 +10,8 @@
 //!   complete).
 //! - [`compare`]: two runs on the same episodes, paired (McNemar's exact test, paired bootstrap).
 //! - [`calibration`]: labelled view pairs for calibrating an IIN matcher, rendered from ground truth.
-//! - [`agents`]: the harness's own agents (`shortest-path`, `random`, `forward`).
+//! - [`agents`]: the harness's own agents (`shortest-path`, `random`, `forward`); [`follower`]: the
+//!   shortest-path follower's action choice.
 //! - [`validate`]: scene checks (`mcnav scenes validate`).
 //!
 //! It never names the MCNav agent: agents come in through `api::Agent`, built by a factory the caller passes.
@@ -20,6 +21,7 @@ pub mod calibration;
 pub mod compare;
 pub mod diagnosis;
 pub mod eval;
+pub mod follower;
 pub mod intervals;
 pub mod merge;
 pub mod run_config;
