@@ -107,18 +107,20 @@ fn shortest_path_is_near_perfect_and_threads_do_not_change_results() {
 }
 
 /// Bundled `val` episodes whose path turns through a door too tight for a straight 0.25 m step at the headings
-/// the start yaw allows (no sliding): the lookahead's best gain there is a few millimetres over several turns, and the
-/// follower used to ignore it and turn left and right until the step limit. It must finish them.
+/// the start yaw allows (no sliding). In the first two the lookahead's best gain is a few millimetres over several
+/// turns, and the follower used to ignore it and turn left and right until the step limit; in the third (a bathroom
+/// door) no 4-action sequence gains at all and the body must line up first (the follower's escape search). It must
+/// finish them.
 #[test]
 fn the_follower_works_around_a_tight_door_corner() {
     let tmp = tempfile::tempdir().unwrap();
-    for (task, scene, id) in [("on", "2BedroomApartment_v2", "1"), ("iin", "2BedroomApartment_v4", "2")] {
+    for (task, scene, id) in [("on", "2BedroomApartment_v2", "1"), ("iin", "2BedroomApartment_v4", "2"), ("on", "2BedroomApartment_v2", "3")] {
         let mut ds = bench::task::Dataset::load(&Path::new(ROOT).join(format!("episodes/{task}/val"))).unwrap();
         ds.episodes.retain(|e| e.scene_id.starts_with(&format!("{scene}/")) && e.episode_id == id);
         assert_eq!(ds.episodes.len(), 1, "{task} {scene}:{id} is in the bundled val");
-        let split = tmp.path().join(task).join("val");
+        let split = tmp.path().join(format!("{task}-{scene}-{id}")).join("val");
         ds.save(&split).unwrap();
-        let out = tmp.path().join(format!("run-{task}"));
+        let out = tmp.path().join(format!("run-{task}-{scene}-{id}"));
         let (s, o) = (split.to_str().unwrap(), out.to_str().unwrap());
         let mut args = eval_args(s, o, "shortest-path", &["--set", "oracle.follower=true"]);
         let profile = format!("mcnav-{task}");

@@ -10,6 +10,11 @@ use sim::nav::DistanceField;
 /// the collision cylinder off walls at corners.
 pub const FOLLOWER_MARGIN_M: f32 = 0.05;
 
+/// States the follower's escape search visits at most ([`Follower::escape`]).
+const ESCAPE_STATES: usize = 50_000;
+/// Gain in geodesic distance the escape search looks for (metres).
+const ESCAPE_GAIN_M: f32 = 0.05;
+
 /// What the privileged follower needs at one step.
 pub(crate) struct Follower<'a> {
     pub(crate) field: &'a DistanceField<'a>,
@@ -63,11 +68,52 @@ impl Follower<'_> {
 }
 
 impl Follower<'_> {
+    /// Breadth-first over the body's own action lattice (forward with its motion model, turns by the body's turn
+    /// angle) from (`pos`, `yaw`), at most [`ESCAPE_STATES`] states (position to 1 cm, heading), for the state
+    /// fewest actions away that is [`ESCAPE_GAIN_M`] closer to the goal than `now`; its first action. Only run when
+    /// the lookahead finds no gain: a door too tight for a straight step at the headings the start yaw allows
+    /// (no sliding) needs the body to line up first, several actions back or aside.
+    fn escape(&self, pos: Vec3, yaw: f32, now: f32) -> Option<Action> {
+        let turn = self.body.turn_deg.to_radians();
+        let headings = ((std::f32::consts::TAU / turn).round() as i32).max(1);
+        let key = |p: Vec3, h: i32| ((p.x * 100.0).round() as i32, (p.y * 100.0).round() as i32, (p.z * 100.0).round() as i32, h.rem_euclid(headings));
+        let mut seen = std::collections::HashSet::new();
+        let mut queue = std::collections::VecDeque::new();
+        seen.insert(key(pos, 0));
+        let mut push = |p: Vec3, h: i32, first: Action, queue: &mut std::collections::VecDeque<(Vec3, i32, Action)>| {
+            if seen.len() < ESCAPE_STATES && seen.insert(key(p, h)) {
+                queue.push_back((p, h, first));
+            }
+        };
+        let expand = |p: Vec3, h: i32, first: Option<Action>, push: &mut dyn FnMut(Vec3, i32, Action)| {
+            let end = self.forward(p, yaw + h as f32 * turn);
+            if end.distance(p) > 0.02 {
+                push(end, h, first.unwrap_or(Action::MoveForward));
+            }
+            push(p, h + 1, first.unwrap_or(Action::TurnLeft));
+            push(p, h - 1, first.unwrap_or(Action::TurnRight));
+        };
+        expand(pos, 0, None, &mut |p, h, a| push(p, h, a, &mut queue));
+        while let Some((p, h, first)) = queue.pop_front() {
+            if self.dist(p) < now - ESCAPE_GAIN_M {
+                return Some(first);
+            }
+            let mut next = Vec::new();
+            expand(p, h, Some(first), &mut |p, h, a| next.push((p, h, a)));
+            for (p, h, a) in next {
+                push(p, h, a, &mut queue);
+            }
+        }
+        None
+    }
+
     /// Greedy on the geodesic with lookahead, like habitat-sim's `GreedyGeodesicFollower`: simulate every action
     /// sequence of length 4 (forward / left / right, with collisions) and take the first action of the one that
     /// ends closest to the goal, preferring forward on ties. Any progress counts (habitat's follower also takes
     /// a primitive that gains a few millimetres): near a corner the next waypoint may need a detour of several
-    /// turns whose gain within the lookahead is small. Stops within the success distance.
+    /// turns whose gain within the lookahead is small. With no gain at all within the lookahead, the first action
+    /// of [`Follower::escape`]'s search; failing that, toward the path's next waypoint. Stops within the success
+    /// distance.
     pub(crate) fn next_action(&self) -> Action {
         if self.distance_to_goal < self.success_distance {
             return Action::Stop;
@@ -88,7 +134,11 @@ impl Follower<'_> {
             }
             return if left <= right { Action::TurnLeft } else { Action::TurnRight };
         }
-        // No progress within the lookahead (the path leaves the margin navmesh, whose distance the lookahead
+        // No progress within the lookahead: search further along the body's own moves.
+        if let Some(a) = self.escape(pos, yaw, now) {
+            return a;
+        }
+        // Nothing within the search either (the path leaves the margin navmesh, whose distance the lookahead
         // prefers): follow the path's next waypoint, forward when the heading is within half a turn of it (the
         // nearest heading the turns can reach; turning toward it from there would flip left and right forever),
         // otherwise turning toward it.
