@@ -77,31 +77,19 @@ impl Follower<'_> {
         let turn = self.body.turn_deg.to_radians();
         let headings = ((std::f32::consts::TAU / turn).round() as i32).max(1);
         let key = |p: Vec3, h: i32| ((p.x * 100.0).round() as i32, (p.y * 100.0).round() as i32, (p.z * 100.0).round() as i32, h.rem_euclid(headings));
-        let mut seen = std::collections::HashSet::new();
-        let mut queue = std::collections::VecDeque::new();
-        seen.insert(key(pos, 0));
-        let mut push = |p: Vec3, h: i32, first: Action, queue: &mut std::collections::VecDeque<(Vec3, i32, Action)>| {
-            if seen.len() < ESCAPE_STATES && seen.insert(key(p, h)) {
-                queue.push_back((p, h, first));
-            }
-        };
-        let expand = |p: Vec3, h: i32, first: Option<Action>, push: &mut dyn FnMut(Vec3, i32, Action)| {
-            let end = self.forward(p, yaw + h as f32 * turn);
-            if end.distance(p) > 0.02 {
-                push(end, h, first.unwrap_or(Action::MoveForward));
-            }
-            push(p, h + 1, first.unwrap_or(Action::TurnLeft));
-            push(p, h - 1, first.unwrap_or(Action::TurnRight));
-        };
-        expand(pos, 0, None, &mut |p, h, a| push(p, h, a, &mut queue));
+        let mut seen = std::collections::HashSet::from([key(pos, 0)]);
+        let mut queue = std::collections::VecDeque::from([(pos, 0i32, None::<Action>)]);
         while let Some((p, h, first)) = queue.pop_front() {
-            if self.dist(p) < now - ESCAPE_GAIN_M {
-                return Some(first);
+            if first.is_some() && self.dist(p) < now - ESCAPE_GAIN_M {
+                return first;
             }
-            let mut next = Vec::new();
-            expand(p, h, Some(first), &mut |p, h, a| next.push((p, h, a)));
-            for (p, h, a) in next {
-                push(p, h, a, &mut queue);
+            let end = self.forward(p, yaw + h as f32 * turn);
+            let moves =
+                [(end.distance(p) > 0.02).then_some((end, h, Action::MoveForward)), Some((p, h + 1, Action::TurnLeft)), Some((p, h - 1, Action::TurnRight))];
+            for (q, g, a) in moves.into_iter().flatten() {
+                if seen.len() < ESCAPE_STATES && seen.insert(key(q, g)) {
+                    queue.push_back((q, g, Some(first.unwrap_or(a))));
+                }
             }
         }
         None
