@@ -24,10 +24,12 @@
 //! ([`levels`]); [`ImportOptions::level`] imports one level alone.
 
 pub mod archive;
+mod cameras;
 pub mod furniture;
 pub mod geometry;
 pub mod levels;
 pub mod materials;
+mod pieces;
 pub mod reach;
 mod record;
 pub mod variants;
@@ -36,7 +38,7 @@ pub mod xml;
 pub use archive::{HomeSource, DEFAULT_SH3D_JAR, EXAMPLES_DIR};
 pub use record::{read_record, record_path, ImportRecord, Imported, LevelRecord, RoomRecord, StoredCamera, BLOCKED_VIEW_M};
 
-use crate::scene::{Aabb, Instance, Material, Mesh, Region, Scene, SceneError, SemanticScene, Texture};
+use crate::scene::{Aabb, Material, Mesh, Region, Scene, SceneError, SemanticScene, Texture};
 use archive::Archive;
 use furniture::{Model, Placement, Sash};
 use geometry::{MeshSink, Opening, WallLook, WallSpec};
@@ -592,186 +594,11 @@ fn import_once(src: &HomeSource, opts: &ImportOptions) -> Result<Imported, Scene
     // Pieces → instances.
     let mut instances = Vec::new();
     for (k, (&(el, li), (model_name, p))) in piece_els.iter().zip(&placements).enumerate() {
-        let id = k as u32 + 1;
-        let model = &models[model_name];
-        let parts = furniture::place(model, p);
-        let piece_color = cx.color(el, "color")?;
-        let piece_texture = cx.texture_child(el, None)?;
-        let mut sink = MeshSink::new(id);
-        let mut aabb = Aabb::EMPTY;
-        let mut color_area: Vec<(String, f32)> = Vec::new();
-        let mut flight: Option<(Vec<[Vec3; 3]>, usize, f32)> = staircase_of.get(&k).map(|_| (Vec::new(), 0, 0.0));
-        for part in parts {
-            let obj = part.material.as_ref().and_then(|n| model.materials.get(n)).cloned();
-            let alpha = obj.as_ref().map(|o| o.alpha).unwrap_or(1.0);
-            let over = part.material.as_ref().and_then(|n| el.children_named("material").find(|m| m.attr("key").or(m.attr("name")) == Some(n.as_str())));
-            let (rgb, tex) = if let Some(c) = piece_color {
-                (c, None)
-            } else if let Some((t, _)) = piece_texture {
-                ([1.0; 3], Some(t))
-            } else if let Some(o) = over.filter(|o| o.attr("color").is_some() || o.children_named("texture").next().is_some()) {
-                match cx.texture_child(o, None)? {
-                    Some((t, _)) => ([1.0; 3], Some(t)),
-                    None => (cx.color(o, "color")?.unwrap_or(DEFAULT_PIECE), None),
-                }
-            } else if let Some(o) = &obj {
-                let tex = match &o.texture {
-                    Some(t) => cx.model_texture(el, model_name, t),
-                    None => None,
-                };
-                (if tex.is_some() { [1.0; 3] } else { o.diffuse }, tex)
-            } else {
-                (DEFAULT_PIECE, None)
-            };
-            let mat = cx.material(rgb, alpha, tex, true);
-            let mesh = sink.mesh(mat);
-            let base = mesh.positions.len() as u32;
-            let mut area = 0.0;
-            for t in part.indices.chunks_exact(3) {
-                let [a, b, c] = [0, 1, 2].map(|i| part.positions[t[i] as usize]);
-                area += 0.5 * (b - a).cross(c - a).length();
-                if let Some((tris, _, _)) = &mut flight {
-                    tris.push([a, b, c]);
-                }
-            }
-            if let Some((_, best_mat, best_area)) = &mut flight {
-                if area > *best_area {
-                    (*best_mat, *best_area) = (mat, area);
-                }
-            }
-            for (i, v) in part.positions.iter().enumerate() {
-                mesh.positions.push((*v).into());
-                mesh.normals.push(part.normals[i].into());
-                mesh.uvs.push(part.uvs[i]);
-                aabb.extend(*v);
-            }
-            mesh.indices.extend(part.indices.iter().map(|i| i + base));
-            // A textured part's colour is its texture's mean over the texels its faces show.
-            let rgb = match tex {
-                Some(t) => materials::texture_mean(&cx.textures[t], &part.uvs, &part.indices).map(|m| [0, 1, 2].map(|i| m[i] * rgb[i])).unwrap_or(rgb),
-                None => rgb,
-            };
-            // Areas add up per colour name, so the shades of one wood outweigh a differently coloured cane seat.
-            let name = materials::color_name(rgb);
-            match color_area.iter_mut().find(|(c, _)| *c == name) {
-                Some((_, a)) => *a += area,
-                None => color_area.push((name, area)),
-            }
-        }
-        // A staircase's flight surface (see `levels`), in the material of its largest part.
-        if let (Some((tris, mat, _)), Some(&si)) = (flight, staircase_of.get(&k)) {
-            let st = &staircases[si];
-            let surface = levels::flight_surface(&tris, &st.outline, st.bottom_m);
-            let mesh = sink.mesh(mat);
-            for t in surface {
-                let base = mesh.positions.len() as u32;
-                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or(Vec3::Y);
-                for v in t {
-                    mesh.positions.push(v.into());
-                    mesh.normals.push(n.into());
-                    mesh.uvs.push([0.0, 0.0]);
-                    aabb.extend(v);
-                }
-                mesh.indices.extend([base, base + 1, base + 2]);
-            }
-        }
-        meshes.extend(sink.finish());
-        let name = el.attr("name").unwrap_or("").to_string();
-        let catalog_id = el.attr("catalogId");
-        let category = crate::scene::categories::project_category_with_catalog(&name, catalog_id);
-        let mut attributes = BTreeMap::new();
-        let dominant = piece_color.map(materials::color_name).or_else(|| color_area.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map(|(c, _)| c.clone()));
-        if let Some(c) = dominant {
-            attributes.insert("color".to_string(), c);
-        }
-        attributes.insert("type".to_string(), name.to_lowercase());
-        if let Some(id) = catalog_id {
-            attributes.insert("catalog_id".to_string(), id.to_string());
-        }
-        if let Some(mw) = materials::material_word(&name) {
-            attributes.insert("material".to_string(), mw);
-        }
-        attributes.insert("size_m".to_string(), format!("{:.2}x{:.2}x{:.2}", p.width, p.depth, p.height));
-        let region = rooms
-            .iter()
-            .enumerate()
-            .filter(|(_, (r, _))| r.level == li && geometry::point_in_polygon(Vec2::new(p.x, p.y), &r.poly))
-            .min_by(|a, b| a.1 .0.area.total_cmp(&b.1 .0.area))
-            .map(|(i, _)| i as u32);
-        instances.push(Instance {
-            id,
-            name: format!("{category}_{id}"),
-            category,
-            raw_category: if name.is_empty() { catalog_id.unwrap_or("").to_string() } else { name },
-            region,
-            aabb,
-            attributes,
-        });
+        let staircase = staircase_of.get(&k).map(|&si| &staircases[si]);
+        instances.push(pieces::piece_instance(&mut cx, k as u32 + 1, el, li, model_name, &models[model_name], p, staircase, &rooms, &mut meshes)?);
     }
 
-    // Stored cameras (and the current observer camera when none is stored).
-    let mut cameras = Vec::new();
-    for c in root.children_named("observerCamera") {
-        let stored = c.attr("attribute") == Some("storedCamera");
-        if !stored && c.attr("attribute") != Some("observerCamera") {
-            continue;
-        }
-        // Cameras name no level: with a chosen level, keep those whose eye is between its floor and ceiling.
-        if opts.level.is_some() {
-            let z = cx.req(c, "z")? / 100.0;
-            if z < levels[0].elevation_m || z > levels[0].ceiling_m() {
-                continue;
-            }
-        }
-        let yaw = cx.req(c, "yaw")?;
-        let pitch = cx.req(c, "pitch")?;
-        cameras.push((
-            stored,
-            StoredCamera {
-                name: c.attr("name").unwrap_or("observer").to_string(),
-                // A camera's z is its elevation above the ground, not above its level (Sweet Home 3D's
-                // ObserverCamera: z = level elevation + eye height).
-                position: [cx.req(c, "x")? / 100.0, cx.req(c, "z")? / 100.0, cx.req(c, "y")? / 100.0],
-                // Sweet Home 3D looks along (−sin yaw·cos pitch, −sin pitch, cos yaw·cos pitch).
-                yaw_rad: wrap_angle(std::f32::consts::PI - yaw),
-                pitch_rad: -pitch,
-                hfov_deg: cx.num(c, "fieldOfView")?.unwrap_or(std::f32::consts::FRAC_PI_3).to_degrees(),
-                moved_m: None,
-                blocked_by: None,
-            },
-        ));
-    }
-    let any_stored = cameras.iter().any(|(s, _)| *s);
-    let mut cameras: Vec<StoredCamera> = cameras.into_iter().filter(|(s, _)| *s || !any_stored).map(|(_, c)| c).collect();
-    for c in &mut cameras {
-        // In a multi-level home, the rooms of the level whose storey holds the eye.
-        let eye_level = levels.iter().position(|l| c.position[1] >= l.elevation_m && c.position[1] < l.ceiling_m() + 0.12);
-        let in_room = |q: Vec2| rooms.iter().position(|(r, _)| (!multi_level || Some(r.level) == eye_level) && geometry::point_in_polygon(q, &r.poly));
-        let p = Vec2::new(c.position[0], c.position[2]);
-        if rooms.is_empty() || in_room(p).is_some() {
-            continue;
-        }
-        let f = Vec2::new(-c.yaw_rad.sin(), -c.yaw_rad.cos());
-        let entry = (1..=40).map(|k| k as f32 * 0.05).find_map(|t| in_room(p + f * t).map(|r| (t, r)));
-        if let Some((t, r)) = entry {
-            let t = if in_room(p + f * (t + 0.3)) == Some(r) { t + 0.3 } else { t };
-            let q = p + f * t;
-            c.position[0] = q.x;
-            c.position[2] = q.y;
-            c.moved_m = Some(t);
-            cx.warnings.push(format!("stored camera '{}' stood outside every room; moved {t:.2} m forward", c.name));
-        }
-    }
-
-    for c in &mut cameras {
-        if let Some((d, id)) = crate::scene::first_hit(&meshes, Vec3::from(c.position), c.pose().forward()) {
-            if d < BLOCKED_VIEW_M {
-                let what = instances.iter().find(|i| i.id == id).map(|i| i.name.clone()).unwrap_or_else(|| "structure".into());
-                c.blocked_by = Some(format!("{what} at {d:.2} m"));
-                cx.warnings.push(format!("stored camera '{}': view blocked by {what} {d:.2} m ahead", c.name));
-            }
-        }
-    }
+    let cameras = cameras::stored_cameras(&mut cx, &root, opts, &levels, &rooms, &meshes, &instances)?;
     let scene = Scene {
         name: src.stem(),
         source: home_path,
