@@ -74,7 +74,7 @@ fn a_panic_is_caught_counted_and_its_input_saved() {
     let t = &r["targets"][0];
     assert!(t["panics"].as_u64().unwrap() > 0 && t["aborts"] == 0, "{t}");
     let c = &t["crashes"][0];
-    assert!(c["location"].as_str().unwrap().contains("targets.rs") && c["message"].as_str().unwrap().contains("nan in the input"), "{c}");
+    assert!(c["location"].as_str().unwrap().contains("targets/mod.rs") && c["message"].as_str().unwrap().contains("nan in the input"), "{c}");
     let saved = std::fs::read(c["input"].as_str().unwrap()).unwrap();
     assert!(saved.windows(3).any(|w| w == b"nan"), "the saved input is the one that panicked");
     // The run went on after the panic.
